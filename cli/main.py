@@ -1,0 +1,54 @@
+"""Entry point of the ``vortexnav`` command: a click group that turns library errors into
+``Error: ...`` and exit code 2."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import click
+
+from vortexnav import __version__
+from vortexnav.errors import VortexnavError
+
+
+class _Group(click.Group):
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except VortexnavError as err:
+            message = " ".join(str(err).split())
+            click.echo(f"Error: {message}", err=True)
+            ctx.exit(2)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="vortexnav")
+@click.option("-v", "--verbose", count=True, help="More log output (-v info, -vv debug).")
+def cli(verbose: int) -> None:
+    """Visual teach-and-repeat navigation with vortex-field obstacle avoidance.
+
+    A reproduction of Cherubini & Chaumette's redundancy-based controller: teach a path in a
+    pybullet world, build a key-image database, replay it among obstacles, evaluate.
+    Run `vortexnav reproduce --out reports/paper` for the whole pipeline.
+    """
+    level = logging.WARNING - 10 * min(verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+
+
+def _register() -> None:
+    from vortexnav.cli import commands
+
+    for command in commands.ALL:
+        cli.add_command(command)
+
+
+_register()
+
+
+def main() -> None:
+    cli.main(prog_name="vortexnav", standalone_mode=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
