@@ -28,4 +28,4 @@ def reproduce(out: str) -> None:
     )
 
 
-ALL = [reproduce]
+COMMANDS = [reproduce]

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import importlib
 import logging
 import sys
 
@@ -36,11 +37,15 @@ def cli(verbose: int) -> None:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
 
 
-def _register() -> None:
-    from vortexnav.cli import commands
+# Each module below defines ``COMMANDS``, a list of click commands added to the group.
+COMMAND_MODULES = ("commands",)
 
-    for command in commands.ALL:
-        cli.add_command(command)
+
+def _register() -> None:
+    for name in COMMAND_MODULES:
+        module = importlib.import_module(f"vortexnav.cli.{name}")
+        for command in module.COMMANDS:
+            cli.add_command(command)
 
 
 _register()
