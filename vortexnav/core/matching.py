@@ -1,0 +1,53 @@
+"""Image error between the current image I and the desired key image I^ (Section IV-A).
+
+With the paper's "ideal matching", features carry identities; the matched set is the
+intersection of the identities seen in both images. The primary visual feature is the abscissa
+X of the centroid of the matched points, and the image error e is the average distance, in
+pixels, between the matched points of I and I^.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+
+class ImageError(NamedTuple):
+    """X, X_hat: centroid abscissae of the matched points in I and I^ (normalized, x/z);
+    e_px: mean distance between matched points [px]; n_matched: number of matched points.
+    When nothing matches, X = X_hat = e_px = 0.0 and n_matched = 0."""
+
+    X: float
+    X_hat: float
+    e_px: float
+    n_matched: int
+
+
+def image_error(
+    ids: np.ndarray,
+    uv_px: np.ndarray,
+    XY: np.ndarray,
+    key_ids: np.ndarray,
+    key_uv_px: np.ndarray,
+    key_XY: np.ndarray,
+) -> ImageError:
+    """Match two feature sets by identity and measure X, X^ and e.
+
+    Args:
+        ids: (n,) integer identities in the current image; uv_px: (n, 2) pixel coordinates;
+            XY: (n, 2) normalized coordinates.
+        key_ids, key_uv_px, key_XY: the same for the key image, shapes (m,), (m, 2), (m, 2).
+    """
+    ids = np.asarray(ids)
+    key_ids = np.asarray(key_ids)
+    common, i_cur, i_key = np.intersect1d(ids, key_ids, assume_unique=True, return_indices=True)
+    n = int(common.size)
+    if n == 0:
+        return ImageError(0.0, 0.0, 0.0, 0)
+    uv = np.asarray(uv_px, dtype=float)[i_cur]
+    kuv = np.asarray(key_uv_px, dtype=float)[i_key]
+    X = float(np.mean(np.asarray(XY, dtype=float)[i_cur, 0]))
+    X_hat = float(np.mean(np.asarray(key_XY, dtype=float)[i_key, 0]))
+    e = float(np.mean(np.hypot(uv[:, 0] - kuv[:, 0], uv[:, 1] - kuv[:, 1])))
+    return ImageError(X, X_hat, e, n)
