@@ -1,0 +1,64 @@
+"""Offline evaluation of replays: metrics from a ``/control`` table, paper-style figures and the
+markdown report. Pure: no simulator and no recording format here (the caller reads the MCAP).
+
+``metrics`` and ``report`` import pandas and numpy only; ``figures`` (matplotlib, Agg backend) is
+imported on first use of one of its names, so importing this package stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from vortexnav.evaluate.metrics import (
+    PAPER_RESULTS,
+    REQUIRED_COLUMNS,
+    Band,
+    EvaluationError,
+    RunMetrics,
+    compute_metrics,
+    metrics_table,
+    path_deviation,
+)
+from vortexnav.evaluate.report import (
+    format_run_sentence,
+    read_metrics,
+    render_report,
+    write_metrics,
+    write_report,
+)
+
+_FIGURES = (
+    "SCENARIO_COLORS",
+    "plot_activation",
+    "plot_image_error",
+    "plot_key_index",
+    "plot_paths",
+    "plot_variables",
+    "run_colors",
+    "save_figure",
+    "standard_figures",
+)
+
+__all__ = [
+    "PAPER_RESULTS",
+    "REQUIRED_COLUMNS",
+    "Band",
+    "EvaluationError",
+    "RunMetrics",
+    "compute_metrics",
+    "format_run_sentence",
+    "metrics_table",
+    "path_deviation",
+    "read_metrics",
+    "render_report",
+    "write_metrics",
+    "write_report",
+    *_FIGURES,
+]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _FIGURES:
+        return getattr(importlib.import_module("vortexnav.evaluate.figures"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
