@@ -1,0 +1,189 @@
+"""A smooth closed planar path, parameterised by arc length (pure numpy).
+
+The curve is the periodic (C2) interpolating cubic spline through the control points, with
+chord-length knots. Arc length is tabulated on a fine grid of the spline parameter and inverted
+by linear interpolation, so ``pose_at(s)`` evaluates the spline analytically at the parameter that
+corresponds to ``s`` (error well under a millimetre for the shipped world).
+
+>>> import numpy as np
+>>> t = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+>>> p = ClosedPath.from_control_points(np.c_[5 * np.cos(t), 5 * np.sin(t)])
+>>> round(p.length, 2)  # a circle of radius 5 m
+31.42
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+_OVERSAMPLE = 8  # fine-table samples per output sample (arc-length inversion accuracy)
+
+
+def _periodic_second_derivatives(points: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Second derivatives M_i of the periodic cubic spline through ``points`` (n, 2) with knot
+    intervals ``h`` (n,) (h[i] between point i and i+1, cyclic)."""
+    n = len(points)
+    a = np.zeros((n, n))
+    rhs = np.zeros((n, 2))
+    for i in range(n):
+        hm, hi = h[i - 1], h[i]
+        a[i, (i - 1) % n] += hm
+        a[i, i] += 2.0 * (hm + hi)
+        a[i, (i + 1) % n] += hi
+        rhs[i] = 6.0 * ((points[(i + 1) % n] - points[i]) / hi - (points[i] - points[i - 1]) / hm)
+    return np.linalg.solve(a, rhs)
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedPath:
+    """A smooth closed planar path.
+
+    Attributes:
+        control_points: (n, 2) points the spline passes through [m].
+        length: total arc length [m].
+        points: (M, 2) samples equally spaced in arc length (first point at s = 0, the closing
+            point is not repeated) [m].
+        samples_per_m: density of ``points``.
+    """
+
+    control_points: np.ndarray
+    length: float
+    points: np.ndarray
+    samples_per_m: float
+    _knots: np.ndarray = field(repr=False)  # (n+1,) cumulative chord-length parameter
+    _m: np.ndarray = field(repr=False)  # (n, 2) second derivatives
+    _s_table: np.ndarray = field(repr=False)  # fine arc-length table (F+1,)
+    _t_table: np.ndarray = field(repr=False)  # matching spline parameters (F+1,)
+    _fine_xy: np.ndarray = field(repr=False)  # (F+1, 2) positions on the fine table
+
+    @classmethod
+    def from_control_points(cls, points: np.ndarray, samples_per_m: float = 20) -> ClosedPath:
+        """Periodic cubic spline through ``points`` (n >= 3, (n, 2), metres, no repeated closing
+        point), sampled at ``samples_per_m`` samples per metre of arc length."""
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3:
+            raise ValueError(f"control points must be (n >= 3, 2), got shape {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("control points must be finite")
+        if not (math.isfinite(samples_per_m) and samples_per_m > 0):
+            raise ValueError(f"samples_per_m must be > 0, got {samples_per_m}")
+        if np.allclose(pts[0], pts[-1]):
+            pts = pts[:-1]
+        h = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+        if np.any(h < 1e-9):
+            raise ValueError("consecutive control points must differ")
+        knots = np.concatenate([[0.0], np.cumsum(h)])
+        m = _periodic_second_derivatives(pts, h)
+        # fine table of arc length against the parameter (Simpson-free: dense chords)
+        n_fine = max(64, math.ceil(knots[-1] * samples_per_m * _OVERSAMPLE))
+        t_fine = np.linspace(0.0, knots[-1], n_fine + 1)
+        xy = _evaluate(pts, knots, m, t_fine, 0)
+        seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+        s_fine = np.concatenate([[0.0], np.cumsum(seg)])
+        length = float(s_fine[-1])
+        n_out = max(8, round(length * samples_per_m))
+        s_out = np.arange(n_out) * (length / n_out)
+        t_out = np.interp(s_out, s_fine, t_fine)
+        out = _evaluate(pts, knots, m, t_out, 0)
+        for arr in (pts, out, knots, m, s_fine, t_fine, xy):
+            arr.setflags(write=False)
+        return cls(pts, length, out, float(samples_per_m), knots, m, s_fine, t_fine, xy)
+
+    # -- queries -----------------------------------------------------------------------------
+    def _t_at(self, s: np.ndarray) -> np.ndarray:
+        return np.interp(np.mod(s, self.length), self._s_table, self._t_table)
+
+    def _derivs(self, s, order: int) -> np.ndarray:
+        return _evaluate(self.control_points, self._knots, self._m, self._t_at(s), order)
+
+    def pose_at(self, s: float | np.ndarray):
+        """(x, y, theta) at arc length ``s`` [m] (wraps modulo ``length``); theta is the
+        tangent direction, counter-clockwise from world x [rad]. Vectorised over ``s``."""
+        s_arr = np.asarray(s, dtype=float)
+        xy = self._derivs(s_arr.reshape(-1), 0)
+        d = self._derivs(s_arr.reshape(-1), 1)
+        theta = np.arctan2(d[:, 1], d[:, 0])
+        if s_arr.ndim == 0:
+            return float(xy[0, 0]), float(xy[0, 1]), float(theta[0])
+        return xy[:, 0], xy[:, 1], theta
+
+    def curvature_at(self, s: float | np.ndarray):
+        """Signed curvature [1/m] at arc length ``s`` (positive when turning left)."""
+        s_arr = np.asarray(s, dtype=float)
+        d1 = self._derivs(s_arr.reshape(-1), 1)
+        d2 = self._derivs(s_arr.reshape(-1), 2)
+        k = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.linalg.norm(d1, axis=1) ** 3
+        return float(k[0]) if s_arr.ndim == 0 else k
+
+    def _nearest(self, q: np.ndarray):
+        """Per query point: fine-segment index, clamped segment fraction, foot point, distance^2."""
+        a = self._fine_xy[:-1]
+        ab = self._fine_xy[1:] - a
+        ab2 = np.einsum("ij,ij->i", ab, ab)
+        idx = np.empty(len(q), dtype=int)
+        frac = np.empty(len(q))
+        chunk = max(1, 2_000_000 // max(1, len(a)))
+        for lo in range(0, len(q), chunk):
+            p = q[lo : lo + chunk, None, :]
+            u = np.clip(((p - a) * ab).sum(axis=2) / ab2, 0.0, 1.0)
+            d2 = ((p - (a + u[..., None] * ab)) ** 2).sum(axis=2)
+            i = d2.argmin(axis=1)
+            idx[lo : lo + chunk] = i
+            frac[lo : lo + chunk] = u[np.arange(len(i)), i]
+        foot = a[idx] + frac[:, None] * ab[idx]
+        return idx, frac, foot, ab[idx]
+
+    def project(self, xy):
+        """Closest point of the path to ``xy``: (s [m], signed lateral offset [m], positive to
+        the LEFT of the path direction). ``xy`` is (2,) or (n, 2); returns floats or arrays."""
+        q = np.asarray(xy, dtype=float)
+        single = q.ndim == 1
+        q = q.reshape(-1, 2)
+        idx, frac, foot, ab = self._nearest(q)
+        seg_len = self._s_table[idx + 1] - self._s_table[idx]
+        s = np.mod(self._s_table[idx] + frac * seg_len, self.length)
+        rel = q - foot
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        cross = ab[:, 0] * rel[:, 1] - ab[:, 1] * rel[:, 0]
+        off = np.where(cross < 0, -dist, dist)
+        if single:
+            return float(s[0]), float(off[0])
+        return s, off
+
+    def distance_to(self, xy: np.ndarray) -> np.ndarray:
+        """Unsigned distance [m] from each of the (n, 2) points to the closed polyline through
+        ``points`` (chord error under 0.1 mm for curvature radii over 3 m at 20 samples/m)."""
+        q = np.asarray(xy, dtype=float).reshape(-1, 2)
+        a = self.points
+        ab = np.roll(a, -1, axis=0) - a
+        ab2 = np.einsum("ij,ij->i", ab, ab)
+        out = np.empty(len(q))
+        chunk = max(1, 1_000_000 // len(a))
+        for lo in range(0, len(q), chunk):
+            p = q[lo : lo + chunk, None, :]
+            u = np.clip(((p - a) * ab).sum(axis=2) / ab2, 0.0, 1.0)
+            d2 = ((p - (a + u[..., None] * ab)) ** 2).sum(axis=2)
+            out[lo : lo + chunk] = np.sqrt(d2.min(axis=1))
+        return out
+
+
+def _evaluate(pts, knots, m, t, order: int) -> np.ndarray:
+    """Value (order 0), first or second derivative of the periodic spline at parameters t."""
+    n = len(pts)
+    t = np.mod(np.asarray(t, dtype=float), knots[-1])
+    i = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, n - 1)
+    j = (i + 1) % n
+    h = (knots[i + 1] - knots[i])[:, None]
+    u = (t - knots[i])[:, None]
+    w = h - u
+    mi, mj, pi, pj = m[i], m[j], pts[i], pts[j]
+    ci = pi / h - mi * h / 6.0
+    cj = pj / h - mj * h / 6.0
+    if order == 0:
+        return mi * w**3 / (6 * h) + mj * u**3 / (6 * h) + ci * w + cj * u
+    if order == 1:
+        return -mi * w**2 / (2 * h) + mj * u**2 / (2 * h) - ci + cj
+    return mi * w / h + mj * u / h

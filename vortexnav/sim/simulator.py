@@ -1,0 +1,509 @@
+"""The pybullet world: kinematic unicycle with a pan camera and a planar range scanner.
+
+Every pybullet call carries ``physicsClientId``, so several simulators can live in one process.
+The simulation is purely kinematic: poses are set with ``resetBasePositionAndOrientation`` and
+``resetJointState`` after integrating the unicycle exactly; ``stepSimulation`` is never called.
+
+Bodies:
+- ground: a big thin visual-only box (GEOM_PLANE has no visual in the tiny renderer), top at z = 0;
+- features: visual-only spheres (no collision shape: the scanner and contacts never see them),
+  created in one ``batchPositions`` call;
+- obstacles: boxes with collision and visual shapes, collision group ``OBSTACLE_GROUP``;
+- robot: a multibody whose base link is the collision box and whose link 0 is the camera, on a
+  REVOLUTE pan joint about the vertical axis, ``delta`` ahead of R at the camera height.
+
+Determinism: the same world, obstacles and commands give bit-identical images, scans and poses
+(single-threaded ray casts, no physics stepping, no randomness).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import pybullet as p
+
+from vortexnav.errors import ParameterError, VortexnavError
+from vortexnav.world import Obstacle, World
+
+OBSTACLE_GROUP = 1
+ROBOT_GROUP = 2
+CLEARANCE_CAP_M = 10.0
+"""``contact().min_clearance`` is capped here: the value when no obstacle is within 10 m (or the
+scenario has none), so it is always finite (JSON-safe)."""
+
+GROUND_COLOR = (0.78, 0.74, 0.66, 1.0)
+ROBOT_COLOR = (0.95, 0.55, 0.1, 1.0)
+CAMERA_COLOR = (0.15, 0.15, 0.15, 1.0)
+
+# optical frame (z forward, x right, y down) expressed in the camera_pan link frame
+# (x forward, y left, z up): columns are the optical axes
+_R_OPT = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+Q_PAN_TO_OPTICAL = (-0.5, 0.5, -0.5, 0.5)  # xyzw of _R_OPT
+
+
+class SimulatorError(VortexnavError, RuntimeError):
+    """The pybullet client could not be created or was used after close()."""
+
+
+class RobotState(NamedTuple):
+    """Pose of R in the world frame [m, m, rad] and camera pan [rad], CCW positive, z up."""
+
+    x: float
+    y: float
+    theta: float
+    phi: float
+
+
+class StepApplied(NamedTuple):
+    """The command actually applied by :meth:`Simulator.step` (phi_dot after the pan clip) and
+    the resulting pan angle phi [rad]."""
+
+    v: float
+    omega: float
+    phi_dot: float
+    phi: float
+
+
+@dataclass(frozen=True, eq=False)
+class FeatureObs:
+    """Features seen in one frame.
+
+    Attributes:
+        ids: (n,) feature indices into ``world.features``, increasing.
+        uv: (n, 2) pixel centroid of each sphere's visible pixels (column, row) [px].
+        XY: (n, 2) normalized coordinates (X right, Y down).
+        n_pixels: (n,) number of visible pixels of each sphere.
+    """
+
+    ids: np.ndarray
+    uv: np.ndarray
+    XY: np.ndarray
+    n_pixels: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One camera image: rgb (H, W, 3) uint8, the features, and the state it was taken at."""
+
+    rgb: np.ndarray
+    features: FeatureObs
+    state: RobotState
+
+
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """One scan.
+
+    Attributes:
+        angles: (n_rays,) [rad] in the scanner frame, 0 forward, CCW positive.
+        ranges: (n_rays,) [m] from the scanner origin, +inf where nothing is hit within range.
+        points_robot: (n_hit, 2) hit points in the robot frame as (x' to the RIGHT, z' FORWARD)
+            relative to R [m] (what ``vortexnav.core.grid.occupancy`` takes).
+        range_max: the scanner range [m].
+    """
+
+    angles: np.ndarray
+    ranges: np.ndarray
+    points_robot: np.ndarray
+    range_max: float
+
+
+class Contact(NamedTuple):
+    """collision: the robot body touches or penetrates an obstacle (closest distance <= 0).
+    min_clearance: smallest body-obstacle distance [m], negative when penetrating, capped at
+    ``CLEARANCE_CAP_M``."""
+
+    collision: bool
+    min_clearance: float
+
+
+def _quat_z(angle: float) -> tuple[float, float, float, float]:
+    return (0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2))
+
+
+def _wrap(angle: float) -> float:
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+class Simulator:
+    """pybullet simulation of ``world`` with ``obstacles``. Use as a context manager or call
+    :meth:`close`. The robot starts at the path's pose s = 0 with phi = 0."""
+
+    def __init__(self, world: World, obstacles: Sequence[Obstacle] = ()) -> None:
+        self.world = world
+        self.obstacles = tuple(obstacles)
+        self._cid = p.connect(p.DIRECT)
+        if self._cid < 0:
+            raise SimulatorError("cannot connect a pybullet DIRECT client")
+        try:
+            self._build()
+        except BaseException:
+            self.close()
+            raise
+        x, y, th = world.path.pose_at(0.0)
+        self.reset(x, y, th, 0.0)
+
+    # -- construction ----------------------------------------------------------------------
+    def _build(self) -> None:
+        cid = self._cid
+        w = self.world
+        # ground: visual-only box covering features and path
+        pts = np.vstack([w.path.points, w.features[:, :2]]) if w.n_features else w.path.points
+        lo, hi = pts.min(axis=0) - 10.0, pts.max(axis=0) + 10.0
+        centre, half = (lo + hi) / 2, (hi - lo) / 2
+        gvis = p.createVisualShape(
+            p.GEOM_BOX,
+            halfExtents=[half[0], half[1], 0.05],
+            rgbaColor=GROUND_COLOR,
+            physicsClientId=cid,
+        )
+        self._ground = p.createMultiBody(
+            baseMass=0,
+            baseCollisionShapeIndex=-1,
+            baseVisualShapeIndex=gvis,
+            basePosition=[centre[0], centre[1], -0.05],
+            physicsClientId=cid,
+        )
+        # features: visual-only spheres in one batch
+        self._feature_ids = np.zeros(0, dtype=int)
+        if w.n_features:
+            svis = p.createVisualShape(
+                p.GEOM_SPHERE,
+                radius=w.feature_radius,
+                rgbaColor=[*w.feature_color, 1.0],
+                physicsClientId=cid,
+            )
+            if w.n_features == 1:
+                ids = [
+                    p.createMultiBody(
+                        baseMass=0,
+                        baseCollisionShapeIndex=-1,
+                        baseVisualShapeIndex=svis,
+                        basePosition=w.features[0].tolist(),
+                        physicsClientId=cid,
+                    )
+                ]
+            else:
+                ids = p.createMultiBody(
+                    baseMass=0,
+                    baseCollisionShapeIndex=-1,
+                    baseVisualShapeIndex=svis,
+                    batchPositions=w.features.tolist(),
+                    physicsClientId=cid,
+                )
+            self._feature_ids = np.asarray(ids, dtype=int)
+        # obstacles
+        self._obstacle_ids: list[int] = []
+        for ob in self.obstacles:
+            he = [ob.size[0] / 2, ob.size[1] / 2, ob.size[2] / 2]
+            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=he, physicsClientId=cid)
+            vis = p.createVisualShape(
+                p.GEOM_BOX, halfExtents=he, rgbaColor=[*ob.color, 1.0], physicsClientId=cid
+            )
+            bid = p.createMultiBody(
+                baseMass=0,
+                baseCollisionShapeIndex=col,
+                baseVisualShapeIndex=vis,
+                basePosition=[ob.center[0], ob.center[1], ob.size[2] / 2],
+                baseOrientation=_quat_z(ob.yaw),
+                physicsClientId=cid,
+            )
+            p.setCollisionFilterGroupMask(
+                bid, -1, OBSTACLE_GROUP, OBSTACLE_GROUP | ROBOT_GROUP, physicsClientId=cid
+            )
+            self._obstacle_ids.append(bid)
+        # robot
+        r = w.robot
+        he = [s / 2 for s in r.body_size]
+        bcol = p.createCollisionShape(
+            p.GEOM_BOX,
+            halfExtents=he,
+            collisionFramePosition=list(r.body_offset),
+            physicsClientId=cid,
+        )
+        bvis = p.createVisualShape(
+            p.GEOM_BOX,
+            halfExtents=he,
+            visualFramePosition=list(r.body_offset),
+            rgbaColor=ROBOT_COLOR,
+            physicsClientId=cid,
+        )
+        # camera housing behind the optical centre (never inside the view frustum)
+        cvis = p.createVisualShape(
+            p.GEOM_BOX,
+            halfExtents=[0.06, 0.06, 0.04],
+            visualFramePosition=[-0.07, 0.0, 0.0],
+            rgbaColor=CAMERA_COLOR,
+            physicsClientId=cid,
+        )
+        self._robot = p.createMultiBody(
+            baseMass=1.0,
+            baseCollisionShapeIndex=bcol,
+            baseVisualShapeIndex=bvis,
+            basePosition=[0, 0, 0],
+            linkMasses=[0.1],
+            linkCollisionShapeIndices=[-1],
+            linkVisualShapeIndices=[cvis],
+            linkPositions=[[r.delta, 0.0, r.camera_height]],
+            linkOrientations=[[0, 0, 0, 1]],
+            linkInertialFramePositions=[[0, 0, 0]],
+            linkInertialFrameOrientations=[[0, 0, 0, 1]],
+            linkParentIndices=[0],
+            linkJointTypes=[p.JOINT_REVOLUTE],
+            linkJointAxis=[[0, 0, 1]],
+            physicsClientId=cid,
+        )
+        p.setCollisionFilterGroupMask(
+            self._robot, -1, ROBOT_GROUP, OBSTACLE_GROUP, physicsClientId=cid
+        )
+        # segmentation lookup: body unique id (+1, background is -1) -> feature index or -1
+        top = max([self._robot, self._ground, *self._obstacle_ids, *self._feature_ids.tolist()])
+        self._lut = np.full(top + 2, -1, dtype=np.int64)
+        self._lut[self._feature_ids + 1] = np.arange(len(self._feature_ids))
+        cam = w.camera
+        self._proj = p.computeProjectionMatrixFOV(
+            fov=cam.vfov_deg,
+            aspect=cam.width / cam.height,
+            nearVal=cam.near,
+            farVal=cam.far,
+            physicsClientId=cid,
+        )
+        self._cols = np.tile(np.arange(cam.width, dtype=np.float64), cam.height)
+        self._rows = np.repeat(np.arange(cam.height, dtype=np.float64), cam.width)
+        self._angles = w.scanner.angles
+        self._angles.setflags(write=False)
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def close(self) -> None:
+        if getattr(self, "_cid", -1) >= 0:
+            try:
+                p.disconnect(physicsClientId=self._cid)
+            finally:
+                self._cid = -1
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    def _client(self) -> int:
+        if self._cid < 0:
+            raise SimulatorError("simulator is closed")
+        return self._cid
+
+    # -- state -----------------------------------------------------------------------------
+    @property
+    def state(self) -> RobotState:
+        return RobotState(self._x, self._y, self._theta, self._phi)
+
+    @property
+    def robot_id(self) -> int:
+        return self._robot
+
+    @property
+    def obstacle_ids(self) -> tuple[int, ...]:
+        return tuple(self._obstacle_ids)
+
+    @property
+    def feature_body_ids(self) -> np.ndarray:
+        return self._feature_ids.copy()
+
+    def reset(self, x: float, y: float, theta: float, phi: float = 0.0) -> RobotState:
+        """Place R at (x, y) heading theta, camera pan phi (clipped to the pan limit)."""
+        vals = [float(x), float(y), float(theta), float(phi)]
+        if not all(math.isfinite(v) for v in vals):
+            raise ParameterError(f"reset: pose must be finite, got {vals}")
+        lim = self.world.robot.pan_limit
+        self._x, self._y, self._theta = vals[0], vals[1], _wrap(vals[2])
+        self._phi = min(lim, max(-lim, vals[3]))
+        self._apply()
+        return self.state
+
+    def reset_on_path(self, s: float, lateral: float = 0.0, phi: float = 0.0) -> RobotState:
+        """Place R on the taught path at arc length s, ``lateral`` metres to its left."""
+        x, y, th = self.world.path.pose_at(s)
+        return self.reset(x - lateral * math.sin(th), y + lateral * math.cos(th), th, phi)
+
+    def _apply(self) -> None:
+        cid = self._client()
+        p.resetBasePositionAndOrientation(
+            self._robot, [self._x, self._y, 0.0], _quat_z(self._theta), physicsClientId=cid
+        )
+        p.resetJointState(self._robot, 0, self._phi, physicsClientId=cid)
+
+    def step(self, v: float, omega: float, phi_dot: float, dt: float) -> StepApplied:
+        """Integrate the unicycle exactly over dt (an arc, or a segment when omega == 0) and the
+        pan phi += phi_dot dt clipped to |phi| <= pan_limit. Returns what was applied."""
+        v, omega, phi_dot, dt = float(v), float(omega), float(phi_dot), float(dt)
+        if not all(math.isfinite(a) for a in (v, omega, phi_dot, dt)):
+            raise ParameterError(f"step: commands must be finite, got {(v, omega, phi_dot, dt)}")
+        if dt <= 0:
+            raise ParameterError(f"step: dt must be > 0, got {dt}")
+        th = self._theta
+        if omega == 0.0:
+            self._x += v * dt * math.cos(th)
+            self._y += v * dt * math.sin(th)
+        else:
+            th1 = th + omega * dt
+            self._x += v / omega * (math.sin(th1) - math.sin(th))
+            self._y -= v / omega * (math.cos(th1) - math.cos(th))
+            self._theta = _wrap(th1)
+        lim = self.world.robot.pan_limit
+        phi1 = min(lim, max(-lim, self._phi + phi_dot * dt))
+        applied = (phi1 - self._phi) / dt if phi1 != self._phi + phi_dot * dt else phi_dot
+        self._phi = phi1
+        self._apply()
+        return StepApplied(v, omega, applied, phi1)
+
+    # -- sensors ---------------------------------------------------------------------------
+    def camera_pose_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """Optical centre position (3,) and orientation quaternion xyzw (4,) of the OPTICAL
+        frame (z along the view direction, x right, y down), read from the camera link."""
+        pos, quat = self._camera_link()
+        rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=self._cid)).reshape(3, 3)
+        q_opt = _quat_from_matrix(rot @ _R_OPT)
+        return pos, q_opt
+
+    def _camera_link(self) -> tuple[np.ndarray, tuple]:
+        ls = p.getLinkState(
+            self._robot, 0, computeForwardKinematics=True, physicsClientId=self._client()
+        )
+        return np.array(ls[4], dtype=float), ls[5]
+
+    def render(self) -> Frame:
+        """Render the camera (tiny renderer) and extract the visible features from the
+        segmentation mask: a sphere is observed when at least ``camera.min_pixels`` of its pixels
+        are visible; its image point is the centroid of those pixels."""
+        cid = self._client()
+        cam = self.world.camera
+        pos, quat = self._camera_link()
+        rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
+        fwd, up = rot[:, 0], rot[:, 2]
+        view = p.computeViewMatrix(
+            pos.tolist(), (pos + fwd).tolist(), up.tolist(), physicsClientId=cid
+        )
+        _, _, rgba, _, seg = p.getCameraImage(
+            cam.width,
+            cam.height,
+            viewMatrix=view,
+            projectionMatrix=self._proj,
+            renderer=p.ER_TINY_RENDERER,
+            shadow=0,
+            lightDirection=[0.3, 0.5, 1.0],
+            physicsClientId=cid,
+        )
+        rgb = np.ascontiguousarray(
+            np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3]
+        )
+        seg = np.asarray(seg, dtype=np.int64).reshape(-1)
+        idx = self._lut[np.clip(seg + 1, 0, len(self._lut) - 1)]
+        keep = idx >= 0
+        fi = idx[keep]
+        n = len(self._feature_ids)
+        counts = np.bincount(fi, minlength=n)
+        su = np.bincount(fi, weights=self._cols[keep], minlength=n)
+        sv = np.bincount(fi, weights=self._rows[keep], minlength=n)
+        ids = np.flatnonzero(counts >= cam.min_pixels)
+        uv = np.column_stack((su[ids] / counts[ids], sv[ids] / counts[ids]))
+        obs = FeatureObs(ids=ids, uv=uv, XY=cam.to_normalized(uv), n_pixels=counts[ids])
+        return Frame(rgb=rgb, features=obs, state=self.state)
+
+    def scan(self) -> Scan:
+        """Cast the scanner's rays (rayTestBatch, obstacles only) in the horizontal plane."""
+        cid = self._client()
+        sc = self.world.scanner
+        c, s = math.cos(self._theta), math.sin(self._theta)
+        ox = self._x + sc.mount_forward * c
+        oy = self._y + sc.mount_forward * s
+        world_ang = self._theta + self._angles
+        n = len(self._angles)
+        start = np.column_stack((np.full(n, ox), np.full(n, oy), np.full(n, sc.mount_height)))
+        end = start.copy()
+        end[:, 0] += sc.range_m * np.cos(world_ang)
+        end[:, 1] += sc.range_m * np.sin(world_ang)
+        res = p.rayTestBatch(
+            start.tolist(),
+            end.tolist(),
+            numThreads=1,
+            collisionFilterMask=OBSTACLE_GROUP,
+            physicsClientId=cid,
+        )
+        hit = np.array([r[0] for r in res]) >= 0
+        frac = np.array([r[2] for r in res], dtype=float)
+        ranges = np.where(hit, frac * sc.range_m, np.inf)
+        a = self._angles[hit]
+        rr = ranges[hit]
+        pts = np.column_stack((-rr * np.sin(a), sc.mount_forward + rr * np.cos(a)))
+        return Scan(angles=self._angles, ranges=ranges, points_robot=pts, range_max=sc.range_m)
+
+    def contact(self) -> Contact:
+        """Closest distance between the robot body and every obstacle (pybullet
+        getClosestPoints); collision when it is <= 0."""
+        cid = self._client()
+        best = CLEARANCE_CAP_M
+        for bid in self._obstacle_ids:
+            pts = p.getClosestPoints(
+                self._robot, bid, CLEARANCE_CAP_M, linkIndexA=-1, physicsClientId=cid
+            )
+            for cp in pts:
+                best = min(best, float(cp[8]))
+        return Contact(collision=best <= 0.0, min_clearance=best)
+
+    # -- frames ----------------------------------------------------------------------------
+    def scanner_pose_robot(self) -> tuple[np.ndarray, np.ndarray]:
+        """Scanner origin in base_link (x forward, y left, z up) and its quaternion xyzw."""
+        sc = self.world.scanner
+        return np.array([sc.mount_forward, 0.0, sc.mount_height]), np.array([0.0, 0, 0, 1])
+
+    def camera_pan_pose_robot(self) -> tuple[np.ndarray, np.ndarray]:
+        """camera_pan link (x along the view direction, z up) in base_link, at the pan angle."""
+        r = self.world.robot
+        return np.array([r.delta, 0.0, r.camera_height]), np.array(_quat_z(self._phi))
+
+    def transforms(self) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+        """TF tree for the current state: (parent, child, translation (3,), quaternion xyzw
+        (4,)) for world->base_link, base_link->camera_pan, camera_pan->camera (optical frame:
+        z forward, x right, y down) and base_link->scanner."""
+        pan_t, pan_q = self.camera_pan_pose_robot()
+        sc_t, sc_q = self.scanner_pose_robot()
+        return [
+            ("world", "base_link", np.array([self._x, self._y, 0.0]),
+             np.array(_quat_z(self._theta))),
+            ("base_link", "camera_pan", pan_t, pan_q),
+            ("camera_pan", "camera", np.zeros(3), np.array(Q_PAN_TO_OPTICAL)),
+            ("base_link", "scanner", sc_t, sc_q),
+        ]  # fmt: skip
+
+
+def _quat_from_matrix(m: np.ndarray) -> np.ndarray:
+    """xyzw quaternion of a rotation matrix (Shepperd's method)."""
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s]
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return q if q[3] >= 0 else -q
