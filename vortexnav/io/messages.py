@@ -1,0 +1,557 @@
+"""Builders of the recorded messages: numpy arrays and numbers in, Foxglove protobuf messages out.
+
+Pure functions (no file I/O), so each message can be tested on its own. All times are integer
+nanoseconds of simulated time. The topic/schema table and the ``/control`` field names are the
+contract of ``DESIGN.md`` ("MCAP recordings").
+
+Frames (Foxglove convention, right-handed, z up): ``world``; ``base_link`` at the robot centre R,
+x forward, y left; ``scanner`` (x forward); ``camera_pan``; ``camera`` (the optical frame of the
+image: x right, y down, z along the optical axis).
+
+The occupancy grid of :mod:`vortexnav.core.grid` lives in the paper's robot frame F_R, x' to the
+RIGHT, z' FORWARD: ``mu[row, col]`` is the cell centred at z' = (row + 1/2) c and
+x' = (col - (n_x - 1)/2) c (c the cell size). In ``base_link`` that is the point
+(x, y) = (z', -x'). :func:`grid` maps it *without copying or transposing mu*: the Foxglove grid's
+own x axis (along a row of the data, column index) is laid along x' = -y of ``base_link``, its own
+y axis (row index) along z' = +x, i.e. the grid pose is a rotation of -90 deg about z, with its
+origin (the outer corner of cell (0, 0)) at base_link (0, +n_x c / 2). See
+:func:`grid_cell_to_base_link`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import numbers
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import cv2
+import numpy as np
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.Grid_pb2 import Grid
+from foxglove_schemas_protobuf.KeyValuePair_pb2 import KeyValuePair
+from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
+from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
+from foxglove_schemas_protobuf.Pose_pb2 import Pose
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive
+from foxglove_schemas_protobuf.Vector2_pb2 import Vector2
+from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
+from google.protobuf.timestamp_pb2 import Timestamp
+
+__all__ = [
+    "CONTROL_FIELDS",
+    "CONTROL_SCHEMA_NAME",
+    "REPLAY_TOPICS",
+    "TEACH_TOPICS",
+    "camera_calibration",
+    "compressed_image",
+    "control_encode",
+    "control_schema",
+    "control_values",
+    "decode_grid",
+    "frame_transforms",
+    "grid",
+    "grid_cell_to_base_link",
+    "laser_scan",
+    "pose_in_frame",
+    "scene_update",
+    "timestamp",
+    "to_ns",
+    "yaw_quaternion",
+]
+
+#: topic -> schema name of every recording (DESIGN.md, "MCAP recordings")
+TEACH_TOPICS: dict[str, str] = {
+    "/camera/image": "foxglove.CompressedImage",
+    "/camera/calibration": "foxglove.CameraCalibration",
+    "/scan": "foxglove.LaserScan",
+    "/tf": "foxglove.FrameTransforms",
+    "/robot/pose": "foxglove.PoseInFrame",
+}
+#: topic -> schema name added by a replay
+REPLAY_TOPICS: dict[str, str] = {
+    **TEACH_TOPICS,
+    "/control": "vortexnav.Control",
+    "/grid": "foxglove.Grid",
+    "/obstacles": "foxglove.SceneUpdate",
+    "/key_image": "foxglove.CompressedImage",
+}
+CONTROL_SCHEMA_NAME = "vortexnav.Control"
+
+#: the /control fields DESIGN.md requires, with their meaning (shown by Foxglove as descriptions)
+CONTROL_FIELDS: dict[str, str] = {
+    "step": "control step index, from 0",
+    "t": "simulated time [s]",
+    "key_index": "index of the current desired key image",
+    "X": "current feature centroid abscissa, normalized (x/z)",
+    "X_hat": "desired (key image) centroid abscissa, normalized (x/z)",
+    "e_px": "image error [px]",
+    "n_matched": "number of matched features",
+    "phi": "camera pan angle [rad]",
+    "phi_dot": "pan velocity, output of law (13) [rad/s]",
+    "v": "linear velocity, output of law (13) [m/s]",
+    "v_hat": "desired linear velocity [m/s]",
+    "omega": "angular velocity, output of law (13) [rad/s]",
+    "alpha": "vortex-field heading [rad]",
+    "H": "activation H(alpha)",
+    "x": "robot x in the world frame [m]",
+    "y": "robot y in the world frame [m]",
+    "theta": "robot heading in the world frame [rad]",
+    "collision": "robot in contact with an obstacle",
+    "min_clearance": "smallest robot-obstacle distance [m]",
+}
+
+
+# --------------------------------------------------------------------------- scalars and time
+
+
+def to_ns(t_ns: Any) -> int:
+    """Check that ``t_ns`` is a non-negative integer number of nanoseconds; return it as int."""
+    if isinstance(t_ns, bool | np.bool_) or not isinstance(t_ns, numbers.Integral):
+        raise TypeError(
+            f"times are integer nanoseconds, got {t_ns!r} ({type(t_ns).__name__}); "
+            "use e.g. round(t * 1e9)"
+        )
+    t = int(t_ns)
+    if t < 0 or t >= 2**64:
+        raise ValueError(f"time {t} ns is out of the MCAP range [0, 2^64)")
+    return t
+
+
+def timestamp(t_ns: int) -> Timestamp:
+    t = to_ns(t_ns)
+    return Timestamp(seconds=t // 1_000_000_000, nanos=t % 1_000_000_000)
+
+
+def _finite(name: str, value: Any) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be finite, got {x}")
+    return x
+
+
+def _vector(name: str, value: Any, n: int) -> np.ndarray:
+    a = np.asarray(value, dtype=float).reshape(-1)
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have {n} elements, got shape {np.shape(value)}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    return a
+
+
+def yaw_quaternion(theta: float) -> Quaternion:
+    """Rotation by ``theta`` about +z (counter-clockwise seen from above)."""
+    h = 0.5 * _finite("yaw", theta)
+    return Quaternion(x=0.0, y=0.0, z=math.sin(h), w=math.cos(h))
+
+
+def _quaternion(name: str, xyzw: Any) -> Quaternion:
+    q = _vector(name, xyzw, 4)
+    n = float(np.linalg.norm(q))
+    if n < 1e-9:
+        raise ValueError(f"{name} is a zero quaternion")
+    q = q / n
+    return Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])
+
+
+# --------------------------------------------------------------------------- camera
+
+
+def compressed_image(
+    t_ns: int,
+    rgb: np.ndarray,
+    *,
+    frame_id: str = "camera",
+    jpeg_quality: int = 90,
+    format: str = "jpeg",
+) -> CompressedImage:
+    """foxglove.CompressedImage from an (H, W, 3) uint8 RGB array (``format`` "jpeg" or "png")."""
+    img = np.asarray(rgb)
+    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(
+            f"image must be an (H, W, 3) uint8 RGB array, got shape {img.shape} {img.dtype}"
+        )
+    if img.shape[0] == 0 or img.shape[1] == 0:
+        raise ValueError(f"image is empty, shape {img.shape}")
+    bgr = np.ascontiguousarray(img[:, :, ::-1])
+    if format == "jpeg":
+        q = int(jpeg_quality)
+        if not 1 <= q <= 100:
+            raise ValueError(f"jpeg_quality must be in 1..100, got {jpeg_quality}")
+        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, q])
+    elif format == "png":
+        ok, buf = cv2.imencode(".png", bgr)
+    else:
+        raise ValueError(f"image format must be 'jpeg' or 'png', got {format!r}")
+    if not ok:  # pragma: no cover - cv2 fails only on invalid input, checked above
+        raise ValueError(f"could not encode a {img.shape} image as {format}")
+    return CompressedImage(
+        timestamp=timestamp(t_ns), frame_id=frame_id, data=buf.tobytes(), format=format
+    )
+
+
+def camera_calibration(
+    t_ns: int,
+    *,
+    width: int,
+    height: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    frame_id: str = "camera",
+) -> CameraCalibration:
+    """foxglove.CameraCalibration of an undistorted pinhole camera (plumb_bob, D = 0, R = I)."""
+    w, h = int(width), int(height)
+    if w <= 0 or h <= 0:
+        raise ValueError(f"image size must be positive, got {width}x{height}")
+    fx, fy = _finite("fx", fx), _finite("fy", fy)
+    cx, cy = _finite("cx", cx), _finite("cy", cy)
+    if fx <= 0 or fy <= 0:
+        raise ValueError(f"focal lengths must be > 0, got fx={fx}, fy={fy}")
+    return CameraCalibration(
+        timestamp=timestamp(t_ns),
+        frame_id=frame_id,
+        width=w,
+        height=h,
+        distortion_model="plumb_bob",
+        D=[0.0] * 5,
+        K=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        P=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    )
+
+
+# --------------------------------------------------------------------------- scanner, poses
+
+
+def laser_scan(
+    t_ns: int,
+    ranges: np.ndarray,
+    start_angle: float,
+    end_angle: float,
+    *,
+    frame_id: str = "scanner",
+    intensities: np.ndarray | None = None,
+) -> LaserScan:
+    """foxglove.LaserScan; ray i at start + i (end - start)/(n - 1) about the frame's +z from +x.
+
+    ``inf`` marks a ray without a hit (Foxglove draws nothing there); NaN is refused.
+    """
+    r = np.asarray(ranges, dtype=float).reshape(-1)
+    if np.any(np.isnan(r)):
+        raise ValueError("scan ranges contain NaN (use inf for no hit)")
+    if np.any(r < 0):
+        raise ValueError("scan ranges must be >= 0")
+    msg = LaserScan(
+        timestamp=timestamp(t_ns),
+        frame_id=frame_id,
+        pose=Pose(position=Vector3(), orientation=Quaternion(w=1.0)),
+        start_angle=_finite("start_angle", start_angle),
+        end_angle=_finite("end_angle", end_angle),
+        ranges=r.tolist(),
+    )
+    if intensities is not None:
+        i = np.asarray(intensities, dtype=float).reshape(-1)
+        if i.shape != r.shape:
+            raise ValueError(f"intensities shape {i.shape} differs from ranges {r.shape}")
+        msg.intensities.extend(i.tolist())
+    return msg
+
+
+def frame_transforms(
+    t_ns: int, frames: Iterable[tuple[str, str, Sequence[float], Sequence[float]]]
+) -> FrameTransforms:
+    """foxglove.FrameTransforms from (parent, child, translation (3,), quaternion x, y, z, w)."""
+    ts = timestamp(t_ns)
+    out = FrameTransforms()
+    for k, item in enumerate(frames):
+        try:
+            parent, child, translation, quat = item
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"transform {k} must be (parent, child, translation, quaternion_xyzw)"
+            ) from None
+        if not parent or not child or parent == child:
+            raise ValueError(f"transform {k}: bad frame names {parent!r} -> {child!r}")
+        p = _vector(f"transform {parent}->{child} translation", translation, 3)
+        out.transforms.append(
+            FrameTransform(
+                timestamp=ts,
+                parent_frame_id=str(parent),
+                child_frame_id=str(child),
+                translation=Vector3(x=p[0], y=p[1], z=p[2]),
+                rotation=_quaternion(f"transform {parent}->{child} rotation", quat),
+            )
+        )
+    return out
+
+
+def pose_in_frame(
+    t_ns: int, x: float, y: float, theta: float, *, z: float = 0.0, frame_id: str = "world"
+) -> PoseInFrame:
+    """foxglove.PoseInFrame of a planar pose (yaw ``theta`` about +z)."""
+    return PoseInFrame(
+        timestamp=timestamp(t_ns),
+        frame_id=frame_id,
+        pose=Pose(
+            position=Vector3(x=_finite("x", x), y=_finite("y", y), z=_finite("z", z)),
+            orientation=yaw_quaternion(theta),
+        ),
+    )
+
+
+# --------------------------------------------------------------------------- grid
+
+
+def _grid_geometry(shape: tuple[int, int], cell_size: float, lateral: float) -> float:
+    """Half width of the grid [m]; checks that ``shape`` fits ``cell_size`` and ``lateral``."""
+    n_x = shape[1]
+    c = _finite("cell_size", cell_size)
+    lat = _finite("lateral", lateral)
+    if c <= 0 or lat <= 0:
+        raise ValueError(f"cell_size and lateral must be > 0, got {cell_size}, {lateral}")
+    # the same rule as vortexnav.core.grid.GridSpec.shape
+    want = max(1, math.ceil(2 * lat / c - 1e-9))
+    if n_x != want:
+        raise ValueError(
+            f"grid has {n_x} columns, but lateral {lat} m with cells of {c} m needs {want} "
+            "(mu must be (n_z, n_x): rows forward along z', columns rightwards along x')"
+        )
+    return n_x * c / 2
+
+
+def grid_cell_to_base_link(
+    row: float, col: float, shape: tuple[int, int], cell_size: float, lateral: float
+) -> tuple[float, float]:
+    """Centre of ``mu[row, col]`` in ``base_link`` (x forward, y left) [m].
+
+    The core's definition: z' = (row + 1/2) c forward, x' = (col - (n_x - 1)/2) c to the right,
+    so (x, y) = (z', -x').
+    """
+    half = _grid_geometry(shape, cell_size, lateral)
+    z_p = (row + 0.5) * cell_size
+    x_p = (col + 0.5) * cell_size - half
+    return z_p, -x_p
+
+
+def grid(
+    t_ns: int,
+    mu: np.ndarray,
+    *,
+    cell_size: float,
+    lateral: float,
+    frame_id: str = "base_link",
+    field: str = "mu",
+) -> Grid:
+    """foxglove.Grid of the obstacle weights mu (float32 field ``mu``) in ``base_link``.
+
+    ``mu`` is (n_z, n_x) as in :mod:`vortexnav.core.grid`. Data are mu in C order (row-major,
+    unchanged); the grid pose rotates the grid's own axes by -90 deg about z so that its x axis
+    (columns) points along x' = -y (right) and its y axis (rows) along z' = +x (forward), from the
+    corner (0, +n_x c/2): cell (row, col) lands at :func:`grid_cell_to_base_link`.
+    """
+    a = np.asarray(mu, dtype=float)
+    if a.ndim != 2 or a.size == 0:
+        raise ValueError(f"grid mu must be a non-empty (n_z, n_x) array, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("grid mu contains NaN or inf")
+    half = _grid_geometry(a.shape, cell_size, lateral)
+    n_x = a.shape[1]
+    c = float(cell_size)
+    h = -math.pi / 4  # half of the -90 deg yaw
+    return Grid(
+        timestamp=timestamp(t_ns),
+        frame_id=frame_id,
+        pose=Pose(
+            position=Vector3(x=0.0, y=half, z=0.0),
+            orientation=Quaternion(x=0.0, y=0.0, z=math.sin(h), w=math.cos(h)),
+        ),
+        column_count=n_x,
+        cell_size=Vector2(x=c, y=c),
+        row_stride=4 * n_x,
+        cell_stride=4,
+        fields=[PackedElementField(name=field, offset=0, type=PackedElementField.FLOAT32)],
+        data=np.ascontiguousarray(a, dtype="<f4").tobytes(),
+    )
+
+
+def decode_grid(msg: Grid, field: str = "mu") -> np.ndarray:
+    """Inverse of :func:`grid` for a single-float32-field grid: the (n_z, n_x) array."""
+    (f,) = [f for f in msg.fields if f.name == field]
+    if f.type != PackedElementField.FLOAT32 or msg.cell_stride != 4:
+        raise ValueError(f"grid field {field!r} is not a packed float32 field")
+    n_x = msg.column_count
+    data = np.frombuffer(msg.data, dtype="<f4")
+    if n_x == 0 or data.size % n_x:
+        raise ValueError(f"grid data of {data.size} cells do not fill rows of {n_x}")
+    return data.reshape(-1, n_x).astype(float)
+
+
+# --------------------------------------------------------------------------- scene
+
+
+def scene_update(
+    t_ns: int,
+    boxes: Iterable[Sequence[Any]],
+    *,
+    frame_id: str = "world",
+    labels: bool = True,
+) -> SceneUpdate:
+    """foxglove.SceneUpdate with one entity per box, standing on the ground (z = size_z / 2).
+
+    Each box is (name, center_xy (2,), size (3,), yaw_rad[, color_rgb (3,) in 0..1]); the entity
+    id is the name (so re-publishing replaces, never duplicates). With ``labels`` each entity also
+    carries its name as a billboard text above the box.
+    """
+    ts = timestamp(t_ns)
+    out = SceneUpdate()
+    seen: set[str] = set()
+    for k, box in enumerate(boxes):
+        box = tuple(box)
+        if len(box) not in (4, 5):
+            raise ValueError(
+                f"box {k} must be (name, center_xy, size, yaw_rad[, color_rgb]), got {box!r}"
+            )
+        name, center, size, yaw = (str(box[0]), *box[1:4])
+        color = box[4] if len(box) == 5 and box[4] is not None else (0.6, 0.6, 0.6)
+        if name in seen:
+            raise ValueError(f"two boxes are named {name!r}: entity ids must be unique")
+        seen.add(name)
+        cxy = _vector(f"box {name} center", center, 2)
+        sz = _vector(f"box {name} size", size, 3)
+        if np.any(sz <= 0):
+            raise ValueError(f"box {name} size must be > 0, got {sz.tolist()}")
+        rgb = _vector(f"box {name} color", color, 3)
+        if np.any((rgb < 0) | (rgb > 1)):
+            raise ValueError(f"box {name} color must be rgb in 0..1, got {rgb.tolist()}")
+        col = Color(r=rgb[0], g=rgb[1], b=rgb[2], a=1.0)
+        entity = SceneEntity(
+            timestamp=ts,
+            frame_id=frame_id,
+            id=name,
+            frame_locked=False,
+            metadata=[KeyValuePair(key="name", value=name)],
+            cubes=[
+                CubePrimitive(
+                    pose=Pose(
+                        position=Vector3(x=cxy[0], y=cxy[1], z=sz[2] / 2),
+                        orientation=yaw_quaternion(float(yaw)),
+                    ),
+                    size=Vector3(x=sz[0], y=sz[1], z=sz[2]),
+                    color=col,
+                )
+            ],
+        )
+        if labels:
+            entity.texts.append(
+                TextPrimitive(
+                    pose=Pose(
+                        position=Vector3(x=cxy[0], y=cxy[1], z=sz[2] + 0.3),
+                        orientation=Quaternion(w=1.0),
+                    ),
+                    billboard=True,
+                    font_size=14.0,
+                    scale_invariant=True,
+                    color=Color(r=1.0, g=1.0, b=1.0, a=1.0),
+                    text=name,
+                )
+            )
+        out.entities.append(entity)
+    return out
+
+
+# --------------------------------------------------------------------------- /control (JSON)
+
+_JSON_TYPE = {bool: "boolean", int: "integer", float: "number"}
+
+
+def control_values(values: Mapping[str, Any]) -> dict[str, bool | int | float]:
+    """Plain Python scalars from numbers or numpy scalars; NaN/inf and non-numbers are refused."""
+    if not isinstance(values, Mapping) or not values:
+        raise ValueError("control values must be a non-empty mapping name -> number")
+    out: dict[str, bool | int | float] = {}
+    for key, value in values.items():
+        if not isinstance(key, str) or not key:
+            raise ValueError(f"control field names must be non-empty strings, got {key!r}")
+        v = value
+        if isinstance(v, np.ndarray) and v.ndim == 0:
+            v = v.item()
+        if isinstance(v, np.generic):
+            v = v.item()
+        if isinstance(v, bool):
+            out[key] = v
+        elif isinstance(v, numbers.Integral):
+            out[key] = int(v)
+        elif isinstance(v, numbers.Real):
+            x = float(v)
+            if not math.isfinite(x):
+                raise ValueError(
+                    f"control field {key!r} is {x}: JSON cannot carry NaN/inf, never log it "
+                    "(log a finite value and a flag instead)"
+                )
+            out[key] = x
+        else:
+            raise ValueError(
+                f"control field {key!r} must be a bool, integer or real number, got {value!r}"
+            )
+    return out
+
+
+def control_schema(values: Mapping[str, bool | int | float]) -> dict[str, Any]:
+    """JSON schema (draft 2020-12) of a /control message, typed from (converted) ``values``."""
+    props: dict[str, Any] = {}
+    for key, v in values.items():
+        prop: dict[str, Any] = {"type": _JSON_TYPE[type(v)]}
+        if key in CONTROL_FIELDS:
+            prop["description"] = CONTROL_FIELDS[key]
+        props[key] = prop
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": CONTROL_SCHEMA_NAME,
+        "description": "one vortexnav control step: controller inputs and the law (13) output",
+        "type": "object",
+        "properties": props,
+        "required": list(values),
+        "additionalProperties": False,
+    }
+
+
+def control_encode(schema: Mapping[str, Any], values: Mapping[str, bool | int | float]) -> bytes:
+    """Check converted ``values`` against ``schema`` and encode them (compact, schema order)."""
+    props = schema["properties"]
+    missing = [k for k in props if k not in values]
+    extra = [k for k in values if k not in props]
+    if missing or extra:
+        raise ValueError(
+            "control fields differ from the channel's first message: "
+            + ", ".join(
+                part
+                for part in (
+                    f"missing {missing}" if missing else "",
+                    f"unexpected {extra}" if extra else "",
+                )
+                if part
+            )
+        )
+    for key, prop in props.items():
+        v, want = values[key], prop["type"]
+        got = _JSON_TYPE[type(values[key])]
+        if got != want and not (want == "number" and got == "integer"):
+            raise ValueError(f"control field {key!r} is {want} in the schema, got {v!r}")
+    # a "number" field given an int is written as a float (3.0), so every message types alike
+    ordered = {k: float(values[k]) if props[k]["type"] == "number" else values[k] for k in props}
+    return json.dumps(ordered, allow_nan=False, separators=(",", ":")).encode()

@@ -1,0 +1,315 @@
+"""Reading recordings back, with every failure turned into one :class:`RecordingError`.
+
+A damaged file fails in several libraries (mcap, zstandard, lz4, protobuf, json, struct...); all
+of them surface here as :class:`~vortexnav.errors.RecordingError` (a ``VortexnavError`` and an
+``OSError``) whose one-line message names the file.
+
+A recording whose writer died before finishing has no summary section. By default that is an
+error ("truncated"); with ``allow_truncated=True`` the file is read front to back with a
+non-seeking reader in file order, and every complete chunk is recovered (DESIGN.md, "Facts").
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+from collections import Counter
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pandas as pd
+from mcap.decoder import DecoderFactory as McapDecoderFactory
+from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
+
+from vortexnav.errors import RecordingError
+
+__all__ = ["MCAP_MAGIC", "Recording", "decode_jpeg", "file_sha256"]
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class _JsonDecoderFactory(McapDecoderFactory):
+    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Any:
+        if message_encoding == "json":
+            return json.loads
+        return None
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+@contextlib.contextmanager
+def _wrapped(path: Path, what: str) -> Iterator[None]:
+    """Turn any exception raised while reading ``path`` into a one-line RecordingError."""
+    try:
+        yield
+    except RecordingError:
+        raise
+    except Exception as exc:
+        raise RecordingError(
+            f"recording {path}: {what} failed ({type(exc).__name__}: {_one_line(exc)})"
+        ) from exc
+
+
+class Recording:
+    """A finished (or, with ``allow_truncated``, a crashed) MCAP recording.
+
+    Opening validates the file: missing, not an MCAP, or without summary (truncated) raise
+    :class:`RecordingError`. The file is reopened for each query, so iterators may interleave.
+
+    Attributes:
+        path: the file.
+        truncated: True when the summary is missing (only with ``allow_truncated``).
+        topics: topic -> schema name ("" for a schema-less channel), in channel order.
+        metadata: metadata record name -> {key: value}.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, allow_truncated: bool = False) -> None:
+        self.path = Path(path)
+        self.allow_truncated = allow_truncated
+        if not self.path.exists():
+            raise RecordingError(f"recording {self.path} does not exist")
+        if self.path.is_dir():
+            raise RecordingError(f"recording {self.path} is a directory, not an MCAP file")
+        with _wrapped(self.path, "opening"), open(self.path, "rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+            if head != MCAP_MAGIC:
+                raise RecordingError(f"recording {self.path} is not an MCAP file (bad magic bytes)")
+        self.truncated = False
+        self._counts: dict[str, int] = {}
+        self._time_range: tuple[int, int] | None = None
+        summary, problem = self._summary()
+        if summary is None:
+            if not allow_truncated:
+                raise RecordingError(
+                    f"recording {self.path} is truncated or damaged (no readable summary "
+                    f"section{': ' + problem if problem else ''}; was its writer killed?)"
+                )
+            self.truncated = True
+            self._scan_truncated()
+        else:
+            self.topics = {
+                ch.topic: (summary.schemas[ch.schema_id].name if ch.schema_id else "")
+                for ch in summary.channels.values()
+            }
+            by_id = {cid: ch.topic for cid, ch in summary.channels.items()}
+            stats = summary.statistics
+            if stats is not None:
+                for cid, n in stats.channel_message_counts.items():
+                    topic = by_id.get(cid)
+                    if topic is not None:
+                        self._counts[topic] = self._counts.get(topic, 0) + n
+                if stats.message_count:
+                    self._time_range = (stats.message_start_time, stats.message_end_time)
+            else:  # a valid MCAP without statistics: count from the chunk indexes' messages
+                self._counts = Counter(t for t, _, _ in self._iter(None, decode=False))
+            with _wrapped(self.path, "reading metadata"), open(self.path, "rb") as f:
+                self.metadata = {
+                    rec.name: dict(rec.metadata) for rec in SeekingReader(f).iter_metadata()
+                }
+
+    @classmethod
+    def open(cls, path: str | os.PathLike[str], *, allow_truncated: bool = False) -> Recording:
+        return cls(path, allow_truncated=allow_truncated)
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def __repr__(self) -> str:
+        state = ", truncated" if self.truncated else ""
+        return f"Recording({str(self.path)!r}, {len(self.topics)} topics{state})"
+
+    # ------------------------------------------------------------------ opening
+
+    def _summary(self) -> tuple[Any, str]:
+        """(summary or None, why it is missing)."""
+        with _wrapped(self.path, "reading the header"), open(self.path, "rb") as f:
+            SeekingReader(f).get_header()
+        try:
+            with open(self.path, "rb") as f:
+                summary = SeekingReader(f).get_summary()
+        except Exception as exc:
+            return None, f"{type(exc).__name__}: {_one_line(exc)}"
+        return summary, ""
+
+    def _records(self) -> Iterator[Any]:
+        """Records of a truncated file in file order, stopping quietly where the damage starts."""
+        with open(self.path, "rb") as f:
+            reader = NonSeekingReader(f)
+            it = iter(reader._stream_reader.records)
+            while True:
+                try:
+                    record = next(it)
+                except StopIteration:
+                    return
+                except Exception:  # the incomplete tail: end of what can be recovered
+                    return
+                yield record
+
+    def _scan_truncated(self) -> None:
+        schemas: dict[int, str] = {}
+        channels: dict[int, str] = {}
+        self.topics = {}
+        self.metadata = {}
+        start = end = None
+        for rec in self._records():
+            if isinstance(rec, Schema):
+                schemas[rec.id] = rec.name
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec.topic
+                self.topics.setdefault(rec.topic, schemas.get(rec.schema_id, ""))
+            elif isinstance(rec, Metadata):
+                self.metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, Message):
+                topic = channels.get(rec.channel_id)
+                if topic is not None:
+                    self._counts[topic] = self._counts.get(topic, 0) + 1
+                    start = rec.log_time if start is None else min(start, rec.log_time)
+                    end = rec.log_time if end is None else max(end, rec.log_time)
+        if start is not None and end is not None:
+            self._time_range = (start, end)
+
+    # ------------------------------------------------------------------ queries
+
+    @property
+    def time_range_ns(self) -> tuple[int, int] | None:
+        """(first, last) log time over all messages [ns], None when there are none."""
+        return self._time_range
+
+    def message_count(self, topic: str) -> int:
+        """Number of messages on ``topic`` (0 for an absent topic)."""
+        return int(self._counts.get(topic, 0))
+
+    def require_topics(self, topics: Iterable[str]) -> None:
+        """Raise :class:`RecordingError` naming every topic of ``topics`` the file lacks."""
+        topics = [topics] if isinstance(topics, str) else list(topics)
+        missing = [t for t in topics if t not in self.topics]
+        if missing:
+            raise RecordingError(
+                f"recording {self.path} lacks topic(s) {', '.join(missing)} "
+                f"(it has {', '.join(self.topics) or 'none'})"
+            )
+
+    def _iter(self, topics: list[str] | None, *, decode: bool) -> Iterator[tuple[str, int, Any]]:
+        factories = [ProtobufDecoderFactory(), _JsonDecoderFactory()]
+        decoders: dict[int, Any] = {}
+
+        def decode_one(schema: Schema | None, channel: Any, data: bytes) -> Any:
+            fn = decoders.get(channel.id)
+            if fn is None:
+                for factory in factories:
+                    fn = factory.decoder_for(channel.message_encoding, schema)
+                    if fn is not None:
+                        break
+                else:
+                    raise RecordingError(
+                        f"recording {self.path}: no decoder for topic {channel.topic} "
+                        f"(encoding {channel.message_encoding!r})"
+                    )
+                decoders[channel.id] = fn
+            return fn(data)
+
+        if self.truncated:
+            yield from self._iter_truncated(topics, decode, decode_one)
+            return
+        with open(self.path, "rb") as f:
+            reader = SeekingReader(f, validate_crcs=True)
+            for schema, channel, message in reader.iter_messages(topics=topics):
+                data = decode_one(schema, channel, message.data) if decode else message.data
+                yield channel.topic, int(message.log_time), data
+
+    def _iter_truncated(
+        self, topics: list[str] | None, decode: bool, decode_one: Any
+    ) -> Iterator[tuple[str, int, Any]]:
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Any] = {}
+        wanted = None if topics is None else set(topics)
+        for rec in self._records():
+            if isinstance(rec, Schema):
+                schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec
+            elif isinstance(rec, Message):
+                channel = channels.get(rec.channel_id)
+                if channel is None or (wanted is not None and channel.topic not in wanted):
+                    continue
+                schema = schemas.get(channel.schema_id)
+                data = decode_one(schema, channel, rec.data) if decode else rec.data
+                yield channel.topic, int(rec.log_time), data
+
+    def messages(
+        self, topics: Iterable[str] | str | None = None, *, decode: bool = True
+    ) -> Iterator[tuple[str, int, Any]]:
+        """Yield (topic, log_time_ns, message) in log-time order (file order if truncated).
+
+        Messages are protobuf objects for protobuf channels and dicts for JSON ones; with
+        ``decode=False``, the raw bytes. ``topics`` None means all; a requested topic the file
+        lacks raises :class:`RecordingError` (at the call, before iterating).
+        """
+        if topics is None:
+            wanted = None
+        else:
+            wanted = [topics] if isinstance(topics, str) else list(topics)
+            self.require_topics(wanted)
+        return self._messages(wanted, decode)
+
+    def _messages(self, wanted: list[str] | None, decode: bool) -> Iterator[tuple[str, int, Any]]:
+        with _wrapped(self.path, "reading messages"):
+            yield from self._iter(wanted, decode=decode)
+
+    def images(self, topic: str = "/camera/image") -> Iterator[tuple[int, np.ndarray]]:
+        """Yield (log_time_ns, (H, W, 3) uint8 RGB) of a CompressedImage topic."""
+        for _, t, msg in self.messages([topic]):
+            with _wrapped(self.path, f"decoding an image of {topic} at {t} ns"):
+                yield t, decode_jpeg(msg.data)
+
+    def control_frame(self, topic: str = "/control") -> pd.DataFrame:
+        """The JSON control topic as a DataFrame: one row per message, ``t_ns`` then the fields."""
+        if topic not in self.topics:
+            raise RecordingError(f"recording {self.path} has no {topic} topic")
+        rows: list[dict[str, Any]] = []
+        times: list[int] = []
+        for _, t, msg in self.messages([topic]):
+            if not isinstance(msg, dict):
+                raise RecordingError(f"recording {self.path}: {topic} is not a JSON object topic")
+            rows.append(msg)
+            times.append(t)
+        columns: list[str] = []
+        for row in rows[:1]:
+            columns = list(row)
+        df = pd.DataFrame.from_records(rows, columns=columns or None)
+        df.insert(0, "t_ns", np.asarray(times, dtype=np.int64))
+        return df
+
+
+def decode_jpeg(data: bytes, *, source: str = "image") -> np.ndarray:
+    """Decode JPEG (or PNG) bytes to an (H, W, 3) uint8 RGB array; RecordingError if invalid."""
+    buf = np.frombuffer(bytes(data), dtype=np.uint8)
+    bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    if bgr is None:
+        raise RecordingError(f"{source}: {buf.size} bytes are not a decodable image")
+    return np.ascontiguousarray(bgr[:, :, ::-1])
+
+
+def file_sha256(path: str | os.PathLike[str], *, chunk_size: int = 1 << 20) -> str:
+    """SHA-256 of a file's bytes, read in chunks, as lowercase hex."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            while block := f.read(chunk_size):
+                h.update(block)
+    except OSError as exc:
+        raise RecordingError(f"cannot read {path}: {exc.strerror or exc}") from exc
+    return h.hexdigest()
