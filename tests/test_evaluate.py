@@ -196,7 +196,7 @@ def synthetic_runs() -> tuple[np.ndarray, np.ndarray, dict[str, pd.DataFrame], d
         bump = amp * np.exp(-(((it / 30.0) - center) ** 2) / 0.5)
         xy[:, 1] += bump
         xy[-1] += [0.3, 0.2]
-        h = (np.abs(bump) > 0.2).astype(float) * np.clip(np.abs(bump) / amp * 1.5, 0, 1)
+        h = (np.abs(bump) > 0.2).astype(float) * np.clip(np.abs(bump) / abs(amp) * 1.5, 0, 1)
         e = 8 + 4 * np.abs(np.sin(it / 25.0)) + 15 * np.abs(bump) + rng.normal(0, 0.5, n)
         matched = np.full(n, 25)
         matched[400:410] = 0
@@ -265,7 +265,7 @@ def test_figures_render(tmp_path, example):
     )
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels[:2] == ["visual features", "obstacles"]
-    assert {"taught path", "key poses", "replay A", "replay D"} <= set(labels)
+    assert {"taught path", "key poses (last circled)", "replay A", "replay D"} <= set(labels)
     assert len(ax.patches) == 2
     colours = {ln.get_label(): ln.get_color() for ln in ax.get_lines()}
     assert colours["replay A"] == "red" and colours["replay D"] == "saddlebrown"
@@ -301,10 +301,24 @@ def test_figures_render(tmp_path, example):
 
 
 def test_run_colors_for_other_names():
-    colours = F.run_colors(["A", "scenario_C", "mine", "other"])
+    colours = F.run_colors(["A", "scenario_C", "mine", "other", "A-fallback"])
     assert colours["A"] == "red" and colours["scenario_C"] == "blue"
     assert colours["mine"] != colours["other"]
     assert colours["mine"] not in F.SCENARIO_COLORS.values()
+    assert colours["A-fallback"] not in (colours["A"], colours["mine"], colours["other"])
+
+
+def test_variant_named_after_a_scenario_is_set_beside_it(tmp_path):
+    c = straight_run()
+    m = compute_metrics(c, keys_for(c, 0.30), completed=True)
+    text = write_report(tmp_path, {"A-fallback": m, "mine": m}).read_text(encoding="utf-8")
+    row = next(ln for ln in text.splitlines() if ln.startswith("| A-fallback |"))
+    cells = [x.strip() for x in row.strip("|").split("|")]
+    assert cells[2] == "9" and cells[4] == "35"
+    assert "against the paper's scenario A" in text
+    row = next(ln for ln in text.splitlines() if ln.startswith("| mine |"))
+    assert [x.strip() for x in row.strip("|").split("|")][2] == "—"
+    assert "not a scenario of the paper" in text
 
 
 def test_standard_figures_and_report(tmp_path, example):

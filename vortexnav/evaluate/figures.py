@@ -30,7 +30,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
-from vortexnav.evaluate.metrics import EvaluationError
+from vortexnav.evaluate.metrics import EvaluationError, paper_scenario
 
 __all__ = [
     "SCENARIO_COLORS",
@@ -137,7 +137,8 @@ def plot_paths(
         features_xy: (F, 2) or (F, 3) visual features (x, y[, z]) [m], drawn as green points.
         obstacles: boxes drawn as filled rotated rectangles in their colour, labelled by name
             (see :func:`_obstacle_polygon` for the accepted forms).
-        key_poses: (N, 3) key poses (x, y, theta): black triangles, the last one circled.
+        key_poses: (N, 3) key poses (x, y, theta): small gray circles with a heading tick, the
+            last one (the pose Δ is measured to) circled in black.
         colors: run name -> colour, overriding :func:`run_colors`.
         title: axes title.
     """
@@ -182,7 +183,7 @@ def plot_paths(
             zorder=6,
         )
     taught = np.asarray(taught_xy, dtype=float).reshape(-1, 2)
-    ax.plot(taught[:, 0], taught[:, 1], color="black", linewidth=1.6, label="taught path", zorder=3)
+    ax.plot(taught[:, 0], taught[:, 1], color="black", linewidth=2.6, label="taught path", zorder=3)
     if key_poses is not None:
         k = np.asarray(key_poses, dtype=float)
         if k.size:
@@ -191,12 +192,27 @@ def plot_paths(
                 k[:, 0],
                 k[:, 1],
                 linestyle="none",
-                marker="^",
-                markersize=4,
-                color="black",
-                label="key poses",
+                marker="o",
+                markersize=3.5,
+                markerfacecolor="white",
+                markeredgecolor="dimgray",
+                markeredgewidth=0.8,
+                label="key poses (last circled)",
                 zorder=4,
             )
+            if k.shape[1] >= 3:  # heading of each key pose, 0.4 m long
+                ax.quiver(
+                    k[:, 0],
+                    k[:, 1],
+                    0.4 * np.cos(k[:, 2]),
+                    0.4 * np.sin(k[:, 2]),
+                    angles="xy",
+                    scale_units="xy",
+                    scale=1.0,
+                    width=0.002,
+                    color="dimgray",
+                    zorder=4,
+                )
             ax.plot(
                 k[-1, 0],
                 k[-1, 1],
@@ -492,7 +508,7 @@ def standard_figures(
     written.append("activation.png")
 
     if variables_run is None:
-        variables_run = next((n for n in names if _scenario_of(n) == "C"), names[0])
+        variables_run = next((n for n in names if paper_scenario(n) == "C"), names[0])
     if variables_run in controls:
         fig = Figure(figsize=(8.0, 4.0))
         ax = fig.subplots()

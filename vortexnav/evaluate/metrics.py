@@ -25,6 +25,7 @@ the project adds to check that a run is the paper's kind of success: no collisio
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import MISSING, asdict, dataclass, fields
 from typing import Any
@@ -43,6 +44,7 @@ __all__ = [
     "RunMetrics",
     "compute_metrics",
     "metrics_table",
+    "paper_scenario",
     "path_deviation",
 ]
 
@@ -55,6 +57,26 @@ PAPER_RESULTS: dict[str, tuple[int, int]] = {
     "C": (8, 31),
     "D": (10, 39),
 }
+
+_NAME_TOKENS = re.compile(r"[_\-/ .:]+")
+
+
+def paper_scenario(name: str) -> str | None:
+    """The paper scenario ("A".."D") a run name refers to, or None.
+
+    A name is read as a scenario when it is one, case-insensitively, or when its first or last
+    token (split on ``_ - / . :`` and spaces) is one: "A", "c", "scenario_B", "A-fallback" and
+    "D_seed3" are scenarios; "mine" and "Alpha" are not.
+
+    >>> [paper_scenario(n) for n in ("A", "scenario_c", "A-fallback", "mine", "Alpha")]
+    ['A', 'C', 'A', None, None]
+    """
+    tokens = [t for t in _NAME_TOKENS.split(str(name).strip()) if t]
+    for token in (tokens[0], tokens[-1]) if tokens else ():
+        if token.upper() in PAPER_RESULTS:
+            return token.upper()
+    return None
+
 
 #: Columns of ``/control`` that :func:`compute_metrics` needs (DESIGN.md, "MCAP recordings").
 REQUIRED_COLUMNS: tuple[str, ...] = (
@@ -367,14 +389,15 @@ def compute_metrics(
 def metrics_table(runs: Mapping[str, RunMetrics], *, with_paper: bool = False) -> pd.DataFrame:
     """One row per run (in the mapping's order), a ``name`` column first, then every metric.
 
-    With ``with_paper`` two columns ``paper_e_mean_px`` and ``paper_delta_cm`` are added (None
-    for runs that are not in the paper).
+    With ``with_paper`` two columns ``paper_e_mean_px`` and ``paper_delta_cm`` are added (the
+    values of the run's :func:`paper_scenario`; missing for runs that are not in the paper).
     """
     rows = []
     for name, m in runs.items():
         row: dict[str, Any] = {"name": str(name), **m.to_dict()}
         if with_paper:
-            paper = PAPER_RESULTS.get(str(name))
+            scenario = paper_scenario(name)
+            paper = PAPER_RESULTS[scenario] if scenario else None
             row["paper_e_mean_px"] = paper[0] if paper else None
             row["paper_delta_cm"] = paper[1] if paper else None
         rows.append(row)

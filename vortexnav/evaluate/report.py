@@ -23,7 +23,13 @@ from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any
 
-from vortexnav.evaluate.metrics import PAPER_RESULTS, Band, EvaluationError, RunMetrics
+from vortexnav.evaluate.metrics import (
+    PAPER_RESULTS,
+    Band,
+    EvaluationError,
+    RunMetrics,
+    paper_scenario,
+)
 
 __all__ = [
     "format_run_sentence",
@@ -160,12 +166,15 @@ def format_run_sentence(
 ) -> str:
     """One sentence on how run ``name`` differs from the paper, generated from the numbers."""
     band = band or Band()
-    paper = PAPER_RESULTS.get(name)
+    scenario = paper_scenario(name)
+    paper = PAPER_RESULTS[scenario] if scenario else None
     if paper is not None:
         parts = [
             _compare(m.e_mean_px, paper[0], "px", "ē", 0.5),
             _compare(m.delta_cm, paper[1], "cm", "Δ", 0.5),
         ]
+        if scenario != name:
+            parts[0] = f"against the paper's scenario {scenario}, {parts[0]}"
     else:
         parts = [
             f"not a scenario of the paper; ē = {_num(m.e_mean_px)} px, Δ = {_num(m.delta_cm)} cm"
@@ -209,7 +218,8 @@ def render_report(
     lines += [
         "ē: image error with respect to the key-image database averaged over the run, steps "
         "without any matched feature excluded (px). Δ: distance at the end of the run from the "
-        "final key pose (cm). Paper values: Section V of the paper.",
+        "final key pose (cm). Paper values: Section V of the paper (a run named after a scenario, "
+        'e.g. "A-fallback", is set beside that scenario).',
         "",
         f"Pass band: {band.describe()}.",
         "",
@@ -218,7 +228,8 @@ def render_report(
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | :---: | ---: | ---: | :---: |",
     ]
     for name, m in runs:
-        paper = PAPER_RESULTS.get(name)
+        scenario = paper_scenario(name)
+        paper = PAPER_RESULTS[scenario] if scenario else None
         failures = band.failures(m)
         verdict = "pass" if not failures else "FAIL (" + ", ".join(failures) + ")"
         lines.append(
