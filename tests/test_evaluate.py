@@ -120,6 +120,15 @@ def test_key_images_reached_when_not_completed():
     assert m.key_images_reached == 3 and m.key_switches == 3 and m.stop_reason == "timeout"
     m = compute_metrics(c, keys, completed="completed")
     assert m.completed and m.key_images_reached == 5 and m.stop_reason == "completed"
+    # the replay's metadata stores completed as "true"/"false" beside stop_reason
+    m = compute_metrics(c, keys, completed="true", stop_reason="completed")
+    assert m.completed and m.stop_reason == "completed"
+    m = compute_metrics(c, keys, completed="false", stop_reason="features_lost")
+    assert not m.completed and m.stop_reason == "features_lost"
+    assert compute_metrics(c, keys, completed=None, stop_reason="completed").completed
+    assert compute_metrics(c, keys, completed=np.bool_(True)).stop_reason is None
+    with pytest.raises(EvaluationError, match="completed"):
+        compute_metrics(c, keys, completed=1.5)
 
 
 def test_path_deviation_from_taught_path():
@@ -420,3 +429,19 @@ def test_bad_inputs_to_writers(tmp_path):
     with pytest.raises(EvaluationError, match="unknown metrics field"):
         RunMetrics.from_dict({**m.to_dict(), "typo": 1})
     assert math.isfinite(m.e_mean_px)
+
+
+def test_single_run_figures_and_identical_bytes(tmp_path, example):
+    taught, keys, controls, _ = example
+    one = {"mine": controls["A"]}
+    a = F.standard_figures(tmp_path / "a", one, taught_xy=taught, key_poses=keys)
+    b = F.standard_figures(tmp_path / "b", one, taught_xy=taught, key_poses=keys)
+    assert a == b and "variables_mine.png" in a
+    for f in a:
+        for ext in (".png", ".svg"):
+            name = f.replace(".png", ext)
+            assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    with pytest.raises(EvaluationError, match="lacks column"):
+        F.plot_variables(Figure().subplots(), controls["A"].drop(columns=["omega"]), "A")
+    with pytest.raises(EvaluationError, match="no run"):
+        F.standard_figures(tmp_path / "c", {}, taught_xy=taught)

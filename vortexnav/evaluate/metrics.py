@@ -278,10 +278,27 @@ def path_deviation(xy: np.ndarray, path_xy: np.ndarray, *, closed: bool = False)
     return best
 
 
+_TRUE = frozenset({"true", "1", "yes", "completed"})
+_FALSE = frozenset({"false", "0", "no", ""})
+
+
+def _parse_completed(completed: bool | str | None, stop_reason: str | None) -> bool:
+    """``completed`` as a bool: a bool (numpy too), or a metadata string: "true"/"false" (as the
+    replay's metadata stores it), "completed" or another stop reason (not completed)."""
+    if completed is None:
+        return stop_reason is not None and stop_reason.strip().lower() == "completed"
+    if isinstance(completed, str):
+        word = completed.strip().lower()
+        return word in _TRUE
+    if isinstance(completed, bool | np.bool_ | int | np.integer):
+        return bool(completed)
+    raise EvaluationError(f"completed must be a bool or a string, got {completed!r}")
+
+
 def compute_metrics(
     control: pd.DataFrame,
     key_poses: np.ndarray,
-    completed: bool | str,
+    completed: bool | str | None,
     *,
     stop_reason: str | None = None,
     taught_xy: np.ndarray | None = None,
@@ -294,9 +311,11 @@ def compute_metrics(
             Needs :data:`REQUIRED_COLUMNS`; uses ``switched`` when present.
         key_poses: (N, 3) key poses (x, y, theta) of the database, world frame [m, rad]; only
             the last one's (x, y) enters Δ. (N, 2) is accepted too.
-        completed: True when the last key image was reached; a string is read as a stop reason
-            and means completed when it is ``"completed"``.
-        stop_reason: why the run stopped (kept in the metrics; defaults to a string ``completed``).
+        completed: True when the last key image was reached. Strings from a recording's metadata
+            are read too: "true"/"false" (``completed``), or a stop reason ("completed" means
+            True, any other reason such as "time_limit" False, and becomes ``stop_reason``).
+            None: completed when ``stop_reason`` is "completed".
+        stop_reason: why the run stopped (kept in the metrics), e.g. "completed", "time_limit".
         taught_xy: the taught path (M, 2) [m]; when given, path deviation metrics are computed.
         closed_path: the taught path is a loop (joins its last point to its first).
 
@@ -304,6 +323,7 @@ def compute_metrics(
         EvaluationError: a required column is missing (all missing ones are named), the table is
             empty, or the key poses are not an (N, >=2) array.
     """
+    completed_arg = completed
     if not isinstance(control, pd.DataFrame):
         raise EvaluationError(f"control must be a pandas DataFrame, got {type(control).__name__}")
     missing = [c for c in REQUIRED_COLUMNS if c not in control.columns]
@@ -314,11 +334,11 @@ def compute_metrics(
     poses = np.asarray(key_poses, dtype=float)
     if poses.ndim != 2 or poses.shape[0] < 1 or poses.shape[1] < 2:
         raise EvaluationError(f"key_poses must be an (N, 3) array, got shape {poses.shape}")
-    if isinstance(completed, str):
-        if stop_reason is None:
-            stop_reason = completed
-        completed = completed.strip().lower() == "completed"
-    completed = bool(completed)
+    completed = _parse_completed(completed, stop_reason)
+    if stop_reason is None and isinstance(completed_arg, str):
+        word = completed_arg.strip().lower()
+        if word not in _TRUE | _FALSE or word == "completed":
+            stop_reason = completed_arg.strip()
     n_keys = int(poses.shape[0])
 
     t = _column(control, "t")
