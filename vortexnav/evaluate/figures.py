@@ -416,17 +416,25 @@ def _atomic_savefig(fig: Figure, path: Path, fmt: str, dpi: int) -> None:
 
 
 def save_figure(
-    fig: Figure, out_dir: str | os.PathLike[str], stem: str, *, dpi: int = 150
+    fig: Figure,
+    out_dir: str | os.PathLike[str],
+    stem: str,
+    *,
+    dpi: int = 150,
+    formats: Sequence[str] = ("png", "svg"),
 ) -> list[Path]:
-    """Write ``out_dir/stem.png`` and ``out_dir/stem.svg`` (each atomically); their paths."""
+    """Write ``out_dir/stem.png`` and ``out_dir/stem.svg`` (each atomically, with no date in the
+    file, so the same figure gives the same bytes); their paths, in ``formats`` order."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for fmt in ("png", "svg"):
+    for fmt in formats:
+        if fmt not in ("png", "svg"):
+            raise EvaluationError(f"figure format {fmt!r} is not png or svg")
         path = out / f"{stem}.{fmt}"
         _atomic_savefig(fig, path, fmt, dpi)
         paths.append(path)
-    log.info("wrote figure %s (.png, .svg)", out / stem)
+    log.info("wrote figure %s (%s)", out / stem, ", ".join(formats))
     return paths
 
 
