@@ -229,6 +229,36 @@ def test_same_content_gives_identical_bytes(tmp_path: Path, run_file: Path) -> N
     assert len(file_sha256(a)) == 64
 
 
+def test_json_topics_and_encoded_images(tmp_path: Path) -> None:
+    path = tmp_path / "f.mcap"
+    jpeg = msgs.compressed_image(0, frame(3)).data
+    with Recorder(path) as rec:
+        for k in range(3):
+            ids = np.arange(k + 2, dtype=np.int64)
+            uv = np.linspace(0.0, 1.0, 2 * (k + 2)).reshape(-1, 2)
+            rec.json("/camera/features", k * DT_NS, {"ids": ids, "uv_px": uv, "tag": "a"})
+        rec.key_image(0, jpeg)  # encoded bytes: stored as they are
+        with pytest.raises(ValueError, match="uv_px"):
+            rec.json("/camera/features", 3 * DT_NS, {"ids": [1], "uv_px": [math.nan], "tag": "a"})
+        with pytest.raises(ValueError, match="unexpected"):
+            rec.json("/camera/features", 3 * DT_NS, {"ids": [1], "uv_px": [], "tag": "", "x": 1})
+        with pytest.raises(ValueError, match="neither JPEG nor PNG"):
+            rec.key_image(DT_NS, b"GIF89a...")
+    r = Recording(path)
+    assert r.topics["/camera/features"] == "vortexnav.camera.features"
+    got = [m for _, _, m in r.messages("/camera/features")]
+    assert got[2]["ids"] == [0, 1, 2, 3] and len(got[2]["uv_px"]) == 4
+    assert got[2]["uv_px"][3] == [pytest.approx(6 / 7), 1.0]
+    (_, _, key) = next(iter(r.messages("/key_image")))
+    assert key.data == jpeg and key.format == "jpeg"
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    sch = next(s for s in summary.schemas.values() if s.name == "vortexnav.camera.features")
+    props = json.loads(sch.data)["properties"]
+    assert props["ids"] == {"type": "array", "items": {"type": "integer"}}
+    assert props["tag"] == {"type": "string"}
+
+
 # ----------------------------------------------------------------------------- grid frames
 
 
@@ -345,6 +375,27 @@ def test_writer_that_raises_leaves_nothing(tmp_path: Path) -> None:
         rec.pose(0, 1, 1, 1)
         raise RuntimeError
     assert path.read_bytes() == before and list(path.parent.iterdir()) == [path]
+
+
+def test_failing_finish_leaves_nothing(tmp_path: Path) -> None:
+    path = tmp_path / "z.mcap"
+    rec = Recorder(path)
+    rec.pose(0, 0, 0, 0)
+
+    def disk_full() -> None:
+        raise OSError(28, "No space left on device")
+
+    rec._writer.finish = disk_full
+    with pytest.raises(OSError, match="space"):
+        rec.close()
+    assert rec.closed and list(tmp_path.iterdir()) == []
+    with pytest.raises(RuntimeError, match="closed"):
+        rec.pose(1, 0, 0, 0)
+
+
+def test_finished_file_has_ordinary_permissions(tmp_path: Path) -> None:
+    path = write_run(tmp_path / "p.mcap", steps=1)
+    assert path.stat().st_mode & 0o644 == 0o644  # not mkstemp's private 0600
 
 
 # ----------------------------------------------------------------------------- damaged files

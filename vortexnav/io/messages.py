@@ -59,9 +59,12 @@ __all__ = [
     "control_schema",
     "control_values",
     "decode_grid",
+    "default_schema_name",
     "frame_transforms",
     "grid",
     "grid_cell_to_base_link",
+    "json_schema",
+    "json_value",
     "laser_scan",
     "pose_in_frame",
     "scene_update",
@@ -170,15 +173,32 @@ def _quaternion(name: str, xyzw: Any) -> Quaternion:
 # --------------------------------------------------------------------------- camera
 
 
+def _image_format(data: bytes) -> str:
+    if data[:3] == b"\xff\xd8\xff":
+        return "jpeg"
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return "png"
+    raise ValueError(f"encoded image bytes are neither JPEG nor PNG (starts {data[:8]!r})")
+
+
 def compressed_image(
     t_ns: int,
-    rgb: np.ndarray,
+    rgb: np.ndarray | bytes,
     *,
     frame_id: str = "camera",
     jpeg_quality: int = 90,
     format: str = "jpeg",
 ) -> CompressedImage:
-    """foxglove.CompressedImage from an (H, W, 3) uint8 RGB array (``format`` "jpeg" or "png")."""
+    """foxglove.CompressedImage from an (H, W, 3) uint8 RGB array (``format`` "jpeg" or "png").
+
+    Already encoded JPEG/PNG ``bytes`` (e.g. a database key image) are stored as they are, not
+    re-encoded; their format is read from their magic bytes.
+    """
+    if isinstance(rgb, bytes | bytearray | memoryview):
+        data = bytes(rgb)
+        return CompressedImage(
+            timestamp=timestamp(t_ns), frame_id=frame_id, data=data, format=_image_format(data)
+        )
     img = np.asarray(rgb)
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
         raise ValueError(
@@ -555,3 +575,80 @@ def control_encode(schema: Mapping[str, Any], values: Mapping[str, bool | int | 
     # a "number" field given an int is written as a float (3.0), so every message types alike
     ordered = {k: float(values[k]) if props[k]["type"] == "number" else values[k] for k in props}
     return json.dumps(ordered, allow_nan=False, separators=(",", ":")).encode()
+
+
+# --------------------------------------------------------------------------- other JSON topics
+
+
+def json_value(name: str, value: Any) -> Any:
+    """A JSON-ready copy of ``value``: numbers, bools, strings, numpy arrays/scalars, lists and
+    mappings of those. NaN/inf and anything else raise ``ValueError`` naming the field."""
+    v = value
+    if isinstance(v, np.ndarray):
+        if v.ndim == 0:
+            v = v.item()
+        else:
+            if v.dtype.kind not in "biuf":
+                raise ValueError(f"JSON field {name!r}: array of {v.dtype} is not numeric")
+            if v.dtype.kind == "f" and not np.all(np.isfinite(v)):
+                raise ValueError(f"JSON field {name!r} contains NaN/inf: never log it")
+            return v.tolist()
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, bool | str):
+        return v
+    if isinstance(v, numbers.Integral):
+        return int(v)
+    if isinstance(v, numbers.Real):
+        x = float(v)
+        if not math.isfinite(x):
+            raise ValueError(f"JSON field {name!r} is {x}: JSON cannot carry NaN/inf")
+        return x
+    if isinstance(v, Mapping):
+        out = {}
+        for k, item in v.items():
+            if not isinstance(k, str):
+                raise ValueError(f"JSON field {name!r}: key {k!r} is not a string")
+            out[k] = json_value(f"{name}.{k}", item)
+        return out
+    if isinstance(v, list | tuple):
+        return [json_value(f"{name}[{i}]", item) for i, item in enumerate(v)]
+    raise ValueError(f"JSON field {name!r}: cannot encode {type(value).__name__} {value!r}")
+
+
+def _json_type(v: Any) -> dict[str, Any]:
+    if isinstance(v, bool):
+        return {"type": "boolean"}
+    if isinstance(v, int):
+        return {"type": "integer"}
+    if isinstance(v, float):
+        return {"type": "number"}
+    if isinstance(v, str):
+        return {"type": "string"}
+    if isinstance(v, dict):
+        return {"type": "object", "properties": {k: _json_type(x) for k, x in v.items()}}
+    items = [_json_type(x) for x in v]
+    out: dict[str, Any] = {"type": "array"}
+    kinds = {json.dumps(i, sort_keys=True) for i in items}
+    if len(kinds) == 1:
+        out["items"] = items[0]
+    elif kinds <= {'{"type": "integer"}', '{"type": "number"}'}:
+        out["items"] = {"type": "number"}
+    return out
+
+
+def json_schema(name: str, values: Mapping[str, Any]) -> dict[str, Any]:
+    """JSON schema (draft 2020-12) typed from a first, converted message of a JSON topic."""
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": name,
+        "type": "object",
+        "properties": {k: _json_type(v) for k, v in values.items()},
+        "required": list(values),
+    }
+
+
+def default_schema_name(topic: str) -> str:
+    """``/camera/features`` -> ``vortexnav.camera.features``."""
+    parts = [p for p in topic.split("/") if p]
+    return "vortexnav." + ".".join(parts) if parts else "vortexnav.json"

@@ -99,7 +99,7 @@ class Recorder:
         self._channels: dict[str, tuple[int, str]] = {}  # topic -> (channel id, schema name)
         self._sequence: dict[int, int] = {}
         self._last_t: dict[str, int] = {}
-        self._control_schema: dict[str, dict[str, Any]] = {}
+        self._json_schema: dict[str, dict[str, Any]] = {}
         self._closed = False
 
     # ------------------------------------------------------------------ life cycle
@@ -213,14 +213,17 @@ class Recorder:
     def image(
         self,
         t_ns: int,
-        rgb: np.ndarray,
+        rgb: np.ndarray | bytes,
         *,
         topic: str = "/camera/image",
         frame_id: str = "camera",
         jpeg_quality: int = 90,
         format: str = "jpeg",
     ) -> None:
-        """An (H, W, 3) uint8 RGB frame as foxglove.CompressedImage (JPEG by default)."""
+        """An (H, W, 3) uint8 RGB frame as foxglove.CompressedImage (JPEG by default).
+
+        ``rgb`` may also be already encoded JPEG/PNG bytes: they are stored unchanged.
+        """
         self._check_open()
         msg = m.compressed_image(
             t_ns, rgb, frame_id=frame_id, jpeg_quality=jpeg_quality, format=format
@@ -230,14 +233,14 @@ class Recorder:
     def key_image(
         self,
         t_ns: int,
-        rgb: np.ndarray,
+        rgb: np.ndarray | bytes,
         *,
         topic: str = "/key_image",
         frame_id: str = "camera",
         jpeg_quality: int = 90,
         format: str = "jpeg",
     ) -> None:
-        """The current desired key image, as :meth:`image` on ``/key_image``."""
+        """The current desired key image (RGB array or JPEG bytes), as :meth:`image`."""
         self.image(
             t_ns, rgb, topic=topic, frame_id=frame_id, jpeg_quality=jpeg_quality, format=format
         )
@@ -350,7 +353,7 @@ class Recorder:
         """
         self._check_open()
         values = m.control_values(values)
-        schema = self._control_schema.get(topic)
+        schema = self._json_schema.get(topic)
         if schema is None:
             if require is None:
                 require = m.CONTROL_FIELDS if topic == "/control" else ()
@@ -360,11 +363,15 @@ class Recorder:
                 raise ValueError(f"{topic} lacks the required field(s) {', '.join(missing)}")
             schema = m.control_schema(values)
         data = m.control_encode(schema, values)
+        self._write_json(topic, t_ns, schema, data)
+
+    def _write_json(self, topic: str, t_ns: int, schema: dict[str, Any], data: bytes) -> None:
         t = self._time(topic, t_ns)
+        name = schema["title"]
 
         def register() -> int:
             schema_id = self._writer.register_schema(
-                name=m.CONTROL_SCHEMA_NAME,
+                name=name,
                 encoding="jsonschema",
                 data=json.dumps(schema, separators=(",", ":")).encode(),
             )
@@ -372,9 +379,41 @@ class Recorder:
                 topic=topic, message_encoding="json", schema_id=schema_id
             )
 
-        channel_id = self._channel(topic, m.CONTROL_SCHEMA_NAME, register)
-        self._control_schema[topic] = schema
+        channel_id = self._channel(topic, name, register)
+        self._json_schema[topic] = schema
         self._add(channel_id, t, data)
+
+    def json(
+        self,
+        topic: str,
+        t_ns: int,
+        values: Mapping[str, Any],
+        *,
+        schema_name: str | None = None,
+    ) -> None:
+        """One JSON message on any topic (note: topic first), e.g. per-frame feature lists.
+
+        Values may be numbers, bools, strings, numpy scalars/arrays, lists and mappings; NaN and
+        inf raise ``ValueError``. The channel's JSON schema (named ``schema_name``, by default
+        ``vortexnav.<topic parts>``) is typed from the first message; later messages must have
+        the same top-level fields. Use :meth:`control` for ``/control``.
+        """
+        self._check_open()
+        if not isinstance(values, Mapping) or not values:
+            raise ValueError(f"{topic}: JSON message must be a non-empty mapping")
+        plain = m.json_value(topic, values)
+        schema = self._json_schema.get(topic)
+        if schema is None:
+            schema = m.json_schema(schema_name or m.default_schema_name(topic), plain)
+        elif set(plain) != set(schema["properties"]):
+            missing = [k for k in schema["properties"] if k not in plain]
+            extra = [k for k in plain if k not in schema["properties"]]
+            raise ValueError(
+                f"{topic}: fields differ from the first message (missing {missing}, "
+                f"unexpected {extra})"
+            )
+        data = json.dumps(plain, allow_nan=False, separators=(",", ":")).encode()
+        self._write_json(topic, t_ns, schema, data)
 
     def metadata(self, name: str, values: Mapping[str, Any]) -> None:
         """An MCAP metadata record; keys and values are converted to ``str``.
