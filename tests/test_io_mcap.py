@@ -108,6 +108,7 @@ def write_run(path: Path, *, steps: int = STEPS, chunk_size: int = 256 * 1024, *
             rec.pose(t, 0.06 * k, 0.01 * k, 0.002 * k)
             rec.control(t, control_values(k))
             rec.grid(t, mu_at(k), cell_size=SPEC.cell_size, lateral=SPEC.lateral)
+            rec.vortex(t, (0.1, 1.0), 0.2, 0.5)
     return path
 
 
@@ -135,7 +136,7 @@ def test_round_trip_with_the_plain_mcap_reader(run_file: Path) -> None:
         summary = reader.get_summary()
         assert summary is not None
         schemas = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
-        assert schemas == REPLAY_TOPICS
+        assert schemas == {**REPLAY_TOPICS, "/vortex": "foxglove.SceneUpdate"}
         control = next(ch for ch in summary.channels.values() if ch.topic == "/control")
         assert control.message_encoding == "json"
         assert summary.schemas[control.schema_id].encoding == "jsonschema"
@@ -169,7 +170,7 @@ def test_round_trip_with_the_plain_mcap_reader(run_file: Path) -> None:
                 assert json.loads(message.data)["t"] == pytest.approx(message.log_time / 1e9)
             seen += 1
     assert last["/camera/image"] == (STEPS - 1) * DT_NS
-    assert seen == 7 * STEPS + 2
+    assert seen == 8 * STEPS + 2
 
 
 def test_images_decode_to_rgb_320x240(run_file: Path) -> None:
@@ -187,7 +188,7 @@ def test_images_decode_to_rgb_320x240(run_file: Path) -> None:
 def test_recording_api(run_file: Path) -> None:
     rec = Recording.open(run_file)
     assert not rec.truncated
-    assert rec.topics == REPLAY_TOPICS
+    assert rec.topics == {**REPLAY_TOPICS, "/vortex": "foxglove.SceneUpdate"}
     assert rec.message_count("/scan") == STEPS and rec.message_count("/nope") == 0
     assert rec.time_range_ns == (0, (STEPS - 1) * DT_NS)
     meta = rec.metadata["vortexnav"]
@@ -298,6 +299,16 @@ def test_grid_cells_land_where_the_robot_frame_says() -> None:
     (r, c) = np.argwhere(occ)[0]
     bx, by = grid_cell_to_base_link(r, c, SPEC.shape, SPEC.cell_size, SPEC.lateral)
     assert bx == pytest.approx(2.05) and by == pytest.approx(-1.05)
+
+
+def test_vortex_arrow_points_along_alpha() -> None:
+    # alpha > 0 (obstacle on the right) turns left: the arrow must point to +y of base_link
+    upd = msgs.vortex_update(0, (-0.3, 1.0), 0.5, 0.8)
+    (arrow,) = upd.entities[0].arrows
+    d = rotate(arrow.pose.orientation, [1.0, 0.0, 0.0])
+    assert d[0] == pytest.approx(math.cos(0.5)) and d[1] == pytest.approx(math.sin(0.5))
+    assert arrow.color.r == pytest.approx(0.8) and upd.entities[0].frame_id == "base_link"
+    assert msgs.robot_to_base_link(1.0, 2.0) == (2.0, -1.0)
 
 
 def test_grid_refuses_a_transposed_or_nan_array() -> None:

@@ -28,6 +28,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from foxglove_schemas_protobuf.ArrowPrimitive_pb2 import ArrowPrimitive
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
@@ -67,9 +68,11 @@ __all__ = [
     "json_value",
     "laser_scan",
     "pose_in_frame",
+    "robot_to_base_link",
     "scene_update",
     "timestamp",
     "to_ns",
+    "vortex_update",
     "yaw_quaternion",
 ]
 
@@ -419,6 +422,61 @@ def decode_grid(msg: Grid, field: str = "mu") -> np.ndarray:
     if n_x == 0 or data.size % n_x:
         raise ValueError(f"grid data of {data.size} cells do not fill rows of {n_x}")
     return data.reshape(-1, n_x).astype(float)
+
+
+def robot_to_base_link(x_p: float, z_p: float) -> tuple[float, float]:
+    """A point or vector of the robot frame F_R (x' right, z' forward) in ``base_link``."""
+    return float(z_p), -float(x_p)
+
+
+def vortex_update(
+    t_ns: int,
+    f: Sequence[float],
+    alpha: float,
+    H: float,
+    *,
+    frame_id: str = "base_link",
+    length: float = 1.0,
+    entity_id: str = "vortex",
+) -> SceneUpdate:
+    """foxglove.SceneUpdate with the avoidance heading as an arrow from R (one entity).
+
+    The arrow points along the vortex heading ``alpha`` (counter-clockwise from straight
+    ahead, so alpha > 0 turns left = +y of ``base_link``); its colour goes from green (H = 0,
+    the visual task rules) to red (H = 1, avoidance rules). The field ``f`` = (f_x', f_z') and
+    H are attached as entity metadata.
+    """
+    a = _finite("alpha", alpha)
+    h = min(1.0, max(0.0, _finite("H", H)))
+    fx, fz = _vector("vortex field f", f, 2)
+    ln = _finite("length", length)
+    head = min(0.25, 0.3 * ln)
+    return SceneUpdate(
+        entities=[
+            SceneEntity(
+                timestamp=timestamp(t_ns),
+                frame_id=frame_id,
+                id=entity_id,
+                frame_locked=True,
+                metadata=[
+                    KeyValuePair(key="alpha", value=repr(a)),
+                    KeyValuePair(key="H", value=repr(h)),
+                    KeyValuePair(key="f_x", value=repr(float(fx))),
+                    KeyValuePair(key="f_z", value=repr(float(fz))),
+                ],
+                arrows=[
+                    ArrowPrimitive(
+                        pose=Pose(position=Vector3(z=0.05), orientation=yaw_quaternion(a)),
+                        shaft_length=max(ln - head, 1e-3),
+                        shaft_diameter=0.04,
+                        head_length=head,
+                        head_diameter=0.12,
+                        color=Color(r=h, g=1.0 - h, b=0.0, a=1.0),
+                    )
+                ],
+            )
+        ]
+    )
 
 
 # --------------------------------------------------------------------------- scene

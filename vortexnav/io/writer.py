@@ -336,6 +336,20 @@ class Recorder:
         self._check_open()
         self.write_proto(t_ns, topic, m.scene_update(t_ns, boxes, frame_id=frame_id, labels=labels))
 
+    def vortex(
+        self,
+        t_ns: int,
+        f: Sequence[float],
+        alpha: float,
+        H: float,
+        *,
+        topic: str = "/vortex",
+        frame_id: str = "base_link",
+    ) -> None:
+        """The vortex heading alpha as an arrow from R (foxglove.SceneUpdate), coloured by H."""
+        self._check_open()
+        self.write_proto(t_ns, topic, m.vortex_update(t_ns, f, alpha, H, frame_id=frame_id))
+
     def control(
         self,
         t_ns: int,
