@@ -4,6 +4,7 @@ frame rendered on the taught path."""
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import click
@@ -15,12 +16,20 @@ class OutputError(VortexnavError, OSError):
     """An output picture cannot be written."""
 
 
+def _tmp_beside(path: Path) -> Path:
+    """A temporary name in the same folder with the same suffix (written, then renamed, so no
+    half-written picture is ever left under the final name)."""
+    return path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+
+
 def _check_out(path: str) -> Path:
     out = Path(path)
     if out.suffix.lower() not in (".png", ".jpg", ".jpeg", ".pdf", ".svg"):
         raise ConfigError(f"{path}: output must end in .png, .jpg, .pdf or .svg")
-    if out.parent and not out.parent.exists():
+    try:
         out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f"{path}: cannot create its folder ({err.strerror})") from None
     return out
 
 
@@ -73,9 +82,12 @@ def show_world(scenario_path: str, out: str, frame_out: str | None, at_s: float)
             f"(path {sc.world.path.length:.1f} m, {sc.world.n_features} features)",
         )
         fig.tight_layout()
+        tmp = _tmp_beside(out_path)
         try:
-            fig.savefig(out_path)
+            fig.savefig(tmp)
+            os.replace(tmp, out_path)
         except OSError as err:
+            tmp.unlink(missing_ok=True)
             raise OutputError(f"{out}: cannot write ({err.strerror})") from None
     finally:
         plt.close(fig)
@@ -88,9 +100,12 @@ def show_world(scenario_path: str, out: str, frame_out: str | None, at_s: float)
         with Simulator(sc.world, sc.obstacles) as sim:
             sim.reset_on_path(at_s)
             frame = sim.render()
-        frame_path.parent.mkdir(parents=True, exist_ok=True)
-        if not cv2.imwrite(str(frame_path), frame.rgb[:, :, ::-1]):
+        _check_out(str(frame_path))
+        tmp = _tmp_beside(frame_path)
+        if not cv2.imwrite(str(tmp), frame.rgb[:, :, ::-1]):
+            tmp.unlink(missing_ok=True)
             raise OutputError(f"{frame_out}: cannot write the frame")
+        os.replace(tmp, frame_path)
         click.echo(f"wrote {frame_path} (s = {at_s:g} m, {len(frame.features)} features visible)")
 
 
