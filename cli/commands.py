@@ -1,31 +1,114 @@
-"""The sub-commands. Each parses its options and calls one library function."""
+"""evaluate, reproduce and sweep: parse options, call the library, print a summary."""
 
 from __future__ import annotations
 
 import click
 
-from vortexnav.errors import VortexnavError
 
-STAGES = ("teach", "build-db", "replay", "evaluate")
+@click.command()
+@click.argument("recordings", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option(
+    "--db",
+    "db",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="The database the replays were made with (checked by hash).",
+)
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Report folder: metrics.json/csv, figures, report.md.",
+)
+@click.option("--force", is_flag=True, help="Replace an existing non-empty --out.")
+def evaluate(recordings: tuple[str, ...], db: str, out: str, force: bool) -> None:
+    """Metrics (e, Delta, collisions, ...), paper-style figures and a report from replays.
 
+    Reads the recordings only (no simulator). Example:
 
-class NotBuiltError(VortexnavError, NotImplementedError):
-    """A pipeline stage that does not exist yet."""
+        vortexnav evaluate runs/A.mcap runs/B.mcap --db runs/db --out reports/mine
+    """
+    from vortexnav.evaluation import evaluate as run
+
+    r = run(list(recordings), db, out, force=force)
+    click.echo(r.to_pandas().to_string(index=False))
+    click.echo(f"report: {r.report}")
 
 
 @click.command()
 @click.option(
     "--out",
-    "out",
     default="reports/paper",
     show_default=True,
-    help="Folder for the reproduction report.",
+    type=click.Path(file_okay=False),
+    help="Report folder (a previous report there is replaced).",
 )
-def reproduce(out: str) -> None:
-    """Teach, build the database, replay scenarios A-D and evaluate, on the shipped world."""
-    raise NotBuiltError(
-        f"reproduce: stages not built yet: {', '.join(STAGES)} (report would go to {out})"
+@click.option(
+    "--work",
+    default="runs/paper",
+    show_default=True,
+    type=click.Path(file_okay=False),
+    help="Folder for the recordings and the database.",
+)
+@click.option("--workers", default=None, type=int, help="Parallel replays (default: cores).")
+@click.option("--force", is_flag=True, help="Replace a non-empty --out that is not a report.")
+def reproduce(out: str, work: str, workers: int | None, force: bool) -> None:
+    """Teach, build the database, replay scenarios A-D and evaluate, on the shipped world.
+
+    One command for the paper's Section V: the report compares the measured mean image error
+    and final distance with the paper's table.
+    """
+    from vortexnav.reproduce import reproduce as run
+
+    r = run(out, work=work, workers=workers, force=force)
+    click.echo(r.to_pandas().to_string(index=False))
+    click.echo(f"report: {r.evaluation.report}")
+
+
+@click.command()
+@click.option(
+    "--spec",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Sweep file (TOML), e.g. sweeps/paper-d-minimum.toml.",
+)
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Sweep folder (re-running it resumes).",
+)
+@click.option(
+    "--engine",
+    type=click.Choice(["local", "dask"]),
+    default="local",
+    show_default=True,
+    help="Process pool on this machine, or Dask distributed.",
+)
+@click.option(
+    "--address",
+    default=None,
+    help="Dask scheduler address (tcp://HOST:8786); default: a local cluster.",
+)
+@click.option("--workers", default=None, type=int, help="Worker processes (default: cores).")
+@click.option("--limit", default=None, type=int, help="Run only the first N replays.")
+def sweep(
+    spec: str, out: str, engine: str, address: str | None, workers: int | None, limit: int | None
+) -> None:
+    """Many independent replays (scenarios x seeds x parameters), resumable.
+
+    Writes <out>/runs/<run>/replay.mcap and metrics.json per run, results.csv (and .parquet
+    with pyarrow) and summary.md. Dask needs `pip install -e '.[dask]'`.
+    """
+    from vortexnav.sweep import run_sweep
+    from vortexnav.sweep_report import summarize
+
+    r = run_sweep(spec, out, engine=engine, workers=workers, address=address, limit=limit)
+    s = summarize(r.to_pandas())
+    click.echo(
+        f"sweep: {s['runs']} runs, {s['succeeded']} succeeded, {s['collided']} collided, "
+        f"{s['failed_runs']} failed to run -> {r.out / 'summary.md'}"
     )
 
 
-COMMANDS = [reproduce]
+COMMANDS = [evaluate, reproduce, sweep]

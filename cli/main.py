@@ -38,7 +38,7 @@ def cli(verbose: int) -> None:
 
 
 # Each module below defines ``COMMANDS``, a list of click commands added to the group.
-COMMAND_MODULES = ("commands", "world_cmd")
+COMMAND_MODULES = ("commands", "pipeline", "world_cmd")
 
 
 def _register() -> None:

@@ -404,6 +404,16 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
     )
 
 
+def parse_world(text: str, source_path: str | Path) -> World:
+    """Parse world TOML ``text`` as if read from ``source_path`` (e.g. a recording's metadata)."""
+    label = str(source_path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{label}: TOML syntax error: {err}") from None
+    return _parse_world(text, data, label, label)
+
+
 def load_world(path: str | Path) -> World:
     """Load a world TOML file (see the module docstring). Raises ConfigError."""
     text, data, label = _read_toml(path)

@@ -1,0 +1,118 @@
+"""teach, build-db and replay: parse options, call the library, print a one-line summary."""
+
+from __future__ import annotations
+
+import math
+
+import click
+
+from vortexnav.params import Params, parse_overrides
+
+_WORLD = "datasets/worlds/paper.toml"
+
+
+@click.command()
+@click.option(
+    "--world",
+    default=_WORLD,
+    show_default=True,
+    type=click.Path(dir_okay=False),
+    help="World TOML file: the taught path, the features, the sensors.",
+)
+@click.option(
+    "--out", required=True, type=click.Path(dir_okay=False), help="MCAP recording to write."
+)
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed recorded with the run.")
+@click.option("--v-hat", default=2.0, show_default=True, type=float, help="Teach speed [m/s].")
+@click.option("--force", is_flag=True, help="Overwrite an existing --out.")
+def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
+    """Drive the taught path once in pybullet and record it to MCAP.
+
+    Records /camera/image, /camera/calibration, /camera/features, /scan, /tf and /robot/pose at
+    30 Hz, plus a 'vortexnav' metadata record. Open the file in Foxglove to see it.
+    """
+    from vortexnav.teach import teach as run
+
+    r = run(world, out, seed=seed, v_hat=v_hat, force=force)
+    click.echo(f"teach: {r.steps} steps, {r.length_m:.1f} m in {r.duration_s:.1f} s -> {r.path}")
+
+
+@click.command("build-db")
+@click.argument("recording", type=click.Path(dir_okay=False))
+@click.option(
+    "--out", required=True, type=click.Path(file_okay=False), help="Database folder to write."
+)
+@click.option(
+    "--spacing-px",
+    default=None,
+    type=float,
+    help="Image error between consecutive key images [px] (default of the rule).",
+)
+@click.option("--force", is_flag=True, help="Replace an existing non-empty --out.")
+def build_db(recording: str, out: str, spacing_px: float | None, force: bool) -> None:
+    """Select key images from a teach recording and store their features (no simulator)."""
+    from vortexnav.database import SelectionRule, build_database
+
+    rule = SelectionRule() if spacing_px is None else SelectionRule(spacing_px=spacing_px)
+    db = build_database(recording, out, rule=rule, force=force)
+    click.echo(f"build-db: {db.n_keys} key images -> {db.path}")
+
+
+@click.command()
+@click.option(
+    "--db",
+    "db",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Key-image database folder (from build-db).",
+)
+@click.option(
+    "--scenario",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Scenario TOML file (names its world and lists obstacles).",
+)
+@click.option(
+    "--out", required=True, type=click.Path(dir_okay=False), help="MCAP recording to write."
+)
+@click.option(
+    "--seed", default=0, show_default=True, type=int, help="Seed of the run's random generator."
+)
+@click.option(
+    "--param",
+    "params",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Override a controller parameter, e.g. --param beta=0.3 (repeatable).",
+)
+@click.option(
+    "--no-avoidance", is_flag=True, help="Force H = 0: visual path following only (the baseline)."
+)
+@click.option("--max-time", default=None, type=float, help="Time limit [s].")
+@click.option("--force", is_flag=True, help="Overwrite an existing --out.")
+def replay(
+    db: str,
+    scenario: str,
+    out: str,
+    seed: int,
+    params: tuple[str, ...],
+    no_avoidance: bool,
+    max_time: float | None,
+    force: bool,
+) -> None:
+    """Replay the taught visual path among a scenario's obstacles, closed loop, to MCAP."""
+    from vortexnav.replay import ReplayOptions
+    from vortexnav.replay import replay as run
+
+    p = Params().with_overrides(parse_overrides(params))
+    opts = ReplayOptions(params=p, avoidance=not no_avoidance, seed=seed, max_time_s=max_time)
+    r = run(db, scenario, out, options=opts, force=force)
+    e = "n/a" if math.isnan(r.e_mean_px) else f"{r.e_mean_px:.1f} px"
+    click.echo(
+        f"replay: {r.stop_reason}, {r.key_images_reached} key images, {r.steps} steps, "
+        f"e_mean {e}, delta {r.delta_cm:.0f} cm, collision steps {r.collisions}, "
+        f"min clearance {r.min_clearance_m:.2f} m -> {r.path}"
+    )
+
+
+COMMANDS = [teach, build_db, replay]

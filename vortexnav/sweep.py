@@ -1,0 +1,493 @@
+"""Sweeps: many independent replays (scenarios x seeds x parameters), on a process pool or Dask.
+
+A sweep file (TOML)::
+
+    name = "paper-d-minimum"
+    world = "../datasets/worlds/paper.toml"   # taught once per feature seed (relative to file)
+    scenarios = ["../datasets/scenarios/D.toml"]
+    feature_seeds = [1, 2, 3]                 # optional: re-draw the features with these seeds
+    seeds = [0]                               # replay seeds (default [0])
+    avoidance = [true]                        # optional; [true, false] adds the baseline
+    max_time_s = 90.0                         # optional time limit of each replay
+    [params]                                  # optional grids, one list per parameter
+    beta = [0.3, 0.45]
+    [random_obstacles]                        # optional: scenarios with random boxes on the path
+    count = 200                               # number of random scenarios
+    boxes = 1                                 # boxes per scenario
+    size_x = [0.8, 2.0]                       # extents drawn uniformly [m]
+    size_y = [0.4, 1.0]
+    offset_m = [-0.3, 0.3]                    # lateral offset of the centre from the path [m]
+    seed = 0
+
+Each replay is one task that writes ``<out>/runs/<run_id>/replay.mcap`` and ``metrics.json``.
+Re-running a sweep skips the runs whose metrics file exists and whose recording still has the
+hash recorded in it, so a killed sweep loses at most the runs in flight; a failing run is
+recorded with its error and never stops the sweep. Teaching (one per feature seed) is done first,
+in the same pool.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import hashlib
+import itertools
+import json
+import logging
+import math
+import os
+import re
+import tomllib
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from vortexnav.errors import ConfigError, VortexnavError
+
+log = logging.getLogger(__name__)
+
+_TOP_KEYS = {
+    "name",
+    "description",
+    "world",
+    "scenarios",
+    "feature_seeds",
+    "seeds",
+    "avoidance",
+    "max_time_s",
+    "params",
+    "random_obstacles",
+}
+_RANDOM_KEYS = {"count", "boxes", "size_x", "size_y", "size_z", "offset_m", "seed"}
+
+
+@dataclass(frozen=True)
+class RandomObstacles:
+    count: int = 0
+    boxes: int = 1
+    size_x: tuple[float, float] = (0.8, 2.0)
+    size_y: tuple[float, float] = (0.4, 1.0)
+    size_z: tuple[float, float] = (1.0, 1.0)
+    offset_m: tuple[float, float] = (-0.3, 0.3)
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    name: str
+    file: Path
+    world: Path
+    scenarios: tuple[Path, ...]
+    feature_seeds: tuple[int | None, ...] = (None,)
+    seeds: tuple[int, ...] = (0,)
+    avoidance: tuple[bool, ...] = (True,)
+    max_time_s: float | None = None
+    params: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    random_obstacles: RandomObstacles = RandomObstacles()
+
+
+@dataclass(frozen=True)
+class TeachTask:
+    feature_seed: int | None
+    world_file: str
+    teach_file: str
+    db_dir: str
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One replay; everything a worker process needs, picklable."""
+
+    run_id: str
+    scenario_name: str
+    scenario_text: str
+    scenario_file: str  # where the text's relative world path resolves from
+    db_dir: str
+    feature_seed: int | None
+    seed: int
+    avoidance: bool
+    params: tuple[tuple[str, float], ...]
+    max_time_s: float | None
+    run_dir: str
+
+
+def _fail(file: Path, where: str, msg: str) -> ConfigError:
+    return ConfigError(f"{file}: {where}: {msg}")
+
+
+def _int_list(file: Path, key: str, value: Any) -> tuple[int, ...]:
+    if (
+        not isinstance(value, list)
+        or not value
+        or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value)
+    ):
+        raise _fail(file, key, f"expected a non-empty list of integers >= 0, got {value!r}")
+    return tuple(value)
+
+
+def _band(file: Path, key: str, value: Any) -> tuple[float, float]:
+    if (
+        not isinstance(value, list)
+        or len(value) != 2
+        or not all(isinstance(v, int | float) and math.isfinite(v) for v in value)
+        or value[0] > value[1]
+    ):
+        raise _fail(file, key, f"expected [low, high] with low <= high, got {value!r}")
+    return float(value[0]), float(value[1])
+
+
+def load_sweep(path: str | Path) -> SweepSpec:
+    """Read and validate a sweep file (unknown keys are errors)."""
+    file = Path(path)
+    try:
+        data = tomllib.loads(file.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{file}: file not found") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{file}: cannot read ({err})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{file}: TOML syntax error: {err}") from None
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise _fail(file, sorted(unknown)[0], "unknown key")
+    for key in ("world", "scenarios"):
+        if key not in data:
+            raise _fail(file, key, "missing")
+    base = file.parent
+    if not isinstance(data["world"], str):
+        raise _fail(file, "world", "expected a path string")
+    world = (base / data["world"]).resolve()
+    if not world.is_file():
+        raise _fail(file, "world", f"file {str(world)!r} not found")
+    scen = data["scenarios"]
+    if not isinstance(scen, list) or not all(isinstance(s, str) for s in scen):
+        raise _fail(file, "scenarios", "expected a list of paths")
+    scenarios = tuple((base / s).resolve() for s in scen)
+    for s in scenarios:
+        if not s.is_file():
+            raise _fail(file, "scenarios", f"file {str(s)!r} not found")
+    fseeds: tuple[int | None, ...] = (None,)
+    if "feature_seeds" in data:
+        fseeds = _int_list(file, "feature_seeds", data["feature_seeds"])
+    seeds = _int_list(file, "seeds", data["seeds"]) if "seeds" in data else (0,)
+    avoid = data.get("avoidance", [True])
+    if not isinstance(avoid, list) or not avoid or not all(isinstance(a, bool) for a in avoid):
+        raise _fail(file, "avoidance", "expected a list of booleans")
+    max_time = data.get("max_time_s")
+    if max_time is not None and not (
+        isinstance(max_time, int | float) and math.isfinite(max_time) and max_time > 0
+    ):
+        raise _fail(file, "max_time_s", f"expected a number > 0, got {max_time!r}")
+    from vortexnav.params import Params
+
+    raw_params = data.get("params", {})
+    if not isinstance(raw_params, dict):
+        raise _fail(file, "params", "expected a table of lists")
+    params = []
+    for key, values in raw_params.items():
+        if not isinstance(values, list) or not values:
+            raise _fail(file, f"params.{key}", "expected a non-empty list")
+        for v in values:
+            try:
+                Params().with_overrides({key: v})
+            except VortexnavError as err:
+                raise _fail(file, f"params.{key}", str(err)) from None
+        params.append((key, tuple(float(v) for v in values)))
+    ro = RandomObstacles()
+    if "random_obstacles" in data:
+        raw = data["random_obstacles"]
+        if not isinstance(raw, dict):
+            raise _fail(file, "random_obstacles", "expected a table")
+        bad = set(raw) - _RANDOM_KEYS
+        if bad:
+            raise _fail(file, f"random_obstacles.{sorted(bad)[0]}", "unknown key")
+        kw: dict[str, Any] = {}
+        for key in ("count", "boxes", "seed"):
+            if key in raw:
+                v = raw[key]
+                if not isinstance(v, int) or isinstance(v, bool) or v < (key != "seed"):
+                    raise _fail(file, f"random_obstacles.{key}", f"bad integer {v!r}")
+                kw[key] = v
+        for key in ("size_x", "size_y", "size_z", "offset_m"):
+            if key in raw:
+                kw[key] = _band(file, f"random_obstacles.{key}", raw[key])
+                if key != "offset_m" and kw[key][0] <= 0:
+                    raise _fail(file, f"random_obstacles.{key}", "sizes must be > 0")
+        ro = RandomObstacles(**kw)
+    name = data.get("name", file.stem)
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
+        raise _fail(file, "name", f"expected a plain name, got {name!r}")
+    return SweepSpec(
+        name,
+        file,
+        world,
+        scenarios,
+        fseeds,
+        seeds,
+        tuple(avoid),
+        None if max_time is None else float(max_time),
+        tuple(params),
+        ro,
+    )
+
+
+def world_text_with_seed(text: str, seed: int) -> str:
+    """The world TOML text with its top-level ``seed`` set (the features are re-drawn)."""
+    head, sep, rest = text.partition("\n[")
+    if re.search(r"(?m)^seed\s*=.*$", head):
+        head = re.sub(r"(?m)^seed\s*=.*$", f"seed = {seed}", head, count=1)
+    else:
+        head = f"seed = {seed}\n" + head
+    return head + sep + rest
+
+
+def _random_scenarios(spec: SweepSpec) -> Iterator[tuple[str, str]]:
+    """(name, scenario TOML text) of the random-obstacle scenarios (world path: the sweep's)."""
+    from vortexnav.world import load_world
+
+    ro = spec.random_obstacles
+    if ro.count == 0:
+        return
+    path = load_world(spec.world).path
+    rng = np.random.default_rng(ro.seed)
+    for i in range(ro.count):
+        lines = [f'name = "random-{i:04d}"', f'world = "{spec.world.as_posix()}"']
+        # boxes on distinct fifths of the loop, away from the start (the first 5 m)
+        slots = rng.permutation(5)[: ro.boxes]
+        for b, slot in enumerate(slots):
+            s = 5.0 + (slot + rng.uniform(0.1, 0.9)) * (path.length - 10.0) / 5
+            x, y, th = path.pose_at(float(s))
+            off = rng.uniform(*ro.offset_m)
+            cx, cy = x - off * math.sin(th), y + off * math.cos(th)
+            yaw = math.degrees(th) + 90.0 + rng.uniform(-45.0, 45.0)
+            sx, sy, sz = (rng.uniform(*ro.size_x), rng.uniform(*ro.size_y), rng.uniform(*ro.size_z))
+            lines += [
+                "[[obstacles]]",
+                f'name = "box{b}"',
+                f"center = [{cx:.4f}, {cy:.4f}]",
+                f"size = [{sx:.3f}, {sy:.3f}, {sz:.3f}]",
+                f"yaw_deg = {yaw:.3f}",
+            ]
+        yield f"random-{i:04d}", "\n".join(lines) + "\n"
+
+
+def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
+    """The teach tasks (one per feature seed) and the replay tasks of a sweep."""
+    teach_tasks = []
+    scen_texts = [(p.stem, p.read_text(encoding="utf-8"), str(p)) for p in spec.scenarios]
+    scen_texts += [(n, t, str(out / "scenarios" / f"{n}.toml")) for n, t in _random_scenarios(spec)]
+    runs = []
+    grid_keys = [k for k, _ in spec.params]
+    grid = list(itertools.product(*[v for _, v in spec.params])) or [()]
+    for fseed in spec.feature_seeds:
+        tag = "world" if fseed is None else f"features-{fseed:03d}"
+        wdir = out / "teach" / tag
+        if fseed is None:
+            world_file = str(spec.world)
+        else:
+            world_file = str(wdir / "world.toml")
+        teach_tasks.append(TeachTask(fseed, world_file, str(wdir / "teach.mcap"), str(wdir / "db")))
+        for (sname, stext, sfile), seed, avoid, values in itertools.product(
+            scen_texts, spec.seeds, spec.avoidance, grid
+        ):
+            pv = tuple(zip(grid_keys, values, strict=True))
+            label = "_".join(
+                [sname, tag, f"seed{seed}", "avoid" if avoid else "noavoid"]
+                + [f"{k}{v:g}" for k, v in pv]
+            )
+            runs.append(
+                RunTask(
+                    label,
+                    sname,
+                    stext,
+                    sfile,
+                    str(wdir / "db"),
+                    fseed,
+                    seed,
+                    avoid,
+                    pv,
+                    spec.max_time_s,
+                    str(out / "runs" / label),
+                )
+            )
+    return teach_tasks, runs
+
+
+def _prepare_teach(task: TeachTask, world_src: str) -> dict:
+    """Worker: teach and build the database for one feature seed (skipped when present)."""
+    from vortexnav.database import build_database, load_database
+    from vortexnav.teach import teach
+
+    wdir = Path(task.teach_file).parent
+    wdir.mkdir(parents=True, exist_ok=True)
+    if task.feature_seed is not None:
+        text = world_text_with_seed(world_src, task.feature_seed)
+        wfile = Path(task.world_file)
+        if not wfile.is_file() or wfile.read_text() != text:
+            wfile.write_text(text)
+    try:
+        load_database(task.db_dir)
+        return {"db_dir": task.db_dir, "status": "cached"}
+    except VortexnavError:
+        pass
+    teach(task.world_file, task.teach_file, progress=False, force=True)
+    build_database(task.teach_file, task.db_dir, force=True)
+    return {"db_dir": task.db_dir, "status": "ok"}
+
+
+def run_task(task: RunTask, world_file: str) -> dict:
+    """Worker: one replay + its metrics. Never raises: failures are returned as rows."""
+    run_dir = Path(task.run_dir)
+    row: dict[str, Any] = {
+        "run_id": task.run_id,
+        "scenario": task.scenario_name,
+        "feature_seed": task.feature_seed,
+        "seed": task.seed,
+        "avoidance": task.avoidance,
+        **dict(task.params),
+    }
+    done = run_dir / "metrics.json"
+    mcap = run_dir / "replay.mcap"
+    if done.is_file() and mcap.is_file():
+        try:
+            stored = json.loads(done.read_text())
+            if stored.get("recording_sha256") == _sha256(mcap):
+                return {**row, **stored["metrics"], "status": "ok", "error": "", "cached": True}
+        except (OSError, ValueError, KeyError):
+            pass
+    try:
+        from vortexnav.evaluation import run_metrics
+        from vortexnav.params import Params
+        from vortexnav.replay import ReplayOptions, replay
+        from vortexnav.world import load_world, parse_scenario
+
+        world = load_world(world_file)
+        scenario = parse_scenario(task.scenario_text, task.scenario_file, world)
+        opts = ReplayOptions(
+            params=Params().replace(**dict(task.params)),
+            avoidance=task.avoidance,
+            seed=task.seed,
+            max_time_s=task.max_time_s,
+        )
+        run_dir.mkdir(parents=True, exist_ok=True)
+        replay(task.db_dir, scenario, mcap, options=opts, force=True, progress=False)
+        metrics = run_metrics(mcap, task.db_dir).to_dict()
+        tmp = done.with_suffix(".json.partial")
+        tmp.write_text(
+            json.dumps(
+                {"recording_sha256": _sha256(mcap), "metrics": metrics, "task": asdict(task)},
+                sort_keys=True,
+                indent=1,
+            )
+        )
+        os.replace(tmp, done)
+        return {**row, **metrics, "status": "ok", "error": "", "cached": False}
+    except Exception as err:  # a failing run is a result, not the end of the sweep
+        log.warning("run %s failed: %s", task.run_id, err)
+        return {**row, "status": "failed", "error": f"{type(err).__name__}: {err}", "cached": False}
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+@contextlib.contextmanager
+def make_executor(
+    engine: str = "local", workers: int | None = None, address: str | None = None
+) -> Iterator[cf.Executor]:
+    """A ``concurrent.futures.Executor`` running tasks in separate processes.
+
+    ``local``: a ProcessPoolExecutor ('spawn' start method) over ``workers`` processes (default:
+    the machine's cores). ``dask``: Dask distributed — a scheduler at ``address`` if given
+    (e.g. ``tcp://HOST:8786``), else a LocalCluster of ``workers`` single-threaded worker
+    processes started on demand (pybullet holds the GIL: never threads).
+    """
+    workers = workers or os.cpu_count() or 1
+    if engine == "local":
+        import multiprocessing as mp
+
+        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+            yield ex
+    elif engine == "dask":
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise ConfigError(
+                "engine dask needs the extra: pip install 'vortexnav[dask]'"
+            ) from None
+        if address:
+            with Client(address) as client:
+                yield client.get_executor(pure=False)
+        else:
+            with (
+                LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+                ) as cluster,
+                Client(cluster) as client,
+            ):
+                yield client.get_executor(pure=False)
+    else:
+        raise ConfigError(f"unknown engine {engine!r} (local or dask)")
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    out: Path
+    rows: tuple[dict, ...]
+
+    def to_pandas(self):
+        import pandas as pd
+
+        return pd.DataFrame(list(self.rows))
+
+
+def run_sweep(
+    spec_path: str | Path,
+    out: str | Path,
+    *,
+    engine: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    limit: int | None = None,
+    progress: bool | None = None,
+) -> SweepResult:
+    """Run (or resume) a sweep; writes results.csv (+ .parquet when pyarrow is installed) and
+    summary.md with plots under ``out``."""
+    spec = load_sweep(spec_path)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    teach_tasks, runs = plan(spec, out)
+    if limit is not None:
+        runs = runs[:limit]
+    for _n, text, file in [(r.scenario_name, r.scenario_text, r.scenario_file) for r in runs]:
+        if str(out) in file:
+            Path(file).parent.mkdir(parents=True, exist_ok=True)
+            if not Path(file).is_file():
+                Path(file).write_text(text)
+    world_src = spec.world.read_text(encoding="utf-8")
+    show = None if progress is None else not progress
+    rows: list[dict] = []
+    with make_executor(engine, workers, address) as ex:
+        futures = [ex.submit(_prepare_teach, t, world_src) for t in teach_tasks]
+        for f in cf.as_completed(futures):
+            f.result()
+        world_of = {t.db_dir: t.world_file for t in teach_tasks}
+        futures = [ex.submit(run_task, r, world_of[r.db_dir]) for r in runs]
+        with tqdm(total=len(futures), disable=show, desc=f"sweep {spec.name}", unit="run") as bar:
+            for f in cf.as_completed(futures):
+                rows.append(f.result())
+                bar.update(1)
+    rows.sort(key=lambda r: r["run_id"])
+    result = SweepResult(out, tuple(rows))
+    from vortexnav.sweep_report import write_sweep_outputs
+
+    write_sweep_outputs(result, spec)
+    return result
