@@ -70,11 +70,20 @@ def test_render_shape_and_features_match_the_pinhole_model(teach_sim, world):
     assert len(obs) >= 15 and np.all(np.diff(obs.ids) > 0)
     assert np.all(obs.n_pixels >= world.camera.min_pixels)
     assert np.allclose(obs.XY, world.camera.to_normalized(obs.uv))
-    # unoccluded, well-resolved spheres sit where the pinhole model puts their centres
-    big = obs.n_pixels >= 20
+    # unoccluded, well-resolved spheres whose disc lies inside the image sit where the pinhole
+    # model puts their centres (a disc cut by the image border has a shifted centroid)
+    pred = project(world, frame.state, world.features[obs.ids])
+    radius_px = np.sqrt(obs.n_pixels / np.pi)
+    margin = 2 * radius_px + 1
+    inside = (
+        (pred[:, 0] > margin)
+        & (pred[:, 0] < world.camera.width - 1 - margin)
+        & (pred[:, 1] > margin)
+        & (pred[:, 1] < world.camera.height - 1 - margin)
+    )
+    big = (obs.n_pixels >= 20) & inside
     assert big.sum() >= 3
-    pred = project(world, frame.state, world.features[obs.ids[big]])
-    assert np.abs(pred - obs.uv[big]).max() < 1.5
+    assert np.abs(pred[big] - obs.uv[big]).max() < 1.5
 
 
 def test_image_axes_convention():

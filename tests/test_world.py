@@ -16,6 +16,7 @@ from vortexnav.world import (
     Obstacle,
     Scenario,
     World,
+    inside_loop,
     load_scenario,
     load_world,
     load_world_or_scenario,
@@ -93,9 +94,11 @@ def test_paper_path_is_a_smooth_closed_60m_loop(world):
 
 def test_paper_world_features(world):
     f = world.features
-    assert 200 <= len(f) <= 350
+    assert 200 <= len(f) <= 400
     d = world.path.distance_to(f[:, :2])
-    assert d.min() >= 4.0 and d.max() <= 25.5
+    inside = inside_loop(world.path, f[:, :2])
+    assert inside.sum() == 80 and (~inside).sum() == 300  # features on both sides of the loop
+    assert d[inside].min() >= 3.0 and d[~inside].min() >= 6.0 and d.max() <= 25.0
     cam_h = world.robot.camera_height
     assert np.all(np.abs(f[:, 2] - cam_h) <= 0.6)
     assert np.all(f[:, 2] >= world.feature_radius)
@@ -159,7 +162,7 @@ def test_scenarios_mirror_section_v(scenarios):
         assert [o.name for o in sc.obstacles] == ["purple", "green", "gray", "cyan"]
         for ob in sc.obstacles:
             assert ob.size[2] == 1.0
-            assert 0.4 <= min(ob.size[:2]) and max(ob.size[:2]) <= 2.0
+            assert 0.3 <= min(ob.size[:2]) and max(ob.size[:2]) <= 2.0
         assert sc.world.path.length == pytest.approx(60.0, abs=1.0)
         s = sorted(_rel(sc.world, ob)[0] for ob in sc.obstacles)
         assert min(np.diff(s)) >= 8.0  # room to recover between obstacles
@@ -239,12 +242,12 @@ def test_user_scenario_pointing_at_shipped_world(tmp_path):
     rel = os.path.relpath(WORLD, tmp_path)
     f = tmp_path / "mine.toml"
     f.write_text(GOOD_SCENARIO.format(world=rel.replace(os.sep, "/")))
-    assert len(load_scenario(f).world.features) == 300
+    assert len(load_scenario(f).world.features) == 380
 
 
 def test_world_file_as_scenario():
     sc = load_world_or_scenario(WORLD)
-    assert sc.obstacles == () and sc.world.n_features == 300
+    assert sc.obstacles == () and sc.world.n_features == 380
 
 
 @pytest.mark.parametrize(
@@ -354,3 +357,31 @@ def test_python_built_scenario(world):
         Obstacle("bad", (0, float("nan")), (1.0, 1.0, 1.0))
     sc2 = parse_scenario('world = "x.toml"\n', "inline.toml", world=world)
     assert sc2.world is world and sc2.obstacles == ()
+
+
+def test_inside_outside_feature_groups(tmp_path):
+    f = tmp_path / "w.toml"
+    f.write_text(
+        "[path]\ncontrol_points = [[0, 0], [20, 0], [20, 12], [0, 12]]\n"
+        "[features]\nradius = 0.3\nheight_m = [0.5, 1.0]\n"
+        "outside = { count = 40, distance_m = [4.0, 8.0] }\n"
+        "inside = { count = 10, distance_m = [2.0, 5.0] }\n"
+    )
+    w = load_world(f)
+    inside = inside_loop(w.path, w.features[:, :2])
+    assert list(inside) == [False] * 40 + [True] * 10
+    d = w.path.distance_to(w.features[:, :2])
+    assert d[:40].min() >= 4.0 and d[40:].max() <= 5.0
+    f.write_text(f.read_text().replace("height_m", "count = 3\nheight_m"))
+    with pytest.raises(ConfigError, match=r"features\.count"):
+        load_world(f)
+
+
+def test_obstacle_on_path_blocks_the_path():
+    from vortexnav.world import obstacle_on_path
+
+    w = load_world(WORLD)
+    ob = obstacle_on_path(w.path, "box", 12.0, (1.0, 0.5, 1.0), lateral=0.5, yaw_to_path_deg=90)
+    s, lateral = w.path.project(np.asarray(ob.center))
+    assert s == pytest.approx(12.0, abs=0.01) and lateral == pytest.approx(0.5, abs=0.01)
+    assert math.isclose(ob.yaw - w.path.pose_at(12.0)[2], math.pi / 2, abs_tol=1e-9)

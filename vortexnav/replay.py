@@ -179,7 +179,8 @@ def replay(
             m = image_error(feats.ids, uv, XY, keys_ids[switch.index], key.uv_px, key.XY)
             memory = memory.push(occupancy(spec, scan.points_robot))
             mu = memory.mu()
-            alpha_field = heading_alpha(vortex_field(spec, mu))
+            f = vortex_field(spec, mu)
+            alpha_field = heading_alpha(f)
             alpha = alpha_field if options.avoidance else 0.0
             H = activation(alpha, p.beta)
             cmd = closed_form_law(m.X, m.X_hat, state.phi, alpha, v_int, p, H=H)
@@ -222,6 +223,7 @@ def replay(
                 },
             )
             rec.grid(t_ns, mu, cell_size=spec.cell_size, lateral=spec.lateral)
+            rec.vortex(t_ns, f, alpha_field, H)
             if step % 30 == 0:
                 rec.scene(t_ns, boxes)
             if switched or step % 30 == 0:

@@ -4,6 +4,7 @@ A sweep file (TOML)::
 
     name = "paper-d-minimum"
     world = "../datasets/worlds/paper.toml"   # taught once per feature seed (relative to file)
+    # db = "../runs/paper/db"                 # optional: replay an existing database instead
     scenarios = ["../datasets/scenarios/D.toml"]
     feature_seeds = [1, 2, 3]                 # optional: re-draw the features with these seeds
     seeds = [0]                               # replay seeds (default [0])
@@ -88,6 +89,7 @@ class SweepSpec:
     max_time_s: float | None = None
     params: tuple[tuple[str, tuple[float, ...]], ...] = ()
     random_obstacles: RandomObstacles = RandomObstacles()
+    db: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -218,6 +220,13 @@ def load_sweep(path: str | Path) -> SweepSpec:
                 if key != "offset_m" and kw[key][0] <= 0:
                     raise _fail(file, f"random_obstacles.{key}", "sizes must be > 0")
         ro = RandomObstacles(**kw)
+    db = None
+    if "db" in data:
+        if not isinstance(data["db"], str):
+            raise _fail(file, "db", "expected a path string")
+        if "feature_seeds" in data:
+            raise _fail(file, "db", "a database fixes the features: drop feature_seeds")
+        db = (base / data["db"]).resolve()
     name = data.get("name", file.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise _fail(file, "name", f"expected a plain name, got {name!r}")
@@ -232,6 +241,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         None if max_time is None else float(max_time),
         tuple(params),
         ro,
+        db,
     )
 
 
@@ -286,11 +296,10 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
     for fseed in spec.feature_seeds:
         tag = "world" if fseed is None else f"features-{fseed:03d}"
         wdir = out / "teach" / tag
-        if fseed is None:
-            world_file = str(spec.world)
-        else:
-            world_file = str(wdir / "world.toml")
-        teach_tasks.append(TeachTask(fseed, world_file, str(wdir / "teach.mcap"), str(wdir / "db")))
+        world_file = str(spec.world) if fseed is None else str(wdir / "world.toml")
+        db_dir = str(spec.db) if spec.db else str(wdir / "db")
+        if spec.db is None:
+            teach_tasks.append(TeachTask(fseed, world_file, str(wdir / "teach.mcap"), db_dir))
         for (sname, stext, sfile), seed, avoid, values in itertools.product(
             scen_texts, spec.seeds, spec.avoidance, grid
         ):
@@ -305,7 +314,7 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
                     sname,
                     stext,
                     sfile,
-                    str(wdir / "db"),
+                    db_dir,
                     fseed,
                     seed,
                     avoid,
@@ -480,6 +489,8 @@ def run_sweep(
         for f in cf.as_completed(futures):
             f.result()
         world_of = {t.db_dir: t.world_file for t in teach_tasks}
+        if spec.db is not None:
+            world_of[str(spec.db)] = str(spec.world)
         futures = [ex.submit(run_task, r, world_of[r.db_dir]) for r in runs]
         with tqdm(total=len(futures), disable=show, desc=f"sweep {spec.name}", unit="run") as bar:
             for f in cf.as_completed(futures):

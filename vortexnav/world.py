@@ -15,6 +15,8 @@ A **world** file describes the taught path, the visual features and the sensors:
     count = 280                       # generated: uniform in the band around the path,
     distance_m = [5.0, 25.0]          #   horizontal distance from the path [m]
     height_m = [0.4, 1.4]             #   centre height above the ground [m]
+    # outside = { count = 300, distance_m = [6.0, 25.0] }   # ... or per side of the loop,
+    # inside = { count = 80, distance_m = [3.0, 20.0] }     #   instead of count/distance_m
     # positions = [[x, y, z], ...]    # ... or explicit centres (not with count/distance/height)
 
     [camera]      # optional; width, height, hfov_deg, near, far, min_pixels
@@ -280,16 +282,33 @@ def _read_toml(path: str | Path, label: str | None = None) -> tuple[str, dict[st
     return text, data, name
 
 
+def inside_loop(path: ClosedPath, xy: np.ndarray) -> np.ndarray:
+    """(n,) bool: whether each of the (n, 2) points lies inside the closed path (even-odd
+    ray casting against the path's dense polyline)."""
+    q = np.asarray(xy, dtype=float).reshape(-1, 2)
+    a = path.points
+    b = np.roll(a, -1, axis=0)
+    inside = np.zeros(len(q), dtype=bool)
+    for (x1, y1), (x2, y2) in zip(a, b, strict=True):
+        crosses = (y1 > q[:, 1]) != (y2 > q[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_at = x1 + (q[:, 1] - y1) * (x2 - x1) / (y2 - y1)
+        inside ^= crosses & (q[:, 0] < x_at)
+    return inside
+
+
 def generate_features(
     path: ClosedPath,
     rng: np.random.Generator,
     count: int,
     distance_m: tuple[float, float],
     height_m: tuple[float, float],
+    side: str = "any",
 ) -> np.ndarray:
     """``count`` sphere centres (count, 3) uniform over the ground area whose horizontal distance
-    to the path is in ``distance_m``, at heights uniform in ``height_m``. Deterministic for a
-    given generator state (rejection sampling in batches of 1024)."""
+    to the path is in ``distance_m`` (and, for ``side`` "inside"/"outside", on that side of the
+    loop), at heights uniform in ``height_m``. Deterministic for a given generator state
+    (rejection sampling in batches of 1024)."""
     lo, hi = distance_m
     bb_min = path.points.min(axis=0) - hi
     bb_max = path.points.max(axis=0) + hi
@@ -298,7 +317,10 @@ def generate_features(
     for _ in range(1000):
         xy = rng.uniform(bb_min, bb_max, size=(1024, 2))
         d = path.distance_to(xy)
-        ok = xy[(d >= lo) & (d <= hi)]
+        keep = (d >= lo) & (d <= hi)
+        if side != "any":
+            keep &= inside_loop(path, xy) == (side == "inside")
+        ok = xy[keep]
         kept.append(ok)
         n += len(ok)
         if n >= count:
@@ -335,11 +357,13 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
         top["features"],
         "features",
         required=("radius",),
-        optional=("color", "count", "distance_m", "height_m", "positions"),
+        optional=("color", "count", "distance_m", "height_m", "positions", "outside", "inside"),
     )
     radius = r.number(ft["radius"], "features.radius", positive=True)
     fcolor = r.color(ft["color"], "features.color") if "color" in ft else DEFAULT_FEATURE_COLOR
-    generator_keys = [k for k in ("count", "distance_m", "height_m") if k in ft]
+    generator_keys = [
+        k for k in ("count", "distance_m", "height_m", "outside", "inside") if k in ft
+    ]
     if "positions" in ft:
         if generator_keys:
             raise r.fail(
@@ -347,6 +371,23 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
                 "give either positions or count/distance_m/height_m",
             )
         feats = r.points(ft["positions"], "features.positions", 3)
+    elif "outside" in ft or "inside" in ft:
+        for key in ("count", "distance_m"):
+            if key in ft:
+                raise r.fail(f"features.{key}", "give either count/distance_m or outside/inside")
+        if "height_m" not in ft:
+            raise r.fail("features.height_m", "missing")
+        height = r.band(ft["height_m"], "features.height_m")
+        rng = np.random.default_rng(seed)
+        groups = []
+        for side in ("outside", "inside"):  # this order: the generator is shared
+            if side not in ft:
+                continue
+            g = r.table(ft[side], f"features.{side}", required=("count", "distance_m"))
+            count = r.integer(g["count"], f"features.{side}.count", minimum=1)
+            dist = r.band(g["distance_m"], f"features.{side}.distance_m")
+            groups.append(generate_features(path, rng, count, dist, height, side))
+        feats = np.concatenate(groups)
     else:
         for key in ("count", "distance_m", "height_m"):
             if key not in ft:
@@ -412,6 +453,24 @@ def parse_world(text: str, source_path: str | Path) -> World:
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{label}: TOML syntax error: {err}") from None
     return _parse_world(text, data, label, label)
+
+
+def obstacle_on_path(
+    path: ClosedPath,
+    name: str,
+    s: float,
+    size: tuple[float, float, float],
+    *,
+    lateral: float = 0.0,
+    yaw_to_path_deg: float = 0.0,
+    color: tuple[float, float, float] | None = None,
+) -> Obstacle:
+    """A box placed relative to the taught path: centred at arc length ``s`` [m], ``lateral`` [m]
+    to the left of the path (negative: right), its own x axis at ``yaw_to_path_deg`` from the
+    path tangent (counter-clockwise). Handy for writing scenarios that really block the path."""
+    x, y, th = path.pose_at(float(s))
+    cx, cy = x - lateral * math.sin(th), y + lateral * math.cos(th)
+    return Obstacle(name, (cx, cy), size, th + math.radians(yaw_to_path_deg), color)
 
 
 def load_world(path: str | Path) -> World:

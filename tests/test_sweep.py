@@ -1,0 +1,94 @@
+"""Sweeps (issue 7): spec validation, resume, and the same metrics on both engines."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from vortexnav.errors import ConfigError
+from vortexnav.sweep import load_sweep, plan, run_sweep, world_text_with_seed
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "datasets" / "scenarios"
+WORLD = Path(__file__).resolve().parent.parent / "datasets" / "worlds" / "paper.toml"
+
+
+def _spec(tmp_path, db, extra=""):
+    f = tmp_path / "small.toml"
+    f.write_text(
+        f'name = "small"\nworld = "{WORLD}"\ndb = "{db}"\n'
+        f'scenarios = ["{SCENARIOS / "A.toml"}"]\nseeds = [0]\navoidance = [true, false]\n'
+        f"max_time_s = 3.0\n{extra}"
+    )
+    return f
+
+
+def test_spec_validation(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f'world = "{WORLD}"\nscenarios = []\nsedes = [1]\n')
+    with pytest.raises(ConfigError, match="sedes"):
+        load_sweep(bad)
+    bad.write_text(f'world = "{WORLD}"\nscenarios = ["nope.toml"]\n')
+    with pytest.raises(ConfigError, match=r"nope\.toml"):
+        load_sweep(bad)
+    bad.write_text(f'world = "{WORLD}"\nscenarios = []\n[params]\nz = [0.2]\n')
+    with pytest.raises(ConfigError, match="Theorem 1"):
+        load_sweep(bad)
+
+
+def test_plan_grid_and_random_obstacles(tmp_path):
+    f = tmp_path / "grid.toml"
+    f.write_text(
+        f'world = "{WORLD}"\nscenarios = ["{SCENARIOS / "A.toml"}", "{SCENARIOS / "D.toml"}"]\n'
+        "seeds = [0, 1]\nfeature_seeds = [3, 4]\n[params]\nbeta = [0.3, 0.45]\n"
+        "[random_obstacles]\ncount = 5\nboxes = 2\n"
+    )
+    teach, runs = plan(load_sweep(f), tmp_path / "out")
+    assert len(teach) == 2
+    assert len(runs) == (2 + 5) * 2 * 2 * 2
+    assert len({r.run_id for r in runs}) == len(runs)
+    assert sum("[[obstacles]]" in r.scenario_text for r in runs) == len(runs)
+
+
+def test_world_seed_rewrite():
+    text = WORLD.read_text()
+    new = world_text_with_seed(text, 42)
+    assert "seed = 42" in new and new.count("\nseed =") <= 1
+    assert new.split("[path]")[1] == text.split("[path]")[1]
+
+
+@pytest.mark.slow
+def test_local_and_dask_engines_agree_and_resume(database, tmp_path):
+    pytest.importorskip("distributed")
+    spec = _spec(tmp_path, database.path)
+    local = run_sweep(spec, tmp_path / "local", engine="local", workers=2, progress=False)
+    dask = run_sweep(spec, tmp_path / "dask", engine="dask", workers=2, progress=False)
+    cols = [
+        "run_id",
+        "status",
+        "e_mean_px",
+        "delta_cm",
+        "collisions",
+        "steps",
+        "key_images_reached",
+    ]
+    a, b = local.to_pandas()[cols], dask.to_pandas()[cols]
+    assert len(a) == 2 and (a.status == "ok").all()
+    pd.testing.assert_frame_equal(a, b)
+    assert (tmp_path / "local" / "results.csv").is_file()
+    assert (tmp_path / "local" / "summary.md").is_file()
+    # resume: nothing is replayed again, the results are the same
+    again = run_sweep(spec, tmp_path / "local", engine="local", workers=1, progress=False)
+    assert again.to_pandas()["cached"].all()
+    pd.testing.assert_frame_equal(again.to_pandas()[cols], a)
+
+
+@pytest.mark.slow
+def test_failing_run_is_recorded_not_fatal(database, tmp_path):
+    spec = _spec(tmp_path, database.path)
+    broken = tmp_path / "broken.toml"
+    broken.write_text(spec.read_text().replace(f'db = "{database.path}"', f'db = "{tmp_path}"'))
+    r = run_sweep(broken, tmp_path / "out", engine="local", workers=1, progress=False)
+    df = r.to_pandas()
+    assert (df.status == "failed").all() and df.error.str.contains("database").all()
