@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -79,6 +80,9 @@ class ReplayResult:
     delta_cm: float
     collisions: int
     min_clearance_m: float
+    timings_s: dict[str, float] = field(default_factory=dict)
+    """Total wall-clock time per stage of the loop: render, features, scan, contact, grid,
+    control, physics, logging."""
 
 
 def _obstacle_boxes(obstacles):
@@ -105,6 +109,7 @@ def replay(
     from vortexnav.database import load_database
     from vortexnav.io.writer import Recorder
     from vortexnav.sim import Simulator
+    from vortexnav.sim.simulator import Frame
     from vortexnav.world import load_scenario
 
     options = options or ReplayOptions()
@@ -160,15 +165,23 @@ def replay(
         tqdm(total=db.n_keys, disable=show, desc=f"replay {scn.name}", unit="key") as bar,
     ):
         sim.reset(x0, y0, th0, 0.0)
+        clock = _StageClock()
         for step in range(max_steps):
             t_ns = step_time_ns(step)
-            frame = sim.render()
+            clock.start()
+            rgb, seg = sim.capture()
+            clock.lap("render")
+            feats = sim.extract_features(seg)
+            clock.lap("features")
+            frame = Frame(rgb=rgb, features=feats, state=sim.state)
             scan = sim.scan()
+            clock.lap("scan")
             contact = sim.contact()
             state = sim.state
+            clock.lap("contact")
             record_sensors(rec, sim, t_ns, frame, scan)
+            clock.lap("logging")
             key = db.keys[switch.index]
-            feats = frame.features
             uv = np.asarray(feats.uv, dtype=float)
             XY = np.asarray(feats.XY, dtype=float)
             if options.pixel_noise_px > 0 and len(uv):
@@ -177,14 +190,18 @@ def replay(
                 cam = scn.world.camera
                 XY = XY + noise / np.array([cam.fx, cam.fy])
             m = image_error(feats.ids, uv, XY, keys_ids[switch.index], key.uv_px, key.XY)
+            clock.lap("features")
             memory = memory.push(occupancy(spec, scan.points_robot))
             mu = memory.mu()
             f = vortex_field(spec, mu)
             alpha_field = heading_alpha(f)
             alpha = alpha_field if options.avoidance else 0.0
             H = activation(alpha, p.beta)
+            clock.lap("grid")
             cmd = closed_form_law(m.X, m.X_hat, state.phi, alpha, v_int, p, H=H)
+            clock.lap("control")
             applied = sim.step(cmd.v, cmd.omega, cmd.phi_dot, dt)
+            clock.lap("physics")
             v_int += (p.v_hat - applied.v) * dt
             steps = step + 1
             next_switch = switch.update(m.e_px if m.n_matched else None)
@@ -228,6 +245,7 @@ def replay(
                 rec.scene(t_ns, boxes)
             if switched or step % 30 == 0:
                 rec.key_image(t_ns, db.key_image_bytes(next_switch.index))
+            clock.lap("logging")
             if m.n_matched:
                 e_sum += m.e_px
                 e_n += 1
@@ -269,5 +287,30 @@ def replay(
         n_coll,
     )
     return ReplayResult(
-        Path(out), steps, switch.done, stop_reason, reached, e_mean, delta_cm, n_coll, min_clear
+        Path(out),
+        steps,
+        switch.done,
+        stop_reason,
+        reached,
+        e_mean,
+        delta_cm,
+        n_coll,
+        min_clear,
+        dict(clock.totals),
     )
+
+
+class _StageClock:
+    """Accumulates wall-clock time per named stage of a loop (for the benchmark)."""
+
+    def __init__(self) -> None:
+        self.totals: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def start(self) -> None:
+        self._t = time.perf_counter()
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self.totals[stage] = self.totals.get(stage, 0.0) + now - self._t
+        self._t = now

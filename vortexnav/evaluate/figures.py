@@ -126,6 +126,7 @@ def plot_paths(
     key_poses: np.ndarray | None = None,
     colors: Mapping[str, str] | None = None,
     title: str | None = None,
+    margin_m: float | None = 5.0,
 ) -> Axes:
     """Fig. 3: top view (world frame, metres) of the taught and replayed paths.
 
@@ -141,6 +142,8 @@ def plot_paths(
             last one (the pose Δ is measured to) circled in black.
         colors: run name -> colour, overriding :func:`run_colors`.
         title: axes title.
+        margin_m: show the box around the taught and replayed paths with this margin [m]
+            (farther features are cut off); None shows everything.
     """
     palette = {**run_colors(list(runs)), **(dict(colors) if colors else {})}
     if features_xy is not None:
@@ -231,7 +234,17 @@ def plot_paths(
         if x.size:
             ax.plot(x[0], y[0], marker="o", markersize=4, color=color, zorder=5)
             ax.plot(x[-1], y[-1], marker="x", markersize=6, color=color, zorder=5)
-    ax.set_aspect("equal", adjustable="datalim")
+    if margin_m is not None:
+        pts = [taught] + [
+            np.column_stack((np.asarray(x, float), np.asarray(y, float))) for x, y in runs.values()
+        ]
+        allp = np.concatenate([q for q in pts if q.size])
+        lo, hi = allp.min(axis=0) - margin_m, allp.max(axis=0) + margin_m
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal", adjustable="box")
+    else:
+        ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, linewidth=0.3, alpha=0.5)

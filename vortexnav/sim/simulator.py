@@ -388,6 +388,11 @@ class Simulator:
         """Render the camera (tiny renderer) and extract the visible features from the
         segmentation mask: a sphere is observed when at least ``camera.min_pixels`` of its pixels
         are visible; its image point is the centroid of those pixels."""
+        rgb, seg = self.capture()
+        return Frame(rgb=rgb, features=self.extract_features(seg), state=self.state)
+
+    def capture(self) -> tuple[np.ndarray, np.ndarray]:
+        """The raw camera image: rgb (H, W, 3) uint8 and the segmentation mask (H*W,) int64."""
         cid = self._client()
         cam = self.world.camera
         pos, quat = self._camera_link()
@@ -409,7 +414,12 @@ class Simulator:
         rgb = np.ascontiguousarray(
             np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3]
         )
-        seg = np.asarray(seg, dtype=np.int64).reshape(-1)
+        return rgb, np.asarray(seg, dtype=np.int64).reshape(-1)
+
+    def extract_features(self, seg: np.ndarray) -> FeatureObs:
+        """Ideal features from a segmentation mask (H*W,): ids, pixel centroids, normalized
+        coordinates and pixel counts of the spheres with >= ``camera.min_pixels`` pixels."""
+        cam = self.world.camera
         idx = self._lut[np.clip(seg + 1, 0, len(self._lut) - 1)]
         keep = idx >= 0
         fi = idx[keep]
@@ -419,8 +429,7 @@ class Simulator:
         sv = np.bincount(fi, weights=self._rows[keep], minlength=n)
         ids = np.flatnonzero(counts >= cam.min_pixels)
         uv = np.column_stack((su[ids] / counts[ids], sv[ids] / counts[ids]))
-        obs = FeatureObs(ids=ids, uv=uv, XY=cam.to_normalized(uv), n_pixels=counts[ids])
-        return Frame(rgb=rgb, features=obs, state=self.state)
+        return FeatureObs(ids=ids, uv=uv, XY=cam.to_normalized(uv), n_pixels=counts[ids])
 
     def scan(self) -> Scan:
         """Cast the scanner's rays (rayTestBatch, obstacles only) in the horizontal plane."""
