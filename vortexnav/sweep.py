@@ -55,6 +55,7 @@ _TOP_KEYS = {
     "name",
     "description",
     "world",
+    "db",
     "scenarios",
     "feature_seeds",
     "seeds",
