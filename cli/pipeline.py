@@ -88,6 +88,14 @@ def build_db(recording: str, out: str, spacing_px: float | None, force: bool) ->
 @click.option(
     "--no-avoidance", is_flag=True, help="Force H = 0: visual path following only (the baseline)."
 )
+@click.option(
+    "--switch-rule",
+    type=click.Choice(["raw", "matched-set"]),
+    default="raw",
+    show_default=True,
+    help="How 'e starts to rise' is judged: raw mean e (the paper) or on the features matched "
+    "at both steps (opt-in variant).",
+)
 @click.option("--max-time", default=None, type=float, help="Time limit [s].")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def replay(
@@ -97,6 +105,7 @@ def replay(
     seed: int,
     params: tuple[str, ...],
     no_avoidance: bool,
+    switch_rule: str,
     max_time: float | None,
     force: bool,
 ) -> None:
@@ -105,7 +114,13 @@ def replay(
     from vortexnav.replay import replay as run
 
     p = Params().with_overrides(parse_overrides(params))
-    opts = ReplayOptions(params=p, avoidance=not no_avoidance, seed=seed, max_time_s=max_time)
+    opts = ReplayOptions(
+        params=p,
+        avoidance=not no_avoidance,
+        seed=seed,
+        max_time_s=max_time,
+        switch_rule=switch_rule,
+    )
     r = run(db, scenario, out, options=opts, force=force)
     e = "n/a" if math.isnan(r.e_mean_px) else f"{r.e_mean_px:.1f} px"
     click.echo(

@@ -26,3 +26,27 @@ def test_last_key_sets_done_and_stays():
 def test_lost_features_reset_history():
     s = KeySwitch(0, 3, 10.0).update(5).update(None).update(6)
     assert s.index == 0
+
+
+def test_rise_judged_on_the_common_feature_set():
+    """A feature entering the view raises the raw mean e; on the features seen at both steps
+    the error still falls, so the key image is not reached yet."""
+    import numpy as np
+
+    from vortexnav.core.matching import matched_distances, rises
+
+    key_ids, key_uv = np.array([1, 2, 3]), np.array([[10.0, 0], [20, 0], [30, 0]])
+    prev = matched_distances(np.array([1, 2]), np.array([[12.0, 0], [22, 0]]), key_ids, key_uv)
+    now = matched_distances(
+        np.array([1, 2, 3]), np.array([[11.0, 0], [21, 0], [50, 0]]), key_ids, key_uv
+    )
+    assert np.mean(now[1]) > np.mean(prev[1])  # the raw mean rises (2 -> 7.33 px) ...
+    assert rises(prev, now) is False  # ... but not on features 1 and 2
+    s = KeySwitch(0, 3, 10.0).update(float(np.mean(prev[1])))
+    assert s.update(float(np.mean(now[1])), rises(prev, now)).index == 0
+    assert s.update(float(np.mean(now[1]))).index == 1  # the raw rule would switch
+    assert rises(None, now) is None
+    assert (
+        rises(prev, matched_distances(np.array([3]), np.array([[30.0, 0]]), key_ids, key_uv))
+        is None
+    )

@@ -25,7 +25,7 @@ from tqdm import tqdm
 from vortexnav import __version__
 from vortexnav.core.activation import activation
 from vortexnav.core.grid import GridMemory, GridSpec, occupancy
-from vortexnav.core.matching import image_error
+from vortexnav.core.matching import image_error, matched_distances, rises
 from vortexnav.core.switching import KeySwitch
 from vortexnav.core.visual import closed_form_law
 from vortexnav.core.vortex import heading_alpha, vortex_field
@@ -48,6 +48,10 @@ class ReplayOptions:
         max_time_s: time limit; None -> 2 x the teach duration + 10 s.
         lost_timeout_s: stop when no feature has matched for this long.
         stop_on_collision: stop at the first contact.
+        switch_rule: how "e starts to rise" is judged for the key-image switch: "raw" (the
+            paper's rule, the default: the mean e of each step as it is) or "matched-set"
+            (an opt-in variant: on the features matched at both steps, so a feature entering
+            or leaving the view does not fake a rise).
     """
 
     params: Params = field(default_factory=Params)
@@ -57,8 +61,13 @@ class ReplayOptions:
     max_time_s: float | None = None
     lost_timeout_s: float = 1.0
     stop_on_collision: bool = False
+    switch_rule: str = "raw"
 
     def __post_init__(self) -> None:
+        if self.switch_rule not in ("matched-set", "raw"):
+            raise ParameterError(
+                f"switch_rule must be 'matched-set' or 'raw', got {self.switch_rule!r}"
+            )
         if not (math.isfinite(self.pixel_noise_px) and self.pixel_noise_px >= 0):
             raise ParameterError(f"pixel_noise_px must be >= 0, got {self.pixel_noise_px}")
         if self.max_time_s is not None and not (
@@ -135,6 +144,7 @@ def replay(
     lost_steps_max = max(1, round(options.lost_timeout_s / dt))
     keys_ids = [k.ids for k in db.keys]
     v_int = 0.0
+    prev_dists = None
     lost = 0
     stop_reason = "time_limit"
     e_sum, e_n, n_coll, min_clear = 0.0, 0, 0, math.inf
@@ -146,6 +156,7 @@ def replay(
         **{k: repr(v) for k, v in p.to_dict().items()},
         "seed": str(options.seed),
         "avoidance": str(options.avoidance).lower(),
+        "switch_rule": options.switch_rule,
         "pixel_noise_px": repr(options.pixel_noise_px),
         "scenario_name": scn.name,
         "scenario_file": str(scn.source_path),
@@ -190,6 +201,8 @@ def replay(
                 cam = scn.world.camera
                 XY = XY + noise / np.array([cam.fx, cam.fy])
             m = image_error(feats.ids, uv, XY, keys_ids[switch.index], key.uv_px, key.XY)
+            dists = matched_distances(feats.ids, uv, keys_ids[switch.index], key.uv_px)
+            rising = rises(prev_dists, dists) if options.switch_rule == "matched-set" else None
             clock.lap("features")
             memory = memory.push(occupancy(spec, scan.points_robot))
             mu = memory.mu()
@@ -204,7 +217,7 @@ def replay(
             clock.lap("physics")
             v_int += (p.v_hat - applied.v) * dt
             steps = step + 1
-            next_switch = switch.update(m.e_px if m.n_matched else None)
+            next_switch = switch.update(m.e_px if m.n_matched else None, rising)
             switched = next_switch.index != switch.index or (next_switch.done and not switch.done)
             if switched:
                 log.info("key image %d reached at step %d, e = %.2f px", switch.index, step, m.e_px)
@@ -251,6 +264,7 @@ def replay(
                 e_n += 1
             n_coll += int(contact.collision)
             min_clear = min(min_clear, contact.min_clearance)
+            prev_dists = None if next_switch.index != switch.index or not m.n_matched else dists
             switch = next_switch
             if switch.done:
                 stop_reason = "completed"

@@ -9,6 +9,7 @@ A sweep file (TOML)::
     feature_seeds = [1, 2, 3]                 # optional: re-draw the features with these seeds
     seeds = [0]                               # replay seeds (default [0])
     avoidance = [true]                        # optional; [true, false] adds the baseline
+    switch_rules = ["raw"]                    # optional; "matched-set" adds that variant
     max_time_s = 90.0                         # optional time limit of each replay
     [params]                                  # optional grids, one list per parameter
     beta = [0.3, 0.45]
@@ -60,6 +61,7 @@ _TOP_KEYS = {
     "feature_seeds",
     "seeds",
     "avoidance",
+    "switch_rules",
     "max_time_s",
     "params",
     "random_obstacles",
@@ -91,6 +93,7 @@ class SweepSpec:
     params: tuple[tuple[str, tuple[float, ...]], ...] = ()
     random_obstacles: RandomObstacles = RandomObstacles()
     db: Path | None = None
+    switch_rules: tuple[str, ...] = ("raw",)
 
 
 @dataclass(frozen=True)
@@ -116,6 +119,7 @@ class RunTask:
     params: tuple[tuple[str, float], ...]
     max_time_s: float | None
     run_dir: str
+    switch_rule: str = "raw"
 
 
 def _fail(file: Path, where: str, msg: str) -> ConfigError:
@@ -228,6 +232,9 @@ def load_sweep(path: str | Path) -> SweepSpec:
         if "feature_seeds" in data:
             raise _fail(file, "db", "a database fixes the features: drop feature_seeds")
         db = (base / data["db"]).resolve()
+    rules = data.get("switch_rules", ["raw"])
+    if not isinstance(rules, list) or not rules or not set(rules) <= {"raw", "matched-set"}:
+        raise _fail(file, "switch_rules", f'expected a list of "raw"/"matched-set", got {rules!r}')
     name = data.get("name", file.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise _fail(file, "name", f"expected a plain name, got {name!r}")
@@ -243,6 +250,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         tuple(params),
         ro,
         db,
+        tuple(rules),
     )
 
 
@@ -301,12 +309,13 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
         db_dir = str(spec.db) if spec.db else str(wdir / "db")
         if spec.db is None:
             teach_tasks.append(TeachTask(fseed, world_file, str(wdir / "teach.mcap"), db_dir))
-        for (sname, stext, sfile), seed, avoid, values in itertools.product(
-            scen_texts, spec.seeds, spec.avoidance, grid
+        for (sname, stext, sfile), seed, avoid, rule, values in itertools.product(
+            scen_texts, spec.seeds, spec.avoidance, spec.switch_rules, grid
         ):
             pv = tuple(zip(grid_keys, values, strict=True))
             label = "_".join(
                 [sname, tag, f"seed{seed}", "avoid" if avoid else "noavoid"]
+                + ([] if rule == "raw" else [rule])
                 + [f"{k}{v:g}" for k, v in pv]
             )
             runs.append(
@@ -322,6 +331,7 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
                     pv,
                     spec.max_time_s,
                     str(out / "runs" / label),
+                    rule,
                 )
             )
     return teach_tasks, runs
@@ -358,6 +368,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
         "feature_seed": task.feature_seed,
         "seed": task.seed,
         "avoidance": task.avoidance,
+        "switch_rule": task.switch_rule,
         **dict(task.params),
     }
     done = run_dir / "metrics.json"
@@ -382,6 +393,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
             avoidance=task.avoidance,
             seed=task.seed,
             max_time_s=task.max_time_s,
+            switch_rule=task.switch_rule,
         )
         run_dir.mkdir(parents=True, exist_ok=True)
         replay(task.db_dir, scenario, mcap, options=opts, force=True, progress=False)

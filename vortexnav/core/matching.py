@@ -51,3 +51,28 @@ def image_error(
     X_hat = float(np.mean(np.asarray(key_XY, dtype=float)[i_key, 0]))
     e = float(np.mean(np.hypot(uv[:, 0] - kuv[:, 0], uv[:, 1] - kuv[:, 1])))
     return ImageError(X, X_hat, e, n)
+
+
+def matched_distances(
+    ids: np.ndarray, uv_px: np.ndarray, key_ids: np.ndarray, key_uv_px: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(common ids (n,), pixel distance of each between I and I^ (n,) [px]), ids sorted."""
+    common, i_cur, i_key = np.intersect1d(
+        np.asarray(ids), np.asarray(key_ids), assume_unique=True, return_indices=True
+    )
+    d = np.asarray(uv_px, dtype=float)[i_cur] - np.asarray(key_uv_px, dtype=float)[i_key]
+    return common, np.hypot(d[:, 0], d[:, 1])
+
+
+def rises(
+    prev: tuple[np.ndarray, np.ndarray] | None, now: tuple[np.ndarray, np.ndarray]
+) -> bool | None:
+    """Whether the image error rises from ``prev`` to ``now`` (each from
+    :func:`matched_distances` against the same key image), judged on the features present at
+    both steps; None when they share no feature."""
+    if prev is None:
+        return None
+    common, i_prev, i_now = np.intersect1d(prev[0], now[0], assume_unique=True, return_indices=True)
+    if common.size == 0:
+        return None
+    return bool(np.mean(now[1][i_now]) > np.mean(prev[1][i_prev]))

@@ -2,8 +2,13 @@
 
 The desired key image I^ is reached "as soon as the image error e is below a threshold tau, and
 starts to rise". We read it as: at step k, I^ is reached when the previous error e_{k-1} < tau and
-e_k > e_{k-1} (the minimum of e fell below tau and e now rises). The next key image then becomes
-the target; the error history restarts with it.
+e rises at step k (the minimum of e fell below tau). The next key image then becomes the target;
+the error history restarts with it.
+
+Without ``rising`` the raw rule e_k > e_{k-1} is used (the paper's, the default of a replay).
+The opt-in "matched-set" variant passes ``rising`` judged on the features matched at both steps
+(:func:`vortexnav.core.matching.rises`): a feature entering or leaving the view changes the
+matched set and can make the raw mean e jump up while the robot still approaches the key.
 """
 
 from __future__ import annotations
@@ -29,17 +34,21 @@ class KeySwitch:
     last_e_px: float | None = None
     done: bool = False
 
-    def reached(self, e_px: float) -> bool:
-        """True when e_px marks the target as reached (e was below tau and starts to rise)."""
-        return self.last_e_px is not None and self.last_e_px < self.tau_px and e_px > self.last_e_px
+    def reached(self, e_px: float, rising: bool | None = None) -> bool:
+        """True when e_px marks the target as reached (e was below tau and starts to rise).
+        ``rising``: whether e rises on the features matched at both steps (None: e_px > last)."""
+        if self.last_e_px is None or self.last_e_px >= self.tau_px:
+            return False
+        return e_px > self.last_e_px if rising is None else rising
 
-    def update(self, e_px: float | None) -> KeySwitch:
-        """Feed this step's error (None when no feature is matched); returns the next state."""
+    def update(self, e_px: float | None, rising: bool | None = None) -> KeySwitch:
+        """Feed this step's error (None when no feature is matched) and, optionally, whether it
+        rises on a constant feature set; returns the next state."""
         if self.done:
             return self
         if e_px is None:
             return KeySwitch(self.index, self.n_keys, self.tau_px, None, False)
-        if self.reached(e_px):
+        if self.reached(e_px, rising):
             if self.index + 1 >= self.n_keys:
                 return KeySwitch(self.index, self.n_keys, self.tau_px, e_px, True)
             return KeySwitch(self.index + 1, self.n_keys, self.tau_px, None, False)
