@@ -276,7 +276,7 @@ def replay(
             if contact.collision and options.stop_on_collision:
                 stop_reason = "collision"
                 break
-        final = sim.state
+        final = state  # the last logged pose: the one evaluate measures Delta from
         kx, ky, _ = db.keys[-1].pose
         delta_cm = 100.0 * math.hypot(final.x - kx, final.y - ky)
         reached = db.n_keys if switch.done else switch.index
