@@ -61,6 +61,10 @@ def load_run(recording_path: str | Path, db: Database) -> LoadedRun:
     except (KeyError, tomllib.TOMLDecodeError) as err:
         raise RecordingError(f"{recording_path}: metadata lacks the scenario ({err})") from None
     name = meta.get("scenario_name") or Path(recording_path).stem
+    if meta.get("switch_rule", "raw") != "raw":  # variants are named so, set beside the paper
+        name += f"-{meta['switch_rule']}"
+    if meta.get("avoidance") == "false":
+        name += "-no-avoidance"
     return LoadedRun(Path(recording_path), name, control, dict(meta), scenario)
 
 
