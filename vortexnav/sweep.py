@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
-import hashlib
 import itertools
 import json
 import logging
@@ -49,6 +48,7 @@ import numpy as np
 from tqdm import tqdm
 
 from vortexnav.errors import ConfigError, VortexnavError
+from vortexnav.io.reader import file_sha256
 
 log = logging.getLogger(__name__)
 
@@ -376,7 +376,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
     if done.is_file() and mcap.is_file():
         try:
             stored = json.loads(done.read_text())
-            if stored.get("recording_sha256") == _sha256(mcap):
+            if stored.get("recording_sha256") == file_sha256(mcap):
                 return {**row, **stored["metrics"], "status": "ok", "error": "", "cached": True}
         except (OSError, ValueError, KeyError):
             pass
@@ -401,7 +401,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
         tmp = done.with_suffix(".json.partial")
         tmp.write_text(
             json.dumps(
-                {"recording_sha256": _sha256(mcap), "metrics": metrics, "task": asdict(task)},
+                {"recording_sha256": file_sha256(mcap), "metrics": metrics, "task": asdict(task)},
                 sort_keys=True,
                 indent=1,
             )
@@ -411,14 +411,6 @@ def run_task(task: RunTask, world_file: str) -> dict:
     except Exception as err:  # a failing run is a result, not the end of the sweep
         log.warning("run %s failed: %s", task.run_id, err)
         return {**row, "status": "failed", "error": f"{type(err).__name__}: {err}", "cached": False}
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 @contextlib.contextmanager
