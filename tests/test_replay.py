@@ -148,3 +148,14 @@ def test_bad_replay_inputs(database, tmp_path):
     )
     code, output = run("--scenario", str(bad), "--out", out)
     assert code == 2 and "yaw_dg" in output, output
+
+
+def test_matched_set_variant_runs_and_is_recorded(database, tmp_path):
+    out = tmp_path / "variant.mcap"
+    opts = ReplayOptions(max_time_s=4.0, switch_rule="matched-set")
+    r = replay(database.path, SCENARIOS / "A.toml", out, options=opts, progress=False)
+    rec = Recording.open(out)
+    assert rec.metadata["vortexnav"]["switch_rule"] == "matched-set"
+    assert r.key_images_reached >= 2
+    with pytest.raises(ValueError, match="switch_rule"):
+        ReplayOptions(switch_rule="sometimes")

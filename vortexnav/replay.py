@@ -201,8 +201,10 @@ def replay(
                 cam = scn.world.camera
                 XY = XY + noise / np.array([cam.fx, cam.fy])
             m = image_error(feats.ids, uv, XY, keys_ids[switch.index], key.uv_px, key.XY)
-            dists = matched_distances(feats.ids, uv, keys_ids[switch.index], key.uv_px)
-            rising = rises(prev_dists, dists) if options.switch_rule == "matched-set" else None
+            dists, rising = None, None
+            if options.switch_rule == "matched-set":
+                dists = matched_distances(feats.ids, uv, keys_ids[switch.index], key.uv_px)
+                rising = rises(prev_dists, dists)
             clock.lap("features")
             memory = memory.push(occupancy(spec, scan.points_robot))
             mu = memory.mu()
