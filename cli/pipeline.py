@@ -90,11 +90,12 @@ def build_db(recording: str, out: str, spacing_px: float | None, force: bool) ->
 )
 @click.option(
     "--switch-rule",
-    type=click.Choice(["raw", "matched-set"]),
+    type=click.Choice(["raw", "matched-set", "fallback"]),
     default="raw",
     show_default=True,
-    help="How 'e starts to rise' is judged: raw mean e (the paper) or on the features matched "
-    "at both steps (opt-in variant).",
+    help="Key-image switching: raw (the paper: e < tau and the mean e rises), matched-set "
+    "(opt-in: the rise judged on the features matched at both steps) or fallback (opt-in: "
+    "the paper's rule, plus a switch when the next key image looks closer for 5 steps).",
 )
 @click.option("--max-time", default=None, type=float, help="Time limit [s].")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")

@@ -150,12 +150,15 @@ def test_bad_replay_inputs(database, tmp_path):
     assert code == 2 and "yaw_dg" in output, output
 
 
-def test_matched_set_variant_runs_and_is_recorded(database, tmp_path):
+@pytest.mark.parametrize("rule", ["matched-set", "fallback"])
+def test_switch_rule_variants_run_and_are_recorded(database, tmp_path, rule):
     out = tmp_path / "variant.mcap"
-    opts = ReplayOptions(max_time_s=4.0, switch_rule="matched-set")
+    opts = ReplayOptions(max_time_s=4.0, switch_rule=rule)
     r = replay(database.path, SCENARIOS / "A.toml", out, options=opts, progress=False)
     rec = Recording.open(out)
-    assert rec.metadata["vortexnav"]["switch_rule"] == "matched-set"
+    assert rec.metadata["vortexnav"]["switch_rule"] == rule
     assert r.key_images_reached >= 2
+    df = rec.control_frame()
+    assert "fallback" in df.columns and df.fallback.dtype == bool
     with pytest.raises(ValueError, match="switch_rule"):
         ReplayOptions(switch_rule="sometimes")

@@ -50,3 +50,9 @@ def test_rise_judged_on_the_common_feature_set():
         rises(prev, matched_distances(np.array([3]), np.array([[30.0, 0]]), key_ids, key_uv))
         is None
     )
+
+
+def test_advance_skips_to_next_and_finishes_on_last():
+    s = KeySwitch(0, 2, 10.0).update(30.0).advance()
+    assert s.index == 1 and s.last_e_px is None and not s.done
+    assert s.advance().done and s.advance().index == 1

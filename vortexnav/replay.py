@@ -35,6 +35,9 @@ from vortexnav.teach import record_sensors, step_time_ns, world_sha256
 
 log = logging.getLogger(__name__)
 
+SWITCH_RULES = ("raw", "matched-set", "fallback")
+FALLBACK_STEPS = 5  # steps in a row the next key image must look closer (fallback variant)
+
 
 @dataclass(frozen=True)
 class ReplayOptions:
@@ -51,7 +54,11 @@ class ReplayOptions:
         switch_rule: how "e starts to rise" is judged for the key-image switch: "raw" (the
             paper's rule, the default: the mean e of each step as it is) or "matched-set"
             (an opt-in variant: on the features matched at both steps, so a feature entering
-            or leaving the view does not fake a rise).
+            or leaving the view does not fake a rise) or "fallback" (an opt-in variant: the
+            paper's rule, plus a switch to the next key image once the image error with
+            respect to it has been smaller than with respect to the current one for
+            ``FALLBACK_STEPS`` steps in a row — for a robot that a detour left where e never
+            falls below tau).
     """
 
     params: Params = field(default_factory=Params)
@@ -64,9 +71,9 @@ class ReplayOptions:
     switch_rule: str = "raw"
 
     def __post_init__(self) -> None:
-        if self.switch_rule not in ("matched-set", "raw"):
+        if self.switch_rule not in SWITCH_RULES:
             raise ParameterError(
-                f"switch_rule must be 'matched-set' or 'raw', got {self.switch_rule!r}"
+                f"switch_rule must be one of {', '.join(SWITCH_RULES)}, got {self.switch_rule!r}"
             )
         if not (math.isfinite(self.pixel_noise_px) and self.pixel_noise_px >= 0):
             raise ParameterError(f"pixel_noise_px must be >= 0, got {self.pixel_noise_px}")
@@ -145,6 +152,7 @@ def replay(
     keys_ids = [k.ids for k in db.keys]
     v_int = 0.0
     prev_dists = None
+    closer_steps = 0
     lost = 0
     stop_reason = "time_limit"
     e_sum, e_n, n_coll, min_clear = 0.0, 0, 0, math.inf
@@ -205,6 +213,13 @@ def replay(
             if options.switch_rule == "matched-set":
                 dists = matched_distances(feats.ids, uv, keys_ids[switch.index], key.uv_px)
                 rising = rises(prev_dists, dists)
+            fallback = False
+            if options.switch_rule == "fallback" and switch.index + 1 < db.n_keys:
+                nk = db.keys[switch.index + 1]
+                m_next = image_error(feats.ids, uv, XY, nk.ids, nk.uv_px, nk.XY)
+                closer = m.n_matched and m_next.n_matched and m_next.e_px < m.e_px
+                closer_steps = closer_steps + 1 if closer else 0
+                fallback = closer_steps >= FALLBACK_STEPS
             clock.lap("features")
             memory = memory.push(occupancy(spec, scan.points_robot))
             mu = memory.mu()
@@ -220,6 +235,16 @@ def replay(
             v_int += (p.v_hat - applied.v) * dt
             steps = step + 1
             next_switch = switch.update(m.e_px if m.n_matched else None, rising)
+            if fallback and next_switch.index == switch.index and not next_switch.done:
+                next_switch = switch.advance()
+                log.info(
+                    "key image %d skipped at step %d (fallback), e = %.2f px",
+                    switch.index,
+                    step,
+                    m.e_px,
+                )
+            if next_switch.index != switch.index:
+                closer_steps = 0
             switched = next_switch.index != switch.index or (next_switch.done and not switch.done)
             if switched:
                 log.info("key image %d reached at step %d, e = %.2f px", switch.index, step, m.e_px)
@@ -252,6 +277,7 @@ def replay(
                     "phi_dot_applied": applied.phi_dot,
                     "v_integral": v_int,
                     "switched": switched,
+                    "fallback": fallback,
                 },
             )
             rec.grid(t_ns, mu, cell_size=spec.cell_size, lateral=spec.lateral)

@@ -9,7 +9,7 @@ A sweep file (TOML)::
     feature_seeds = [1, 2, 3]                 # optional: re-draw the features with these seeds
     seeds = [0]                               # replay seeds (default [0])
     avoidance = [true]                        # optional; [true, false] adds the baseline
-    switch_rules = ["raw"]                    # optional; "matched-set" adds that variant
+    switch_rules = ["raw"]                    # optional; "matched-set", "fallback": variants
     max_time_s = 90.0                         # optional time limit of each replay
     [params]                                  # optional grids, one list per parameter
     beta = [0.3, 0.45]
@@ -233,7 +233,11 @@ def load_sweep(path: str | Path) -> SweepSpec:
             raise _fail(file, "db", "a database fixes the features: drop feature_seeds")
         db = (base / data["db"]).resolve()
     rules = data.get("switch_rules", ["raw"])
-    if not isinstance(rules, list) or not rules or not set(rules) <= {"raw", "matched-set"}:
+    if (
+        not isinstance(rules, list)
+        or not rules
+        or not set(rules) <= {"raw", "matched-set", "fallback"}
+    ):
         raise _fail(file, "switch_rules", f'expected a list of "raw"/"matched-set", got {rules!r}')
     name = data.get("name", file.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):

@@ -41,6 +41,15 @@ class KeySwitch:
             return False
         return e_px > self.last_e_px if rising is None else rising
 
+    def advance(self) -> KeySwitch:
+        """Make the next key image the target now (the opt-in fallback of a replay); on the
+        last key image, mark the path done."""
+        if self.done:
+            return self
+        if self.index + 1 >= self.n_keys:
+            return KeySwitch(self.index, self.n_keys, self.tau_px, self.last_e_px, True)
+        return KeySwitch(self.index + 1, self.n_keys, self.tau_px, None, False)
+
     def update(self, e_px: float | None, rising: bool | None = None) -> KeySwitch:
         """Feed this step's error (None when no feature is matched) and, optionally, whether it
         rises on a constant feature set; returns the next state."""
