@@ -270,7 +270,7 @@ def world_text_with_seed(text: str, seed: int) -> str:
 
 def _random_scenarios(spec: SweepSpec) -> Iterator[tuple[str, str]]:
     """(name, scenario TOML text) of the random-obstacle scenarios (world path: the sweep's)."""
-    from vortexnav.world import load_world
+    from vortexnav.world import load_world, obstacle_on_path
 
     ro = spec.random_obstacles
     if ro.count == 0:
@@ -283,17 +283,18 @@ def _random_scenarios(spec: SweepSpec) -> Iterator[tuple[str, str]]:
         slots = rng.permutation(5)[: ro.boxes]
         for b, slot in enumerate(slots):
             s = 5.0 + (slot + rng.uniform(0.1, 0.9)) * (path.length - 10.0) / 5
-            x, y, th = path.pose_at(float(s))
             off = rng.uniform(*ro.offset_m)
-            cx, cy = x - off * math.sin(th), y + off * math.cos(th)
-            yaw = math.degrees(th) + 90.0 + rng.uniform(-45.0, 45.0)
-            sx, sy, sz = (rng.uniform(*ro.size_x), rng.uniform(*ro.size_y), rng.uniform(*ro.size_z))
+            yaw_to_path = 90.0 + rng.uniform(-45.0, 45.0)
+            size = (rng.uniform(*ro.size_x), rng.uniform(*ro.size_y), rng.uniform(*ro.size_z))
+            ob = obstacle_on_path(
+                path, f"box{b}", s, size, lateral=off, yaw_to_path_deg=yaw_to_path
+            )
             lines += [
                 "[[obstacles]]",
-                f'name = "box{b}"',
-                f"center = [{cx:.4f}, {cy:.4f}]",
-                f"size = [{sx:.3f}, {sy:.3f}, {sz:.3f}]",
-                f"yaw_deg = {yaw:.3f}",
+                f'name = "{ob.name}"',
+                f"center = [{ob.center[0]:.4f}, {ob.center[1]:.4f}]",
+                f"size = [{size[0]:.3f}, {size[1]:.3f}, {size[2]:.3f}]",
+                f"yaw_deg = {ob.yaw_deg:.3f}",
             ]
         yield f"random-{i:04d}", "\n".join(lines) + "\n"
 
