@@ -19,6 +19,7 @@ A **world** file describes the taught path, the visual features and the sensors:
     # inside = { count = 80, distance_m = [3.0, 20.0] }     #   instead of count/distance_m
     # positions = [[x, y, z], ...]    # ... or explicit centres (not with count/distance/height)
 
+    [posters]     # optional; textured boards facing the path (see _parse_posters)
     [camera]      # optional; width, height, hfov_deg, near, far, min_pixels
     [scanner]     # optional; range_m, n_rays, fov_deg, mount_forward, mount_height
     [robot]       # optional; body_size, body_offset, delta, camera_height, pan_limit_deg
@@ -121,6 +122,26 @@ class Obstacle:
         return local @ np.array([[c, s], [-s, c]]) + np.asarray(self.center)
 
 
+@dataclass(frozen=True)
+class Poster:
+    """A textured board standing upright, visual only (no collision shape: the scanner and
+    contacts never see it), drawn by :func:`vortexnav.textures.poster_texture`.
+
+    Attributes:
+        center: (x, y, z) centre of the board in the world frame [m].
+        yaw: direction of the board's normal (the side facing the path) about world z [rad].
+        size: (width, height) [m].
+        texture_seed: seed of its texture; texture_px: texture side [px]; shapes: shapes drawn.
+    """
+
+    center: tuple[float, float, float]
+    yaw: float
+    size: tuple[float, float]
+    texture_seed: tuple[int, ...]
+    texture_px: int = 128
+    shapes: int = 24
+
+
 @dataclass(frozen=True, eq=False)
 class World:
     """The static world: taught path, features, sensors and robot.
@@ -133,6 +154,7 @@ class World:
         seed: the seed the features were generated with.
         source_text: the TOML text ("" when built in Python); source_path: its file.
         name: a label; feature_color: rgb 0..1 of the spheres.
+        posters: textured boards (the textured world; none in the paper's).
     """
 
     path: ClosedPath
@@ -146,8 +168,10 @@ class World:
     source_path: str = ""
     name: str = ""
     feature_color: tuple[float, float, float] = DEFAULT_FEATURE_COLOR
+    posters: tuple[Poster, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "posters", tuple(self.posters))
         feats = np.array(self.features, dtype=float).reshape(-1, 3)
         if not np.all(np.isfinite(feats)):
             raise ConfigError("world features must be finite")
@@ -332,13 +356,136 @@ def generate_features(
     return np.column_stack((xy, z))
 
 
+def _closed_polyline_distance(points: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(n,) distance [m] from the (n, 2) points ``xy`` to the closed polyline ``points``."""
+    a = np.asarray(points, dtype=float)
+    ab = np.roll(a, -1, axis=0) - a
+    p = np.asarray(xy, dtype=float).reshape(-1, 1, 2)
+    u = np.clip(((p - a) * ab).sum(axis=2) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+    return np.sqrt(((p - (a + u[..., None] * ab)) ** 2).sum(axis=2).min(axis=1))
+
+
+def generate_posters(
+    path: ClosedPath,
+    rng: np.random.Generator,
+    count: int,
+    distance_m: tuple[float, float],
+    side: str,
+    spacing_m: float,
+    twist_rad: float,
+    taken: np.ndarray,
+) -> np.ndarray:
+    """``count`` poster placements (count, 3) as (x, y, yaw): centres uniform over the ground
+    band ``distance_m`` from the path on ``side`` ("inside", "outside" or "any"), at least
+    ``spacing_m`` from each other and from the (k, 2) centres already ``taken``; yaw turns the
+    board's normal towards the nearest point of the path, then by a uniform twist in
+    ±``twist_rad``. Deterministic for a given generator state."""
+    lo, hi = distance_m
+    bb_min = path.points.min(axis=0) - hi
+    bb_max = path.points.max(axis=0) + hi
+    placed = [np.asarray(t, dtype=float) for t in np.asarray(taken, dtype=float).reshape(-1, 2)]
+    out: list[tuple[float, float, float]] = []
+    coarse = path.points[::10]  # chords of ~0.5 m: within a few mm of the path on gentle turns
+    idle = 0
+    for _ in range(50):
+        n_before = len(out)
+        if idle >= 5:  # five batches in a row without room for one more: the band is full
+            break
+        xy = rng.uniform(bb_min, bb_max, size=(1024, 2))
+        d0 = _closed_polyline_distance(coarse, xy)
+        xy = xy[(d0 >= lo - 0.1) & (d0 <= hi + 0.1)]
+        d = path.distance_to(xy)
+        keep = (d >= lo) & (d <= hi)
+        if side != "any":
+            keep &= inside_loop(path, xy) == (side == "inside")
+        for q in xy[keep]:
+            if placed and np.min(np.hypot(*(np.asarray(placed) - q).T)) < spacing_m:
+                continue
+            s, _ = path.project(q)
+            px, py, _ = path.pose_at(s)
+            yaw = math.atan2(py - q[1], px - q[0]) + float(rng.uniform(-twist_rad, twist_rad))
+            placed.append(q)
+            out.append((float(q[0]), float(q[1]), yaw))
+            if len(out) == count:
+                return np.array(out)
+        idle = idle + 1 if len(out) == n_before else 0
+    raise ConfigError(
+        f"cannot place {count} posters {spacing_m:g} m apart at {lo}..{hi} m from the path"
+    )
+
+
+POSTER_KEYS = (
+    "size_m",
+    "bottom_m",
+    "texture_px",
+    "shapes",
+    "twist_deg",
+    "spacing_m",
+    "outside",
+    "inside",
+)
+
+
+def _parse_posters(r: _Reader, data: Any, path: ClosedPath, seed: int) -> tuple[Poster, ...]:
+    """The ``[posters]`` table of a world file::
+
+        [posters]
+        size_m = [3.0, 2.0]     # width, height [m]
+        bottom_m = 0.2          # lower edge above the ground [m] (default 0)
+        texture_px = 128        # texture side [px] (default 128, 16..1024)
+        shapes = 24             # shapes drawn per texture (default 24)
+        twist_deg = 30.0        # random yaw away from facing the path, uniform +- (default 0)
+        spacing_m = 4.0         # least distance between poster centres (default: the width)
+        outside = { count = 40, distance_m = [6.0, 20.0] }   # per side of the loop
+        inside = { count = 12, distance_m = [4.0, 12.0] }    # (at least one of the two)
+
+    Placement draws from ``default_rng([seed, 2])``, so adding posters leaves the spheres of
+    the same world exactly where they were; poster i's texture is seeded with
+    ``(seed, 3, i)``."""
+    tb = r.table(data, "posters", required=("size_m",), optional=POSTER_KEYS)
+    width, height = r.vector(tb["size_m"], "posters.size_m", 2, positive=True)
+    bottom = r.number(tb.get("bottom_m", 0.0), "posters.bottom_m", minimum=0.0)
+    texture_px = r.integer(tb.get("texture_px", 128), "posters.texture_px", minimum=16)
+    if texture_px > 1024:
+        raise r.fail("posters.texture_px", f"must be <= 1024, got {texture_px}")
+    shapes = r.integer(tb.get("shapes", 24), "posters.shapes", minimum=0)
+    twist = r.number(tb.get("twist_deg", 0.0), "posters.twist_deg", minimum=0.0)
+    if twist >= 90:
+        raise r.fail("posters.twist_deg", f"must be < 90, got {twist}")
+    spacing = r.number(tb.get("spacing_m", width), "posters.spacing_m", positive=True)
+    if "outside" not in tb and "inside" not in tb:
+        raise r.fail("posters", "give outside = {...} and/or inside = {...}")
+    rng = np.random.default_rng([seed, 2])
+    placed = np.zeros((0, 3))
+    for side in ("outside", "inside"):  # this order: the generator is shared
+        if side not in tb:
+            continue
+        g = r.table(tb[side], f"posters.{side}", required=("count", "distance_m"))
+        count = r.integer(g["count"], f"posters.{side}.count", minimum=1)
+        dist = r.band(g["distance_m"], f"posters.{side}.distance_m")
+        if dist[0] < width / 2 + 1.0:
+            raise r.fail(
+                f"posters.{side}.distance_m",
+                f"posters must stand >= width/2 + 1 m = {width / 2 + 1:g} m from the path",
+            )
+        new = generate_posters(
+            path, rng, count, dist, side, spacing, math.radians(twist), placed[:, :2]
+        )
+        placed = np.vstack([placed, new])
+    z = bottom + height / 2
+    return tuple(
+        Poster((x, y, z), yaw, (width, height), (seed, 3, i), texture_px, shapes)
+        for i, (x, y, yaw) in enumerate(placed)
+    )
+
+
 def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) -> World:
     r = _Reader(label)
     top = r.table(
         data,
         "",
         required=("path", "features"),
-        optional=("name", "seed", "camera", "scanner", "robot", "description"),
+        optional=("name", "seed", "camera", "scanner", "robot", "description", "posters"),
     )
     name = r.string(top.get("name", Path(source_path).stem), "name")
     if "description" in top:
@@ -425,6 +572,7 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
         except ValueError as err:
             raise r.fail(key, str(err)) from None
 
+    posters = _parse_posters(r, top["posters"], path, seed) if "posters" in top else ()
     camera = spec(CameraSpec, "camera")
     scanner = spec(ScannerSpec, "scanner")
     robot = spec(RobotSpec, "robot", {"pan_limit_deg": "pan_limit"})
@@ -442,6 +590,7 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
         source_path=source_path,
         name=name,
         feature_color=fcolor,
+        posters=posters,
     )
 
 

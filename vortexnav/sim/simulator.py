@@ -8,6 +8,8 @@ Bodies:
 - ground: a big thin visual-only box (GEOM_PLANE has no visual in the tiny renderer), top at z = 0;
 - features: visual-only spheres (no collision shape: the scanner and contacts never see them),
   created in one ``batchPositions`` call;
+- posters (textured worlds): visual-only two-sided quads, each with its own generated texture
+  (``vortexnav.textures``), loaded with ``loadTexture`` / ``changeVisualShape``;
 - obstacles: boxes with collision and visual shapes, collision group ``OBSTACLE_GROUP``;
 - robot: a multibody whose base link is the collision box and whose link 0 is the camera, on a
   REVOLUTE pan joint about the vertical axis, ``delta`` ahead of R at the camera height.
@@ -21,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -156,6 +159,8 @@ class Simulator:
         w = self.world
         # ground: visual-only box covering features and path
         pts = np.vstack([w.path.points, w.features[:, :2]]) if w.n_features else w.path.points
+        if w.posters:
+            pts = np.vstack([pts, [ps.center[:2] for ps in w.posters]])
         lo, hi = pts.min(axis=0) - 10.0, pts.max(axis=0) + 10.0
         centre, half = (lo + hi) / 2, (hi - lo) / 2
         gvis = p.createVisualShape(
@@ -199,6 +204,7 @@ class Simulator:
                     physicsClientId=cid,
                 )
             self._feature_ids = np.asarray(ids, dtype=int)
+        self._poster_ids = self._build_posters()
         # obstacles
         self._obstacle_ids: list[int] = []
         for ob in self.obstacles:
@@ -264,7 +270,8 @@ class Simulator:
             self._robot, -1, ROBOT_GROUP, OBSTACLE_GROUP, physicsClientId=cid
         )
         # segmentation lookup: body unique id (+1, background is -1) -> feature index or -1
-        top = max([self._robot, self._ground, *self._obstacle_ids, *self._feature_ids.tolist()])
+        bodies = [self._robot, self._ground, *self._obstacle_ids, *self._poster_ids]
+        top = max([*bodies, *self._feature_ids.tolist()])
         self._lut = np.full(top + 2, -1, dtype=np.int64)
         self._lut[self._feature_ids + 1] = np.arange(len(self._feature_ids))
         cam = w.camera
@@ -279,6 +286,49 @@ class Simulator:
         self._rows = np.repeat(np.arange(cam.height, dtype=np.float64), cam.width)
         self._angles = w.scanner.angles
         self._angles.setflags(write=False)
+
+    def _build_posters(self) -> list[int]:
+        """Textured posters (visual only): a two-sided quad mesh scaled to each poster, with
+        the poster's generated texture. pybullet reads meshes and textures from files, so they
+        are written to a temporary folder that is removed once loaded."""
+        posters = self.world.posters
+        if not posters:
+            return []
+        import tempfile
+
+        import cv2
+
+        from vortexnav.textures import QUAD_OBJ, poster_texture
+
+        cid = self._cid
+        ids: list[int] = []
+        with tempfile.TemporaryDirectory(prefix="vortexnav-tex-") as tmp:
+            quad = Path(tmp) / "quad.obj"
+            quad.write_text(QUAD_OBJ)
+            for i, ps in enumerate(posters):
+                png = Path(tmp) / f"poster_{i:04d}.png"
+                rgb = poster_texture(ps.texture_seed, ps.texture_px, ps.shapes)
+                if not cv2.imwrite(str(png), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+                    raise SimulatorError(f"cannot write the poster texture {png}")
+                tex = p.loadTexture(str(png), physicsClientId=cid)
+                vis = p.createVisualShape(
+                    p.GEOM_MESH,
+                    fileName=str(quad),
+                    meshScale=[1.0, ps.size[0], ps.size[1]],
+                    rgbaColor=[1.0, 1.0, 1.0, 1.0],
+                    physicsClientId=cid,
+                )
+                bid = p.createMultiBody(
+                    baseMass=0,
+                    baseCollisionShapeIndex=-1,
+                    baseVisualShapeIndex=vis,
+                    basePosition=list(ps.center),
+                    baseOrientation=_quat_z(ps.yaw),
+                    physicsClientId=cid,
+                )
+                p.changeVisualShape(bid, -1, textureUniqueId=tex, physicsClientId=cid)
+                ids.append(bid)
+        return ids
 
     # -- lifecycle -------------------------------------------------------------------------
     def close(self) -> None:
