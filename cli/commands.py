@@ -51,16 +51,32 @@ def evaluate(recordings: tuple[str, ...], db: str, out: str, force: bool) -> Non
     help="Folder for the recordings and the database.",
 )
 @click.option("--workers", default=None, type=int, help="Parallel replays (default: cores).")
+@click.option(
+    "--scenarios",
+    default="A,B,C,D",
+    show_default=True,
+    help="Comma-separated shipped scenario names or scenario files.",
+)
+@click.option(
+    "--max-time",
+    default=None,
+    type=float,
+    help="Time limit of each replay [s], for a quick check (the report then is not the paper's).",
+)
 @click.option("--force", is_flag=True, help="Replace a non-empty --out that is not a report.")
-def reproduce(out: str, work: str, workers: int | None, force: bool) -> None:
+def reproduce(
+    out: str, work: str, workers: int | None, scenarios: str, max_time: float | None, force: bool
+) -> None:
     """Teach, build the database, replay scenarios A-D and evaluate, on the shipped world.
 
     One command for the paper's Section V: the report compares the measured mean image error
-    and final distance with the paper's table.
+    and final distance with the paper's table. Works from any folder (the world and the
+    scenarios are shipped with the package).
     """
     from vortexnav.reproduce import reproduce as run
 
-    r = run(out, work=work, workers=workers, force=force)
+    names = tuple(s.strip() for s in scenarios.split(",") if s.strip())
+    r = run(out, work=work, scenarios=names, max_time_s=max_time, workers=workers, force=force)
     click.echo(r.to_pandas().to_string(index=False))
     click.echo(f"report: {r.evaluation.report}")
 
@@ -70,7 +86,8 @@ def reproduce(out: str, work: str, workers: int | None, force: bool) -> None:
     "--spec",
     required=True,
     type=click.Path(dir_okay=False),
-    help="Sweep file (TOML), e.g. sweeps/paper-d-minimum.toml.",
+    help="Sweep file (TOML), e.g. sweeps/paper-d-minimum.toml (sweeps/... names the shipped "
+    "files when no such file is here).",
 )
 @click.option(
     "--out",
@@ -100,10 +117,11 @@ def sweep(
     Writes <out>/runs/<run>/replay.mcap and metrics.json per run, results.csv (and .parquet
     with pyarrow) and summary.md. Dask needs `pip install -e '.[dask]'`.
     """
+    from vortexnav.resources import resolve
     from vortexnav.sweep import run_sweep
     from vortexnav.sweep_report import summarize
 
-    r = run_sweep(spec, out, engine=engine, workers=workers, address=address, limit=limit)
+    r = run_sweep(resolve(spec), out, engine=engine, workers=workers, address=address, limit=limit)
     s = summarize(r.to_pandas())
     click.echo(
         f"sweep: {s['runs']} runs, {s['succeeded']} succeeded, {s['collided']} collided, "
@@ -111,4 +129,37 @@ def sweep(
     )
 
 
-COMMANDS = [evaluate, reproduce, sweep]
+@click.command("data")
+@click.option(
+    "--copy",
+    "copy_to",
+    default=None,
+    type=click.Path(file_okay=False),
+    help="Copy every shipped file here (keeping datasets/ and sweeps/), to edit them.",
+)
+def data(copy_to: str | None) -> None:
+    """List the shipped worlds, scenarios, sweep specs and the Foxglove layout.
+
+    Options that take such a file (--world, --scenario, --spec) accept these names from any
+    folder; a file of the same name in the current folder wins.
+    """
+    import shutil
+    from pathlib import Path
+
+    from vortexnav.cli.world_cmd import OutputError
+    from vortexnav.resources import list_shipped, shipped
+
+    for name in list_shipped():
+        if copy_to is None:
+            click.echo(f"{name}  ({shipped(name)})")
+            continue
+        dest = Path(copy_to) / name
+        try:
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(shipped(name), dest)
+        except OSError as err:
+            raise OutputError(f"{dest}: cannot write ({err.strerror})") from None
+        click.echo(f"copied {dest}")
+
+
+COMMANDS = [evaluate, reproduce, sweep, data]

@@ -6,18 +6,18 @@ import math
 
 import click
 
+from vortexnav import resources
 from vortexnav.params import Params, parse_overrides
-
-_WORLD = "datasets/worlds/paper.toml"
 
 
 @click.command()
 @click.option(
     "--world",
-    default=_WORLD,
+    default=resources.DEFAULT_WORLD,
     show_default=True,
     type=click.Path(dir_okay=False),
-    help="World TOML file: the taught path, the features, the sensors.",
+    help="World TOML file: the taught path, the features, the sensors (datasets/... names "
+    "the shipped files when no such file is here).",
 )
 @click.option(
     "--out", required=True, type=click.Path(dir_okay=False), help="MCAP recording to write."
@@ -33,7 +33,7 @@ def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
     """
     from vortexnav.teach import teach as run
 
-    r = run(world, out, seed=seed, v_hat=v_hat, force=force)
+    r = run(resources.resolve(world), out, seed=seed, v_hat=v_hat, force=force)
     click.echo(f"teach: {r.steps} steps, {r.length_m:.1f} m in {r.duration_s:.1f} s -> {r.path}")
 
 
@@ -70,7 +70,8 @@ def build_db(recording: str, out: str, spacing_px: float | None, force: bool) ->
     "--scenario",
     required=True,
     type=click.Path(dir_okay=False),
-    help="Scenario TOML file (names its world and lists obstacles).",
+    help="Scenario TOML file (names its world and lists obstacles); datasets/... names the "
+    "shipped files when no such file is here.",
 )
 @click.option(
     "--out", required=True, type=click.Path(dir_okay=False), help="MCAP recording to write."
@@ -122,7 +123,7 @@ def replay(
         max_time_s=max_time,
         switch_rule=switch_rule,
     )
-    r = run(db, scenario, out, options=opts, force=force)
+    r = run(db, resources.resolve(scenario), out, options=opts, force=force)
     e = "n/a" if math.isnan(r.e_mean_px) else f"{r.e_mean_px:.1f} px"
     click.echo(
         f"replay: {r.stop_reason}, {r.key_images_reached} key images, {r.steps} steps, "

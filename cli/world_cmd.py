@@ -39,7 +39,8 @@ def _check_out(path: str) -> Path:
     "scenario_path",
     default="datasets/scenarios/A.toml",
     show_default=True,
-    help="A scenario TOML file, or a world TOML file (no obstacles).",
+    help="A scenario TOML file, or a world TOML file (no obstacles); datasets/... names the "
+    "shipped files when no such file is here.",
 )
 @click.option("--out", "out", default="world.png", show_default=True, help="Top-view picture.")
 @click.option("--frame", "frame_out", default=None, help="Also write the camera frame here.")
@@ -59,11 +60,12 @@ def show_world(scenario_path: str, out: str, frame_out: str | None, at_s: float)
     import matplotlib.pyplot as plt
 
     from vortexnav.plots.world import plot_topview
+    from vortexnav.resources import resolve
     from vortexnav.world import load_world_or_scenario
 
     if not math.isfinite(at_s):
         raise ConfigError(f"--at: must be finite, got {at_s}")
-    sc = load_world_or_scenario(scenario_path)
+    sc = load_world_or_scenario(resolve(scenario_path))
     out_path = _check_out(out)
     frame_path = None
     if frame_out:

@@ -8,24 +8,20 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import logging
-import multiprocessing as mp
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from tqdm import tqdm
 
-from vortexnav.errors import OutputExistsError
+from vortexnav import resources
+from vortexnav.errors import OutputExistsError, ParameterError
+from vortexnav.pool import SpawnPool
 
 log = logging.getLogger(__name__)
 
-PAPER_SCENARIOS = ("A", "B", "C", "D")
+PAPER_SCENARIOS = resources.PAPER_SCENARIOS
 REPORT_MARKERS = ("report.md", "metrics.json")
-
-
-def datasets_dir() -> Path:
-    """The shipped ``datasets/`` folder of this checkout."""
-    return Path(__file__).resolve().parent.parent / "datasets"
 
 
 @dataclass(frozen=True)
@@ -38,10 +34,11 @@ class ReproduceResult:
         return self.evaluation.to_pandas()
 
 
-def _replay_one(db: str, scenario: str, out: str) -> str:
-    from vortexnav.replay import replay
+def _replay_one(db: str, scenario: str, out: str, max_time_s: float | None = None) -> str:
+    from vortexnav.replay import ReplayOptions, replay
 
-    r = replay(db, scenario, out, force=True, progress=False)
+    opts = ReplayOptions(max_time_s=max_time_s)
+    r = replay(db, scenario, out, options=opts, force=True, progress=False)
     return f"{Path(scenario).stem}: {r.stop_reason}, e_mean {r.e_mean_px:.1f} px"
 
 
@@ -55,22 +52,26 @@ def reproduce(
     work: str | Path = "runs/paper",
     world: str | Path | None = None,
     scenarios: tuple[str | Path, ...] | None = None,
+    max_time_s: float | None = None,
     workers: int | None = None,
     force: bool = False,
     progress: bool | None = None,
 ) -> ReproduceResult:
     """Run the whole pipeline; returns the evaluation. ``out`` may hold a previous report
-    (it is replaced); any other non-empty ``out`` needs ``force``."""
+    (it is replaced); any other non-empty ``out`` needs ``force``.
+
+    ``world`` defaults to the shipped world; ``scenarios`` (names of shipped scenarios such as
+    ``"A"``, or scenario files) to A-D; ``max_time_s`` limits each replay (a shortened run, for
+    a quick check: the report then differs from the paper's)."""
     from vortexnav.database import build_database
     from vortexnav.evaluation import evaluate
     from vortexnav.teach import teach
 
     out, work = Path(out), Path(work)
-    data = datasets_dir()
-    world = Path(world) if world else data / "worlds" / "paper.toml"
-    scenarios = tuple(
-        Path(s) for s in (scenarios or [data / "scenarios" / f"{n}.toml" for n in PAPER_SCENARIOS])
-    )
+    if max_time_s is not None and not (max_time_s > 0 and max_time_s < float("inf")):
+        raise ParameterError(f"max_time_s must be > 0, got {max_time_s}")
+    world = resources.resolve(world) if world else resources.default_world()
+    scenarios = tuple(resources.scenario(str(s)) for s in (scenarios or PAPER_SCENARIOS))
     if out.is_dir() and any(out.iterdir()) and not (force or _looks_like_report(out)):
         raise OutputExistsError(f"{out}: exists, is not empty and is not a report (use --force)")
     work.mkdir(parents=True, exist_ok=True)
@@ -87,9 +88,9 @@ def reproduce(
         bar.set_postfix_str("replay")
         outs = [work / f"{s.stem}.mcap" for s in scenarios]
         n = max(1, min(workers or os.cpu_count() or 1, len(scenarios)))
-        with cf.ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as ex:
+        with SpawnPool(n) as ex:
             futures = [
-                ex.submit(_replay_one, str(db.path), str(s), str(o))
+                ex.submit(_replay_one, str(db.path), str(s), str(o), max_time_s)
                 for s, o in zip(scenarios, outs, strict=True)
             ]
             for f in cf.as_completed(futures):

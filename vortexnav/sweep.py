@@ -424,16 +424,17 @@ def make_executor(
 ) -> Iterator[cf.Executor]:
     """A ``concurrent.futures.Executor`` running tasks in separate processes.
 
-    ``local``: a ProcessPoolExecutor ('spawn' start method) over ``workers`` processes (default:
-    the machine's cores). ``dask``: Dask distributed — a scheduler at ``address`` if given
-    (e.g. ``tcp://HOST:8786``), else a LocalCluster of ``workers`` single-threaded worker
-    processes started on demand (pybullet holds the GIL: never threads).
+    ``local``: a :class:`vortexnav.pool.SpawnPool` ('spawn', safe from an unguarded script)
+    over ``workers`` processes (default: the machine's cores). ``dask``: Dask distributed — a
+    scheduler at ``address`` if given (e.g. ``tcp://HOST:8786``), else a LocalCluster of
+    ``workers`` single-threaded worker processes started on demand (pybullet holds the GIL:
+    never threads).
     """
     workers = workers or os.cpu_count() or 1
     if engine == "local":
-        import multiprocessing as mp
+        from vortexnav.pool import SpawnPool
 
-        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+        with SpawnPool(workers) as ex:
             yield ex
     elif engine == "dask":
         try:

@@ -1,0 +1,89 @@
+"""Shipped data through importlib.resources, and a process pool safe without a main guard."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from vortexnav import resources
+from vortexnav.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_every_file_of_datasets_and_sweeps_is_shipped():
+    want = sorted(
+        f"{top}/{f.relative_to(ROOT / top).as_posix()}"
+        for top in ("datasets", "sweeps")
+        for f in (ROOT / top).rglob("*")
+        if f.is_file() and "__pycache__" not in f.parts and f.name != "__init__.py"
+    )
+    assert resources.list_shipped() == want
+    for name in want:
+        assert resources.shipped(name).read_bytes() == (ROOT / name).read_bytes()
+
+
+def test_sweep_specs_point_at_shipped_files():
+    for name in resources.list_shipped():
+        if name.startswith("sweeps/") and name.endswith(".toml"):
+            spec = resources.shipped(name)
+            data = tomllib.loads(spec.read_text())
+            for rel in [data["world"], *data["scenarios"]]:
+                assert (spec.parent / rel).resolve().is_file(), (name, rel)
+
+
+def test_resolve_prefers_a_local_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    name = "datasets/worlds/paper.toml"
+    assert resources.resolve(name) == resources.shipped(name)
+    assert resources.resolve("datasets/worlds/none.toml") == Path("datasets/worlds/none.toml")
+    assert resources.resolve("mine.toml") == Path("mine.toml")
+    local = tmp_path / name
+    local.parent.mkdir(parents=True)
+    local.write_text("x")
+    assert resources.resolve(name) == Path(name)
+    assert resources.scenario("B") == resources.shipped("datasets/scenarios/B.toml")
+    with pytest.raises(ConfigError, match="no such shipped file"):
+        resources.scenario("Q")
+    with pytest.raises(ConfigError, match="not a shipped file name"):
+        resources.shipped("datasets/../pyproject.toml")
+
+
+def test_pool_from_a_script_without_main_guard(tmp_path):
+    """The script's body runs once: the workers never re-import it."""
+    marks = tmp_path / "marks.txt"
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        textwrap.dedent(
+            f"""
+            import math
+            from vortexnav.pool import SpawnPool
+
+            with open({str(marks)!r}, "a") as f:
+                f.write("body\\n")
+            with SpawnPool(2) as ex:
+                print(sum(ex.map(math.sqrt, [1.0, 4.0, 9.0, 16.0])))
+            """
+        )
+    )
+    r = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "10.0"
+    assert marks.read_text() == "body\n"
+
+
+def test_pool_restores_the_main_module():
+    from vortexnav.pool import SpawnPool
+
+    main = sys.modules["__main__"]
+    before = (main.__dict__.get("__file__"), main.__dict__.get("__spec__"))
+    with SpawnPool(1) as ex:
+        assert ex.submit(abs, -3).result() == 3
+    assert (main.__dict__.get("__file__"), main.__dict__.get("__spec__")) == before
