@@ -209,7 +209,7 @@ def compressed_image(
         )
     if img.shape[0] == 0 or img.shape[1] == 0:
         raise ValueError(f"image is empty, shape {img.shape}")
-    bgr = np.ascontiguousarray(img[:, :, ::-1])
+    bgr = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2BGR)  # = img[:, :, ::-1]
     if format == "jpeg":
         q = int(jpeg_quality)
         if not 1 <= q <= 100:
@@ -670,6 +670,9 @@ def json_value(name: str, value: Any) -> Any:
             out[k] = json_value(f"{name}.{k}", item)
         return out
     if isinstance(v, list | tuple):
+        kinds = set(map(type, v))
+        if kinds <= {int} or (kinds <= {float} and all(map(math.isfinite, v))):
+            return list(v)  # the common case (plain ints or finite floats), the same values
         return [json_value(f"{name}[{i}]", item) for i, item in enumerate(v)]
     raise ValueError(f"JSON field {name!r}: cannot encode {type(value).__name__} {value!r}")
 

@@ -16,22 +16,41 @@ Bodies:
 
 Determinism: the same world, obstacles and commands give bit-identical images, scans and poses
 (single-threaded ray casts, no physics stepping, no randomness).
+
+The render path (issue 15) spends pybullet's tiny renderer only on what the camera can see; what
+the controller sees (the segmentation mask of the spheres, hence every feature) is unchanged:
+- **ground compositing**: the camera is level and the ground is flat and lit by a directional
+  light, so it is one flat colour (measured at construction by one reference render; compositing
+  is off when the ground pixels are not one colour). The ground body is hidden from the renderer
+  (alpha 0 makes the tiny renderer skip a body) and numpy paints the empty pixels that lie on
+  the ground box's top face, column by column: row v is ground when
+  v + 1/2 >= cy + fy h / t_max(u), t_max(u) the depth [m] at which the column's ground ray
+  leaves the box (or the far plane). The image differs from a rendered ground only on the
+  horizon row where the renderer's own rounding ties (measured: < 1 pixel per frame), and where
+  a box meets the ground (the renderer's z-fight there is gone);
+- **frustum culling**: every sphere whose bounding sphere (radius with a margin) lies outside the
+  view frustum is hidden (alpha 0) for that frame: it covers no pixel, so nothing changes, but
+  the renderer no longer transforms its mesh.
+``Simulator(..., fast_render=False)`` renders the reference way (everything drawn), for tests.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
+import cv2
 import numpy as np
 import pybullet as p
 
 from vortexnav.errors import ParameterError, VortexnavError
 from vortexnav.world import Obstacle, World
 
+log = logging.getLogger(__name__)
 OBSTACLE_GROUP = 1
 ROBOT_GROUP = 2
 CLEARANCE_CAP_M = 10.0
@@ -139,9 +158,12 @@ class Simulator:
     """pybullet simulation of ``world`` with ``obstacles``. Use as a context manager or call
     :meth:`close`. The robot starts at the path's pose s = 0 with phi = 0."""
 
-    def __init__(self, world: World, obstacles: Sequence[Obstacle] = ()) -> None:
+    def __init__(
+        self, world: World, obstacles: Sequence[Obstacle] = (), *, fast_render: bool = True
+    ) -> None:
         self.world = world
         self.obstacles = tuple(obstacles)
+        self.fast_render = bool(fast_render)
         self._cid = p.connect(p.DIRECT)
         if self._cid < 0:
             raise SimulatorError("cannot connect a pybullet DIRECT client")
@@ -152,6 +174,9 @@ class Simulator:
             raise
         x, y, th = world.path.pose_at(0.0)
         self.reset(x, y, th, 0.0)
+        self._ground_rgb: np.ndarray | None = None
+        if self.fast_render:
+            self._init_fast_render()
 
     # -- construction ----------------------------------------------------------------------
     def _build(self) -> None:
@@ -162,6 +187,7 @@ class Simulator:
         if w.posters:
             pts = np.vstack([pts, [ps.center[:2] for ps in w.posters]])
         lo, hi = pts.min(axis=0) - 10.0, pts.max(axis=0) + 10.0
+        self._ground_lo, self._ground_hi = lo, hi
         centre, half = (lo + hi) / 2, (hi - lo) / 2
         gvis = p.createVisualShape(
             p.GEOM_BOX,
@@ -442,11 +468,25 @@ class Simulator:
         return Frame(rgb=rgb, features=self.extract_features(seg), state=self.state)
 
     def capture(self) -> tuple[np.ndarray, np.ndarray]:
-        """The raw camera image: rgb (H, W, 3) uint8 and the segmentation mask (H*W,) int64."""
+        """The raw camera image: rgb (H, W, 3) uint8 and the segmentation mask (H*W,) int64.
+
+        With ``fast_render`` the ground is composited and out-of-view spheres are culled (see
+        the module docstring): the ground's pixels read -1 (background) in the mask."""
         cid = self._client()
-        cam = self.world.camera
         pos, quat = self._camera_link()
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
+        if self.fast_render:
+            self._cull(pos, rot)
+        rgba, seg = self._render(pos, rot)
+        if self._ground_rgb is not None:
+            self._composite_ground(rgba, seg, pos, rot)
+        rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
+        return rgb, np.asarray(seg, dtype=np.int64).reshape(-1)
+
+    def _render(self, pos: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """getCameraImage from the optical centre: rgba (H, W, 4) uint8, seg (H, W) int32."""
+        cid = self._cid
+        cam = self.world.camera
         fwd, up = rot[:, 0], rot[:, 2]
         view = p.computeViewMatrix(
             pos.tolist(), (pos + fwd).tolist(), up.tolist(), physicsClientId=cid
@@ -461,22 +501,104 @@ class Simulator:
             lightDirection=[0.3, 0.5, 1.0],
             physicsClientId=cid,
         )
-        rgb = np.ascontiguousarray(
-            np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3]
+        rgba = np.ascontiguousarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
+        return rgba, np.asarray(seg).reshape(cam.height, cam.width)
+
+    # -- fast render path ------------------------------------------------------------------
+    def _init_fast_render(self) -> None:
+        """Measure the ground's colour with one reference render from the start pose; enable
+        compositing only if every ground pixel has the same colour; set up culling."""
+        cid = self._cid
+        w = self.world
+        pos, quat = self._camera_link()
+        rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
+        rgba, seg = self._render(pos, rot)
+        ground = rgba[seg == self._ground]
+        colours = np.unique(ground, axis=0)
+        if len(colours) == 1:
+            self._ground_rgb = colours[0][:3].copy()
+            self._ground_rgba32 = colours[0].view(np.uint32)[0]
+            p.changeVisualShape(
+                self._ground, -1, rgbaColor=[*GROUND_COLOR[:3], 0.0], physicsClientId=cid
+            )
+        else:
+            log.info("ground is not one flat colour (%d colours): not composited", len(colours))
+        cam = w.camera
+        # frustum half-widths with two pixels of margin, and the spheres' cull radius
+        self._tan_h = (cam.width / 2 + 2) / cam.fx
+        self._tan_v = (cam.height / 2 + 2) / cam.fy
+        self._cull_radius = 1.1 * w.feature_radius + 0.01
+        self._shown = np.ones(len(self._feature_ids), dtype=bool)
+        self._feature_rgba = [*w.feature_color, 1.0]
+        self._feature_rgba_hidden = [*w.feature_color, 0.0]
+        self._col_X = (np.arange(cam.width, dtype=np.float64) - cam.cx) / cam.fx
+        self._row_idx = np.arange(cam.height, dtype=np.float64)[:, None]
+
+    def _cull(self, pos: np.ndarray, rot: np.ndarray) -> None:
+        """Hide the spheres outside the view frustum, show the others (only changes are sent)."""
+        if not len(self._feature_ids):
+            return
+        d = self.world.features - pos
+        z = d @ rot[:, 0]  # forward
+        x = -(d @ rot[:, 1])  # right
+        y = -(d @ rot[:, 2])  # down
+        cam = self.world.camera
+        r = self._cull_radius
+        nh = math.sqrt(1 + self._tan_h**2)
+        nv = math.sqrt(1 + self._tan_v**2)
+        inside = (
+            (z > cam.near - r)
+            & (z < cam.far + r)
+            & (np.abs(x) - self._tan_h * z < r * nh)
+            & (np.abs(y) - self._tan_v * z < r * nv)
         )
-        return rgb, np.asarray(seg, dtype=np.int64).reshape(-1)
+        cid = self._cid
+        for i in np.flatnonzero(inside != self._shown):
+            rgba = self._feature_rgba if inside[i] else self._feature_rgba_hidden
+            p.changeVisualShape(int(self._feature_ids[i]), -1, rgbaColor=rgba, physicsClientId=cid)
+        self._shown = inside
+
+    def _composite_ground(
+        self, rgba: np.ndarray, seg: np.ndarray, pos: np.ndarray, rot: np.ndarray
+    ) -> None:
+        """Paint the ground colour on the empty pixels below each column's far ground edge
+        (in place, rgba (H, W, 4) uint8, seg (H, W))."""
+        cam = self.world.camera
+        fwd, left = rot[:2, 0], rot[:2, 1]
+        wx = fwd[0] - self._col_X * left[0]  # ground ray of each column, per metre of depth
+        wy = fwd[1] - self._col_X * left[1]
+        lo, hi = self._ground_lo, self._ground_hi
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tx = np.where(wx > 0, (hi[0] - pos[0]) / wx, (lo[0] - pos[0]) / wx)
+            ty = np.where(wy > 0, (hi[1] - pos[1]) / wy, (lo[1] - pos[1]) / wy)
+        tx[wx == 0] = np.inf
+        ty[wy == 0] = np.inf
+        t_max = np.minimum(np.minimum(tx, ty), cam.far)
+        v_min = cam.cy + cam.fy * pos[2] / np.maximum(t_max, 1e-9) - 0.5
+        top = max(0, math.floor(v_min.min()))
+        if top >= cam.height:
+            return
+        rows = self._row_idx[top:]
+        ground = (rows >= v_min) & (seg[top:] < 0)
+        np.copyto(rgba[top:].view(np.uint32)[:, :, 0], self._ground_rgba32, where=ground)
 
     def extract_features(self, seg: np.ndarray) -> FeatureObs:
         """Ideal features from a segmentation mask (H*W,): ids, pixel centroids, normalized
         coordinates and pixel counts of the spheres with >= ``camera.min_pixels`` pixels."""
         cam = self.world.camera
-        idx = self._lut[np.clip(seg + 1, 0, len(self._lut) - 1)]
+        n = len(self._feature_ids)
+        seg = np.asarray(seg).reshape(-1)
+        # only pixels of bodies that may be features (the same pixels, in the same order, as a
+        # lookup over the whole mask: the sums below are bit-identical)
+        lo = int(self._feature_ids.min()) if n else len(self._lut)
+        px = np.flatnonzero((seg >= lo) & (seg < len(self._lut) - 1))
+        idx = self._lut[seg[px] + 1]
         keep = idx >= 0
         fi = idx[keep]
-        n = len(self._feature_ids)
+        px = px[keep]
         counts = np.bincount(fi, minlength=n)
-        su = np.bincount(fi, weights=self._cols[keep], minlength=n)
-        sv = np.bincount(fi, weights=self._rows[keep], minlength=n)
+        su = np.bincount(fi, weights=self._cols[px], minlength=n)
+        sv = np.bincount(fi, weights=self._rows[px], minlength=n)
         ids = np.flatnonzero(counts >= cam.min_pixels)
         uv = np.column_stack((su[ids] / counts[ids], sv[ids] / counts[ids]))
         return FeatureObs(ids=ids, uv=uv, XY=cam.to_normalized(uv), n_pixels=counts[ids])
