@@ -2,7 +2,8 @@
 
 The controller sees the same thing: over random poses of every scenario (on and off the path,
 any pan, any heading) the features (ids, pixel centroids, pixel counts) are bit-identical to the
-reference render (everything drawn by pybullet), and the image differs only where the reference
+reference render (everything drawn by pybullet), in the paper's world and in the textured one,
+and the image differs only where the reference
 drew the ground (or left the background), on at most ``MAX_DIFF_PX`` pixels per frame. Measured
 on 400 frames: at most 2 pixels, 0.8 on average, all on the horizon row where the renderer's own
 rounding of the ground's far edge ties.
@@ -40,16 +41,16 @@ def _place(sim: Simulator, s: float, lateral: float, phi: float, heading: float 
         sim.reset(st.x, st.y, heading, phi)
 
 
-@pytest.mark.parametrize("name", "ABCD")
+@pytest.mark.parametrize("name", [*"ABCD", "textured/A"])
 def test_fast_render_sees_what_the_reference_render_sees(name):
     scn = load_scenario(SCEN / f"{name}.toml")
-    rng = np.random.default_rng(15 + ord(name))
+    rng = np.random.default_rng([15, *map(ord, name)])
     with (
         Simulator(scn.world, scn.obstacles, fast_render=False) as ref,
         Simulator(scn.world, scn.obstacles) as fast,
     ):
         assert fast._ground_rgb is not None, "the shipped ground is one flat colour"
-        diffs = []
+        diffs, shown = [], []
         for pose in _random_poses(rng, FRAMES):
             _place(ref, *pose)
             _place(fast, *pose)
@@ -69,9 +70,10 @@ def test_fast_render_sees_what_the_reference_render_sees(name):
             ground_pixels = b.reshape(-1, 3)[drew_ground & ~diff]
             assert np.all(ground_pixels == fast._ground_rgb)
             diffs.append(int(diff.sum()))
+            shown.append(int(fast._shown.sum()))
         assert max(diffs) <= MAX_DIFF_PX, diffs
         assert len(fast._shown) == scn.world.n_features
-        assert fast._shown.sum() < 0.5 * scn.world.n_features  # culling really removes spheres
+        assert np.mean(shown) < 0.5 * scn.world.n_features  # culling really removes spheres
 
 
 def test_ground_colour_is_measured_not_assumed(tmp_path):
