@@ -48,14 +48,24 @@ def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
     type=float,
     help="Image error between consecutive key images [px] (default of the rule).",
 )
+@click.option(
+    "--features",
+    type=click.Choice(["ideal", "orb", "sift"]),
+    default="ideal",
+    show_default=True,
+    help="Front-end: ideal matching of /camera/features (the paper's), or ORB / SIFT keypoints "
+    "detected on /camera/image (then /camera/features is not needed).",
+)
 @click.option("--force", is_flag=True, help="Replace an existing non-empty --out.")
-def build_db(recording: str, out: str, spacing_px: float | None, force: bool) -> None:
+def build_db(
+    recording: str, out: str, spacing_px: float | None, features: str, force: bool
+) -> None:
     """Select key images from a teach recording and store their features (no simulator)."""
     from vortexnav.database import SelectionRule, build_database
 
     rule = SelectionRule() if spacing_px is None else SelectionRule(spacing_px=spacing_px)
-    db = build_database(recording, out, rule=rule, force=force)
-    click.echo(f"build-db: {db.n_keys} key images -> {db.path}")
+    db = build_database(recording, out, rule=rule, force=force, features=features)
+    click.echo(f"build-db: {db.n_keys} key images ({db.frontend}) -> {db.path}")
 
 
 @click.command()

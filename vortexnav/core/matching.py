@@ -42,15 +42,35 @@ def image_error(
     ids = np.asarray(ids)
     key_ids = np.asarray(key_ids)
     common, i_cur, i_key = np.intersect1d(ids, key_ids, assume_unique=True, return_indices=True)
-    n = int(common.size)
+    if common.size == 0:
+        return ImageError(0.0, 0.0, 0.0, 0)
+    return pairs_error(
+        np.asarray(uv_px, dtype=float)[i_cur],
+        np.asarray(key_uv_px, dtype=float)[i_key],
+        np.asarray(XY, dtype=float)[i_cur],
+        np.asarray(key_XY, dtype=float)[i_key],
+    )
+
+
+def pairs_error(
+    uv_px: np.ndarray, key_uv_px: np.ndarray, XY: np.ndarray, key_XY: np.ndarray
+) -> ImageError:
+    """X, X^ and e of n matched point pairs (row i of the current image matches row i of the
+    key image), whatever matched them.
+
+    Args:
+        uv_px, key_uv_px: (n, 2) pixel coordinates in I and I^ [px].
+        XY, key_XY: (n, 2) normalized coordinates in I and I^.
+    """
+    n = len(uv_px)
     if n == 0:
         return ImageError(0.0, 0.0, 0.0, 0)
-    uv = np.asarray(uv_px, dtype=float)[i_cur]
-    kuv = np.asarray(key_uv_px, dtype=float)[i_key]
-    X = float(np.mean(np.asarray(XY, dtype=float)[i_cur, 0]))
-    X_hat = float(np.mean(np.asarray(key_XY, dtype=float)[i_key, 0]))
+    uv = np.asarray(uv_px, dtype=float)
+    kuv = np.asarray(key_uv_px, dtype=float)
+    X = float(np.mean(np.asarray(XY, dtype=float)[:, 0]))
+    X_hat = float(np.mean(np.asarray(key_XY, dtype=float)[:, 0]))
     e = float(np.mean(np.hypot(uv[:, 0] - kuv[:, 0], uv[:, 1] - kuv[:, 1])))
-    return ImageError(X, X_hat, e, n)
+    return ImageError(X, X_hat, e, int(n))
 
 
 def matched_distances(

@@ -1,0 +1,282 @@
+"""Image features (ORB/SIFT), matching with a geometric check, the keypoint store and
+database version 2 (issue 12)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from vortexnav.core.matching import pairs_error
+from vortexnav.errors import DatabaseError
+from vortexnav.textures import poster_texture
+from vortexnav.vision import (
+    DetectorSpec,
+    ImageMatcher,
+    Intrinsics,
+    Keypoints,
+    Matcher,
+    MatchSpec,
+    store,
+)
+from vortexnav.vision.features import Detector
+
+INTR = Intrinsics(134.3, 134.3, 159.5, 119.5)
+
+SMALL_WORLD = """
+name = "small-textured"
+seed = 5
+[path]
+control_points = [[3.0, 0.0], [0.0, 3.0], [-3.0, 0.0], [0.0, -3.0]]
+[features]
+radius = 0.3
+height_m = [0.4, 1.2]
+outside = { count = 40, distance_m = [5.0, 15.0] }
+[posters]
+size_m = [3.0, 2.0]
+twist_deg = 20.0
+outside = { count = 10, distance_m = [4.0, 9.0] }
+"""
+
+
+def _scene(seed: int = 1) -> np.ndarray:
+    """A 240 x 320 RGB picture of three generated textures, side by side on grey."""
+    img = np.full((240, 320, 3), 128, np.uint8)
+    for i in range(3):
+        tex = cv2.resize(poster_texture((seed, i), 128, 24), (96, 96), interpolation=cv2.INTER_AREA)
+        img[60:156, 10 + 104 * i : 106 + 104 * i] = tex
+    return img
+
+
+def _shifted(img: np.ndarray, dx: float, dy: float) -> np.ndarray:
+    m = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]])
+    return cv2.warpAffine(img, m, (img.shape[1], img.shape[0]), borderValue=(128, 128, 128))
+
+
+@pytest.mark.parametrize("kind", ["orb", "sift"])
+def test_matches_follow_a_known_shift(kind: str) -> None:
+    """Shift a picture by a known amount: every checked pair is displaced by it (to the
+    detector's precision) and X - X^ is the shift over fx, as the paper's X defines it."""
+    img = _scene()
+    moved = _shifted(img, 6.0, 2.0)
+    fe = ImageMatcher(INTR, DetectorSpec(kind))
+    key = fe.keypoints(img)
+    m = fe.match_image(moved, key)
+    assert m.error.n_matched >= 20
+    d = m.pairs.uv_px - m.pairs.key_uv_px
+    err = np.hypot(d[:, 0] - 6.0, d[:, 1] - 2.0)
+    assert np.mean(err < 2.0) >= 0.95
+    assert abs(m.error.X - m.error.X_hat - 6.0 / INTR.fx) < 0.5 / INTR.fx
+    assert abs(m.error.e_px - math.hypot(6.0, 2.0)) < 1.0
+    assert m.match_ms > 0 and m.n_descriptor >= m.error.n_matched
+
+
+def test_matching_is_deterministic_and_rejects_unrelated_images() -> None:
+    fe = ImageMatcher(INTR)
+    key = fe.keypoints(_scene(1))
+    a = fe.match_image(_shifted(_scene(1), 3.0, 0.0), key)
+    b = fe.match_image(_shifted(_scene(1), 3.0, 0.0), key)
+    assert np.array_equal(a.pairs.uv_px, b.pairs.uv_px)
+    assert a.error == b.error
+    other = fe.match_image(_scene(2), key)
+    assert other.error.n_matched <= 0.1 * a.error.n_matched
+
+
+def test_pairs_error_is_the_papers_definition() -> None:
+    rng = np.random.default_rng(0)
+    uv = rng.uniform(0, 320, (30, 2))
+    kuv = uv + rng.normal(0, 3, (30, 2))
+    e = pairs_error(uv, kuv, INTR.normalized(uv), INTR.normalized(kuv))
+    assert e.n_matched == 30
+    assert math.isclose(e.X, np.mean((uv[:, 0] - INTR.cx) / INTR.fx))
+    assert math.isclose(e.X_hat, np.mean((kuv[:, 0] - INTR.cx) / INTR.fx))
+    assert math.isclose(e.e_px, np.mean(np.linalg.norm(uv - kuv, axis=1)))
+    assert (
+        pairs_error(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)))[3] == 0
+    )
+
+
+def test_too_few_matches_give_no_pair() -> None:
+    det = Detector(DetectorSpec("orb"))
+    kp = det.detect(_scene())
+    few = Keypoints(kp.uv_px[:5], kp.descriptors[:5])
+    assert Matcher().match(few, few).n_inliers == 0
+    empty = det.detect(np.full((240, 320, 3), 128, np.uint8))
+    assert len(empty) == 0 and Matcher().match(empty, kp).n_inliers == 0
+
+
+def test_specs_validate() -> None:
+    with pytest.raises(ValueError):
+        DetectorSpec("akaze")
+    with pytest.raises(ValueError):
+        MatchSpec(method="lmeds")
+    with pytest.raises(ValueError):
+        MatchSpec(ratio=0.0)
+
+
+def test_magsac_gives_pairs_too() -> None:
+    fe = ImageMatcher(INTR, matcher=MatchSpec(method="magsac"))
+    key = fe.keypoints(_scene())
+    assert fe.match_image(_shifted(_scene(), 4.0, 0.0), key).error.n_matched >= 20
+
+
+def test_store_round_trip_and_damage() -> None:
+    det = Detector(DetectorSpec("orb"))
+    sift = Detector(DetectorSpec("sift"))
+    keys = [
+        det.detect(_scene(1)),
+        sift.detect(_scene(2)),
+        Keypoints(np.zeros((0, 2)), np.zeros((0, 32), np.uint8)),
+    ]
+    blob = store.encode(keys)
+    assert blob == store.encode(keys)
+    back = store.decode(blob)
+    for a, b in zip(keys, back, strict=True):
+        assert np.array_equal(np.asarray(a.uv_px, np.float32), b.uv_px)
+        assert (
+            np.array_equal(a.descriptors, b.descriptors)
+            and a.descriptors.dtype == b.descriptors.dtype
+        )
+    bad = bytearray(blob)
+    bad[100] ^= 1
+    with pytest.raises(DatabaseError, match="checksum"):
+        store.decode(bytes(bad))
+    with pytest.raises(DatabaseError):
+        store.decode(blob[: len(blob) // 2])
+    with pytest.raises(DatabaseError, match="not a vortexnav"):
+        store.decode(b"garbage" * 10)
+
+
+# ------------------------------------------------------------------------------------------
+# database version 2 from a small textured teach recording
+
+
+@pytest.fixture(scope="module")
+def small_teach(tmp_path_factory):
+    pytest.importorskip("pybullet")
+    from vortexnav.teach import teach
+
+    base = tmp_path_factory.mktemp("vision")
+    world = base / "small.toml"
+    world.write_text(SMALL_WORLD)
+    out = base / "teach.mcap"
+    teach(world, out, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def orb_db(small_teach, tmp_path_factory):
+    from vortexnav.database import build_database
+
+    return build_database(small_teach, tmp_path_factory.mktemp("db") / "orb", features="orb")
+
+
+def test_orb_database_stores_keypoints_and_descriptors(orb_db) -> None:
+    from vortexnav.database import load_database
+
+    db = load_database(orb_db.path)
+    assert db.version == 2 and db.frontend == "orb" and db.n_keys >= 5
+    assert db.vision["detector"]["kind"] == "orb"
+    for k in db.keys:
+        assert k.frontend == "orb"
+        assert k.descriptors.shape == (len(k.uv_px), 32) and k.descriptors.dtype == np.uint8
+        assert len(k.uv_px) >= 100
+        assert np.allclose(k.XY[:, 0], (k.uv_px[:, 0] - db.camera["cx"]) / db.camera["fx"])
+    # the keypoints are those of the stored key image, detected again
+    img = cv2.cvtColor(
+        cv2.imdecode(np.frombuffer(db.key_image_bytes(3), np.uint8), 1), cv2.COLOR_BGR2RGB
+    )
+    again = Detector(DetectorSpec(**db.vision["detector"])).detect(img)
+    assert np.array_equal(again.uv_px, db.keys[3].uv_px.astype(np.float32))
+    assert np.array_equal(again.descriptors, db.keys[3].descriptors)
+    # consecutive key images match with the replay's matcher
+    fe = ImageMatcher(Intrinsics.from_dict(db.camera), DetectorSpec(**db.vision["detector"]))
+    for a, b in zip(db.keys[:-1], db.keys[1:], strict=True):
+        err, _ = fe.match_keypoints(
+            Keypoints(b.uv_px, b.descriptors), Keypoints(a.uv_px, a.descriptors)
+        )
+        assert err.n_matched >= 8
+
+
+def test_orb_database_is_reproducible_and_checked(orb_db, small_teach, tmp_path) -> None:
+    from vortexnav.database import FEATURES_FILE, build_database, load_database
+
+    again = build_database(small_teach, tmp_path / "again", features="orb")
+    for name in ("database.json", FEATURES_FILE):
+        assert (again.path / name).read_bytes() == (orb_db.path / name).read_bytes()
+    blob = bytearray((again.path / FEATURES_FILE).read_bytes())
+    blob[-40] ^= 0xFF
+    (again.path / FEATURES_FILE).write_bytes(bytes(blob))
+    with pytest.raises(DatabaseError, match="keypoint file"):
+        load_database(again.path)
+    (again.path / FEATURES_FILE).unlink()
+    with pytest.raises(DatabaseError, match="missing"):
+        load_database(again.path)
+
+
+def test_image_database_needs_no_feature_topic(small_teach, tmp_path) -> None:
+    """build-db with image features reads only images, calibration and poses: a copy of the
+    recording without /camera/features builds the same database."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    from vortexnav.database import build_database
+
+    stripped = tmp_path / "no-features.mcap"
+    with open(small_teach, "rb") as f, open(stripped, "wb") as g:
+        reader = make_reader(f)
+        w = Writer(g)
+        w.start()
+        schema_ids, channel_ids = {}, {}
+        for schema, channel, message in reader.iter_messages():
+            if channel.topic == "/camera/features":
+                continue
+            if schema.id not in schema_ids:
+                schema_ids[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channel_ids:
+                channel_ids[channel.id] = w.register_channel(
+                    channel.topic, channel.message_encoding, schema_ids[schema.id]
+                )
+            w.add_message(
+                channel_ids[channel.id], message.log_time, message.data, message.publish_time
+            )
+        for record in reader.iter_metadata():
+            w.add_metadata(record.name, dict(record.metadata))
+        w.finish()
+    a = build_database(small_teach, tmp_path / "a", features="orb")
+    b = build_database(stripped, tmp_path / "b", features="orb")
+    assert (a.path / "features.bin").read_bytes() == (b.path / "features.bin").read_bytes()
+    with pytest.raises(Exception, match="/camera/features"):
+        build_database(stripped, tmp_path / "c", features="ideal")
+
+
+def test_version_1_database_still_loads(database, tmp_path) -> None:
+    """A version-1 database (no front-end field) loads as ideal matching."""
+    import shutil
+
+    from vortexnav.database import DB_FILE, load_database
+
+    old = tmp_path / "v1"
+    shutil.copytree(database.path, old)
+    content = json.loads((old / DB_FILE).read_text())
+    content.pop("content_sha256")
+    content.pop("frontend", None)
+    content["version"] = 1
+    for k in content["keys"]:
+        k.pop("frontend", None)
+    canon = json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    content["content_sha256"] = hashlib.sha256(canon).hexdigest()
+    (old / DB_FILE).write_text(json.dumps(content))
+    db = load_database(old)
+    assert db.version == 1 and db.frontend == "ideal"
+    assert all(k.frontend == "ideal" and k.descriptors is None for k in db.keys)
+    for a, b in zip(db.keys, database.keys, strict=True):
+        assert np.array_equal(a.ids, b.ids) and np.array_equal(a.uv_px, b.uv_px)
+    content["version"] = 3
+    (old / DB_FILE).write_text(json.dumps(content))
+    with pytest.raises(DatabaseError, match="version 3"):
+        load_database(old)

@@ -1,0 +1,27 @@
+"""Real vision: OpenCV keypoints (ORB, SIFT), matching with a geometric check, and the binary
+keypoint store of version-2 databases. No pybullet here; only ``precision`` (ground-truth
+reprojection, simulation only) uses the simulator."""
+
+from vortexnav.vision.features import (
+    FRONTENDS,
+    IMAGE_FRONTENDS,
+    Detector,
+    DetectorSpec,
+    Keypoints,
+)
+from vortexnav.vision.frontend import ImageMatch, ImageMatcher, Intrinsics
+from vortexnav.vision.match import Matcher, MatchSpec, PairMatches
+
+__all__ = [
+    "FRONTENDS",
+    "IMAGE_FRONTENDS",
+    "Detector",
+    "DetectorSpec",
+    "ImageMatch",
+    "ImageMatcher",
+    "Intrinsics",
+    "Keypoints",
+    "MatchSpec",
+    "Matcher",
+    "PairMatches",
+]

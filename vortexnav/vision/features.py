@@ -1,0 +1,111 @@
+"""Image features: detect and describe keypoints with OpenCV (ORB or SIFT), no pybullet.
+
+A :class:`Detector` wraps one OpenCV feature object; :meth:`Detector.detect` takes an RGB or
+grayscale image and returns :class:`Keypoints`: pixel coordinates (column, row) of each keypoint
+in the image's own pixel grid (pixel centres on integers, as OpenCV and
+:class:`vortexnav.sim.camera.CameraSpec` both use) and their descriptors.
+
+Kinds (``FRONTENDS``): ``ideal`` (the paper's identity matching, no image features), ``orb``
+(binary 32-byte descriptors, Hamming distance) and ``sift`` (128 float descriptors, L2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vortexnav.errors import ParameterError
+
+FRONTENDS = ("ideal", "orb", "sift")
+IMAGE_FRONTENDS = ("orb", "sift")
+
+
+@dataclass(frozen=True, eq=False)
+class Keypoints:
+    """uv_px: (n, 2) float32 keypoint positions [px] (column, row); descriptors: (n, d) uint8
+    (ORB, d = 32) or float32 (SIFT, d = 128)."""
+
+    uv_px: np.ndarray
+    descriptors: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.uv_px)
+
+
+@dataclass(frozen=True)
+class DetectorSpec:
+    """Which detector and how many keypoints at most.
+
+    Attributes:
+        kind: ``orb`` or ``sift``.
+        n_features: keypoints kept per image (the strongest).
+        orb_fast_threshold: FAST threshold of ORB.
+        orb_edge_px: ORB's border and patch size [px].
+        orb_levels: pyramid levels of ORB (scale factor 1.2).
+
+    The ORB defaults are OpenCV's: on the textured world's teach frames they gave more checked
+    matches 2 m apart than a lower threshold, a smaller patch and 4 levels (98 vs 71 on
+    average; see ``benchmarks/vision_matching.py``).
+    """
+
+    kind: str = "orb"
+    n_features: int = 500
+    orb_fast_threshold: int = 20
+    orb_edge_px: int = 31
+    orb_levels: int = 8
+
+    def __post_init__(self) -> None:
+        if self.kind not in IMAGE_FRONTENDS:
+            raise ParameterError(
+                f"detector kind must be one of {', '.join(IMAGE_FRONTENDS)}, got {self.kind!r}"
+            )
+        if self.n_features < 8:
+            raise ParameterError(f"n_features must be >= 8, got {self.n_features}")
+
+    def to_dict(self) -> dict:
+        return {
+            "kind": self.kind,
+            "n_features": self.n_features,
+            "orb_fast_threshold": self.orb_fast_threshold,
+            "orb_edge_px": self.orb_edge_px,
+            "orb_levels": self.orb_levels,
+        }
+
+
+class Detector:
+    """One OpenCV detector/descriptor (not thread-safe: one per process or thread)."""
+
+    def __init__(self, spec: DetectorSpec | None = None) -> None:
+        import cv2
+
+        self.spec = spec or DetectorSpec()
+        s = self.spec
+        if s.kind == "orb":
+            self._cv = cv2.ORB_create(
+                nfeatures=s.n_features,
+                scaleFactor=1.2,
+                nlevels=s.orb_levels,
+                edgeThreshold=s.orb_edge_px,
+                patchSize=s.orb_edge_px,
+                fastThreshold=s.orb_fast_threshold,
+            )
+        else:
+            self._cv = cv2.SIFT_create(nfeatures=s.n_features)
+
+    @property
+    def kind(self) -> str:
+        return self.spec.kind
+
+    def detect(self, image: np.ndarray) -> Keypoints:
+        """Keypoints of an (H, W, 3) RGB or (H, W) grayscale uint8 image."""
+        import cv2
+
+        img = np.asarray(image)
+        gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img
+        kps, desc = self._cv.detectAndCompute(gray, None)
+        dim, dtype = (32, np.uint8) if self.kind == "orb" else (128, np.float32)
+        if desc is None or not kps:
+            return Keypoints(np.zeros((0, 2), np.float32), np.zeros((0, dim), dtype))
+        uv = np.array([k.pt for k in kps], dtype=np.float32).reshape(-1, 2)
+        return Keypoints(uv, np.ascontiguousarray(desc, dtype=dtype))

@@ -1,0 +1,84 @@
+"""Image matching as the controller sees it: keypoints of the current image matched to the key
+image's, then X, X^ and e from the checked pairs (:func:`vortexnav.core.matching.pairs_error`).
+No pybullet: the input is an image and the pinhole intrinsics."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from vortexnav.core.matching import ImageError, pairs_error
+from vortexnav.vision.features import Detector, DetectorSpec, Keypoints
+from vortexnav.vision.match import Matcher, MatchSpec, PairMatches
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics [px]: X = (u - cx) / fx, Y = (v - cy) / fy."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Intrinsics:
+        return cls(float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]))
+
+    def normalized(self, uv_px: np.ndarray) -> np.ndarray:
+        """(n, 2) pixels -> (n, 2) normalized coordinates."""
+        uv = np.asarray(uv_px, dtype=float).reshape(-1, 2)
+        return np.column_stack(((uv[:, 0] - self.cx) / self.fx, (uv[:, 1] - self.cy) / self.fy))
+
+
+@dataclass(frozen=True, eq=False)
+class ImageMatch:
+    """error: X, X^, e and n_matched (= the checked pairs, the points the controller uses);
+    pairs: the checked pairs themselves; n_descriptor: descriptor matches before the geometric
+    check; match_ms: wall-clock time of detection and matching [ms]."""
+
+    error: ImageError
+    pairs: PairMatches
+    n_descriptor: int
+    match_ms: float
+
+
+class ImageMatcher:
+    """Detect keypoints in the current image and match them to a key image's."""
+
+    def __init__(
+        self,
+        intrinsics: Intrinsics,
+        detector: DetectorSpec | None = None,
+        matcher: MatchSpec | None = None,
+    ) -> None:
+        self.intrinsics = intrinsics
+        self.detector = Detector(detector)
+        self.matcher = Matcher(matcher)
+
+    @property
+    def kind(self) -> str:
+        return self.detector.kind
+
+    def keypoints(self, image: np.ndarray) -> Keypoints:
+        return self.detector.detect(image)
+
+    def match_keypoints(self, cur: Keypoints, key: Keypoints) -> tuple[ImageError, PairMatches]:
+        pairs = self.matcher.match(cur, key)
+        err = pairs_error(
+            pairs.uv_px,
+            pairs.key_uv_px,
+            self.intrinsics.normalized(pairs.uv_px),
+            self.intrinsics.normalized(pairs.key_uv_px),
+        )
+        return err, pairs
+
+    def match_image(self, image: np.ndarray, key: Keypoints) -> ImageMatch:
+        """Detect in ``image`` (H, W, 3) RGB and match with the key image's keypoints."""
+        t0 = time.perf_counter()
+        cur = self.keypoints(image)
+        err, pairs = self.match_keypoints(cur, key)
+        ms = (time.perf_counter() - t0) * 1e3
+        return ImageMatch(err, pairs, pairs.n_matched, ms)
