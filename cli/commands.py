@@ -20,8 +20,16 @@ import click
     type=click.Path(file_okay=False),
     help="Report folder: metrics.json/csv, figures, report.md.",
 )
+@click.option(
+    "--claims",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="Claims table to check runs against (default: datasets/claims/section5.toml).",
+)
 @click.option("--force", is_flag=True, help="Replace an existing non-empty --out.")
-def evaluate(recordings: tuple[str, ...], db: str, out: str, force: bool) -> None:
+def evaluate(
+    recordings: tuple[str, ...], db: str, out: str, claims: str | None, force: bool
+) -> None:
     """Metrics (e, Delta, collisions, ...), paper-style figures and a report from replays.
 
     Reads the recordings only (no simulator). Example:
@@ -30,8 +38,11 @@ def evaluate(recordings: tuple[str, ...], db: str, out: str, force: bool) -> Non
     """
     from vortexnav.evaluation import evaluate as run
 
-    r = run(list(recordings), db, out, force=force)
+    r = run(list(recordings), db, out, force=force, claims=claims)
     click.echo(r.to_pandas().to_string(index=False))
+    if r.claims:
+        held = sum(1 for c in r.claims if c.held is True)
+        click.echo(f"Section V claims: {held} of {len(r.claims)} hold")
     click.echo(f"report: {r.report}")
 
 

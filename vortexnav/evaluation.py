@@ -16,13 +16,22 @@ from vortexnav.database import Database, load_database
 from vortexnav.errors import RecordingError
 from vortexnav.evaluate import (
     Band,
+    ClaimResult,
+    ClaimTable,
+    RunEvidence,
     RunMetrics,
+    analyse_run,
+    check_claims,
     compute_metrics,
+    load_claims,
     metrics_table,
+    paper_scenario,
     standard_figures,
+    write_claims,
     write_metrics,
     write_report,
 )
+from vortexnav.evaluate.behaviour import SensorGeometry
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +88,50 @@ def metrics_of(run: LoadedRun, db: Database) -> RunMetrics:
     )
 
 
+def sensor_of(run: LoadedRun) -> SensorGeometry:
+    """The scanner and grid geometry a run was made with (its world and its metadata)."""
+    sc = run.scenario.world.scanner
+    base = SensorGeometry()
+
+    def num(key: str, default: float) -> float:
+        try:
+            return float(run.meta.get(key, default))
+        except ValueError:
+            return default
+
+    return SensorGeometry(
+        range_m=sc.range_m,
+        n_rays=sc.n_rays,
+        fov_deg=sc.fov_deg,
+        mount_forward=sc.mount_forward,
+        grid_lateral=num("grid_lateral", base.grid_lateral),
+        grid_forward=num("grid_forward", base.grid_forward),
+        K=int(num("K", base.K)),
+    )
+
+
+def claims_of(run: LoadedRun, metrics: RunMetrics, table: ClaimTable) -> list[ClaimResult]:
+    """The Section V claims of the run's paper scenario, checked (empty for other runs)."""
+    scenario = paper_scenario(run.name)
+    if scenario is None or not table.for_scenario(scenario):
+        return []
+    taught = run.scenario.world.path.points
+    behaviour = analyse_run(
+        run.control,
+        run.scenario.obstacles,
+        taught_xy=taught,
+        sensor=sensor_of(run),
+        h_threshold=table.settings["h_threshold"],
+    )
+    evidence = RunEvidence(run.control, metrics, behaviour, taught)
+    return check_claims(table, scenario, run.name, evidence)
+
+
+def default_claims_path() -> Path:
+    """The shipped claims table of Section V."""
+    return Path(__file__).resolve().parent.parent / "datasets" / "claims" / "section5.toml"
+
+
 def run_metrics(recording_path: str | Path, db_path: str | Path | Database) -> RunMetrics:
     """Metrics of one replay recording."""
     db = db_path if isinstance(db_path, Database) else load_database(db_path)
@@ -90,6 +143,7 @@ class EvaluationResult:
     out: Path
     metrics: dict[str, RunMetrics]
     report: Path
+    claims: tuple[ClaimResult, ...] = ()
 
     def to_pandas(self) -> pd.DataFrame:
         return metrics_table(self.metrics, with_paper=True)
@@ -104,9 +158,13 @@ def evaluate(
     preamble: str | None = None,
     band: Band | None = None,
     force: bool = False,
+    claims: str | Path | None = None,
 ) -> EvaluationResult:
     """Evaluate replay recordings against database ``db_path`` into the folder ``out``:
-    ``<run>/metrics.json``, ``metrics.json``, ``metrics.csv``, figures (PNG + SVG), report.md."""
+    ``<run>/metrics.json``, ``metrics.json``, ``metrics.csv``, figures (PNG + SVG), report.md,
+    and ``claims.json``/``claims.csv``: every run named after a paper scenario checked against
+    the Section V claims table ``claims`` (default: the shipped ``datasets/claims/section5.toml``).
+    """
     from vortexnav.io.writer import atomic_output_dir
 
     if not recordings:
@@ -120,6 +178,11 @@ def evaluate(
             raise RecordingError(f"{path}: two recordings are named {name!r}")
         runs[name] = run
     metrics = {name: metrics_of(run, db) for name, run in runs.items()}
+    claims_path = Path(claims) if claims is not None else default_claims_path()
+    table = load_claims(claims_path) if claims is not None or claims_path.is_file() else None
+    checked = (
+        [r for n, run in runs.items() for r in claims_of(run, metrics[n], table)] if table else []
+    )
     first = next(iter(runs.values()))
     world = first.scenario.world
     with atomic_output_dir(out, force=force) as tmp:
@@ -133,10 +196,20 @@ def evaluate(
             tau_px=db_tau(first),
         )
         write_metrics(tmp, metrics, band=band)
-        write_report(tmp, metrics, figures=figures, notes=notes, band=band, preamble=preamble)
+        if checked:
+            write_claims(tmp, checked)
+        write_report(
+            tmp,
+            metrics,
+            figures=figures,
+            notes=notes,
+            band=band,
+            preamble=preamble,
+            claims=checked,
+        )
     out = Path(out)
     log.info("evaluation of %d runs written to %s", len(runs), out)
-    return EvaluationResult(out, metrics, out / "report.md")
+    return EvaluationResult(out, metrics, out / "report.md", tuple(checked))
 
 
 def db_tau(run: LoadedRun) -> float:

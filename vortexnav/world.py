@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from vortexnav.errors import ConfigError
+from vortexnav.geometry import rectangle_corners
 from vortexnav.path import ClosedPath
 from vortexnav.sim.camera import CameraSpec, RobotSpec, ScannerSpec
 
@@ -116,10 +117,7 @@ class Obstacle:
 
     def corners(self) -> np.ndarray:
         """(4, 2) footprint corners in the world frame, counter-clockwise."""
-        hx, hy = self.size[0] / 2, self.size[1] / 2
-        local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        return local @ np.array([[c, s], [-s, c]]) + np.asarray(self.center)
+        return rectangle_corners(self.center, self.size[:2], self.yaw)
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,15 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from vortexnav.evaluate.behaviour import Box, RunBehaviour, SensorGeometry, analyse_run
+from vortexnav.evaluate.claims import (
+    Claim,
+    ClaimResult,
+    ClaimTable,
+    RunEvidence,
+    check_claims,
+    load_claims,
+)
 from vortexnav.evaluate.metrics import (
     PAPER_RESULTS,
     REQUIRED_COLUMNS,
@@ -18,12 +27,15 @@ from vortexnav.evaluate.metrics import (
     RunMetrics,
     compute_metrics,
     metrics_table,
+    paper_scenario,
     path_deviation,
 )
 from vortexnav.evaluate.report import (
     format_run_sentence,
     read_metrics,
+    render_claims,
     render_report,
+    write_claims,
     write_metrics,
     write_report,
 )
@@ -42,6 +54,19 @@ _FIGURES = (
 
 __all__ = [
     "PAPER_RESULTS",
+    "Box",
+    "Claim",
+    "ClaimResult",
+    "ClaimTable",
+    "RunBehaviour",
+    "RunEvidence",
+    "SensorGeometry",
+    "analyse_run",
+    "check_claims",
+    "load_claims",
+    "paper_scenario",
+    "render_claims",
+    "write_claims",
     "REQUIRED_COLUMNS",
     "Band",
     "EvaluationError",

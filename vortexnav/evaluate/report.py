@@ -6,7 +6,8 @@ Layout written under ``out_dir``::
     metrics.json          {"runs": {name: metrics, ...}, "paper": {...}, "band": {...}}
     metrics.csv           one row per run, a ``name`` column first
     <name>/metrics.json   the metrics of one run
-    report.md             measured ē and Δ beside the paper's, pass/fail, figures
+    report.md             measured ē and Δ beside the paper's, pass/fail, the claims, figures
+    claims.json/.csv      every Section V claim checked on every run of its scenario
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any
 
+from vortexnav.evaluate.claims import ClaimResult, summarize
 from vortexnav.evaluate.metrics import (
     PAPER_RESULTS,
     Band,
@@ -34,7 +36,9 @@ from vortexnav.evaluate.metrics import (
 __all__ = [
     "format_run_sentence",
     "read_metrics",
+    "render_claims",
     "render_report",
+    "write_claims",
     "write_metrics",
     "write_report",
 ]
@@ -128,6 +132,81 @@ def write_metrics(
     return written
 
 
+def _held_word(held: bool | None) -> str:
+    return "yes" if held is True else "no" if held is False else "undecided"
+
+
+def write_claims(out_dir: str | os.PathLike[str], results: Sequence[ClaimResult]) -> list[Path]:
+    """Write ``claims.json`` (rows and counts per run) and ``claims.csv`` (one row per check)."""
+    out = Path(out_dir)
+    rows = [
+        {
+            "run": r.run,
+            "id": r.claim.id,
+            "scenario": r.claim.scenario,
+            "kind": r.claim.kind,
+            "basis": r.claim.basis,
+            "paper": r.claim.paper,
+            "ours": r.ours,
+            "held": r.held,
+        }
+        for r in results
+    ]
+    runs = sorted({r.run for r in results})
+    counts = {run: summarize([r for r in results if r.run == run]) for run in runs}
+    json_path = out / "claims.json"
+    _write_atomic(json_path, _json({"claims": rows, "counts": counts, "total": summarize(results)}))
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    columns = ["run", "id", "scenario", "kind", "basis", "paper", "ours", "held"]
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_csv_cell(row[c]) for c in columns])
+    csv_path = out / "claims.csv"
+    _write_atomic(csv_path, buf.getvalue())
+    return [json_path, csv_path]
+
+
+def _md_cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def render_claims(results: Sequence[ClaimResult]) -> list[str]:
+    """The markdown lines of the claims section: counts per run, then one row per check."""
+    if not results:
+        return []
+    runs = sorted({r.run for r in results})
+    total = summarize(results)
+    lines = [
+        "## Section V claims",
+        "",
+        "Each sentence of Section V about a scenario, checked on the runs of that scenario "
+        "(table: `datasets/claims/section5.toml`; metrics: `vortexnav/evaluate/claims.py`; an "
+        "activation is attributed to the box the grid's scanner hits come from). "
+        f"**{total['held']} of {total['total']} claims hold**"
+        + (f" ({total['undecided']} undecided)" if total["undecided"] else "")
+        + ".",
+        "",
+        "| run | claims held |",
+        "| --- | ---: |",
+    ]
+    for run in runs:
+        c = summarize([r for r in results if r.run == run])
+        lines.append(f"| {run} | {c['held']} / {c['total']} |")
+    lines += [
+        "",
+        "| claim | run | paper (Section V) | ours | holds |",
+        "| --- | --- | --- | --- | :---: |",
+    ]
+    for r in sorted(results, key=lambda r: (r.run, r.claim.scenario)):
+        paper = f"“{r.claim.paper}”" + (" (implied)" if r.claim.basis == "implied" else "")
+        lines.append(
+            f"| {r.claim.id} | {r.run} | {_md_cell(paper)} | {_md_cell(r.ours)} "
+            f"| {_held_word(r.held)} |"
+        )
+    return lines
+
+
 def read_metrics(path: str | os.PathLike[str]) -> dict[str, RunMetrics]:
     """Read a combined ``metrics.json`` back (name -> RunMetrics)."""
     p = Path(path)
@@ -207,6 +286,7 @@ def render_report(
     title: str = "vortexnav: reproduction of Cherubini & Chaumette, Section V",
     band: Band | None = None,
     preamble: str | None = None,
+    claims: Sequence[ClaimResult] = (),
 ) -> str:
     """The markdown text of the report (see :func:`write_report`)."""
     band = band or Band()
@@ -245,6 +325,8 @@ def render_report(
     extra = sorted(set(notes) - {n for n, _ in runs})
     for name in extra:
         lines.append(f"- **{name}**: {notes[name].strip()}")
+    if claims:
+        lines += ["", *render_claims(claims)]
     if figures:
         lines += ["", "## Figures", ""]
         for fig in figures:
@@ -263,6 +345,7 @@ def write_report(
     title: str = "vortexnav: reproduction of Cherubini & Chaumette, Section V",
     band: Band | None = None,
     preamble: str | None = None,
+    claims: Sequence[ClaimResult] = (),
 ) -> Path:
     """Write ``out_dir/report.md`` and return its path.
 
@@ -276,11 +359,18 @@ def write_report(
         title: the report's heading.
         band: the pass/fail band (default :class:`Band`).
         preamble: markdown put under the title (e.g. the world and the parameters used).
+        claims: checked Section V claims, shown as a table (see :func:`render_claims`).
     """
     if not metrics:
         raise EvaluationError("no run to report")
     text = render_report(
-        metrics, figures=figures, notes=notes, title=title, band=band, preamble=preamble
+        metrics,
+        figures=figures,
+        notes=notes,
+        title=title,
+        band=band,
+        preamble=preamble,
+        claims=claims,
     )
     path = Path(out_dir) / "report.md"
     _write_atomic(path, text)
