@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 
 from vortexnav.database import Database, load_database
-from vortexnav.errors import RecordingError
+from vortexnav.errors import RecordingError, VortexnavError
 from vortexnav.evaluate import (
     Band,
     ClaimResult,
@@ -34,6 +34,8 @@ from vortexnav.evaluate import (
 from vortexnav.evaluate.behaviour import SensorGeometry
 
 log = logging.getLogger(__name__)
+
+DEFAULT_CLAIMS = "datasets/claims/section5.toml"
 
 
 @dataclass(frozen=True)
@@ -127,9 +129,14 @@ def claims_of(run: LoadedRun, metrics: RunMetrics, table: ClaimTable) -> list[Cl
     return check_claims(table, scenario, run.name, evidence)
 
 
-def default_claims_path() -> Path:
-    """The shipped claims table of Section V."""
-    return Path(__file__).resolve().parent.parent / "datasets" / "claims" / "section5.toml"
+def default_claims_path() -> Path | None:
+    """The shipped claims table of Section V (None if this install lacks it)."""
+    from vortexnav.resources import shipped
+
+    try:
+        return shipped(DEFAULT_CLAIMS)
+    except VortexnavError:
+        return None
 
 
 def run_metrics(recording_path: str | Path, db_path: str | Path | Database) -> RunMetrics:
@@ -179,7 +186,7 @@ def evaluate(
         runs[name] = run
     metrics = {name: metrics_of(run, db) for name, run in runs.items()}
     claims_path = Path(claims) if claims is not None else default_claims_path()
-    table = load_claims(claims_path) if claims is not None or claims_path.is_file() else None
+    table = load_claims(claims_path) if claims_path is not None else None
     checked = (
         [r for n, run in runs.items() for r in claims_of(run, metrics[n], table)] if table else []
     )
