@@ -36,7 +36,7 @@ def evaluate(
 
         vortexnav evaluate runs/A.mcap runs/B.mcap --db runs/db --out reports/mine
     """
-    from vortexnav.evaluation import evaluate as run
+    from vortexnav.evaluate.recordings import evaluate as run
 
     r = run(list(recordings), db, out, force=force, claims=claims)
     click.echo(r.to_pandas().to_string(index=False))
@@ -128,9 +128,9 @@ def sweep(
     Writes <out>/runs/<run>/replay.mcap and metrics.json per run, results.csv (and .parquet
     with pyarrow) and summary.md. Dask needs `pip install -e '.[dask]'`.
     """
+    from vortexnav.evaluate.sweeps import summarize
     from vortexnav.resources import resolve
     from vortexnav.sweep import run_sweep
-    from vortexnav.sweep_report import summarize
 
     r = run_sweep(resolve(spec), out, engine=engine, workers=workers, address=address, limit=limit)
     s = summarize(r.to_pandas())

@@ -275,6 +275,7 @@ def test_figures_render(tmp_path, example):
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels[:2] == ["visual features", "obstacles"]
     assert {"taught path", "key poses (last circled)", "replay A", "replay D"} <= set(labels)
+    assert {"end of replay A", "start and heading"} <= set(labels)
     assert len(ax.patches) == 2
     colours = {ln.get_label(): ln.get_color() for ln in ax.get_lines()}
     assert colours["replay A"] == "red" and colours["replay D"] == "saddlebrown"
@@ -284,29 +285,41 @@ def test_figures_render(tmp_path, example):
     assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     fig = Figure()
-    ax = F.plot_activation(fig.subplots(), {n: c["H"] for n, c in controls.items()})
-    assert len(ax.get_lines()) == 4 and len(ax.get_legend().get_texts()) == 4
-    assert [ln.get_color() for ln in ax.get_lines()] == ["red", "green", "blue", "saddlebrown"]
+    axes = fig.subplots(4, 1, sharex=True)
+    for ax, (n, c) in zip(axes, controls.items(), strict=True):
+        F.plot_activation(ax, c["H"], n, labels=[(100, "gray")])
+    assert [ax.get_lines()[0].get_color() for ax in axes] == ["red", "green", "blue", "saddlebrown"]
+    assert [t.get_text() for t in axes[0].texts] == ["gray"]
 
     fig = Figure()
-    ax = F.plot_variables(fig.subplots(), controls["C"], "C")
-    assert [ln.get_color() for ln in ax.get_lines()[1:]] == ["green", "blue", "red"]
-    twin = ax.vortexnav_error_axis
-    assert len(twin.get_lines()) == 1 and twin.get_lines()[0].get_color() == "black"
     spans = F.h_positive_spans(controls["C"]["H"].to_numpy())
     assert len(spans) == 1
-    assert len(ax.get_legend().get_texts()) == 5  # H > 0, ω, φ, φ̇, e
-    assert "px" in twin.get_ylabel() and "rad/s" in ax.get_ylabel()
+    axes = F.plot_variables(
+        fig.subplots(4, 1, sharex=True), controls["C"], "C", spans=[(*spans[0], "purple")]
+    )
+    assert [ax.get_lines()[0].get_color() for ax in axes] == ["green", "red", "blue", "black"]
+    assert [t.get_text() for t in axes[0].texts] == ["purple"]  # the band is named
+    assert all(len(ax.patches) == 1 for ax in axes)  # one yellow band in every panel
+    n_switch = int(np.count_nonzero(np.diff(controls["C"]["key_index"].to_numpy()) > 0))
+    assert len(axes[3].get_lines()) == 2 + n_switch  # e, the zero line, one line per switch
+    assert "px" in axes[3].get_ylabel() and "rad/s" in axes[0].get_ylabel()
+    with pytest.raises(EvaluationError, match="4 axes"):
+        F.plot_variables([fig.subplots()], controls["C"], "C")
 
     fig = Figure()
-    ax = F.plot_image_error(fig.subplots(), controls)
+    ax = F.plot_image_error(fig.subplots(), controls["A"], "A", e_mean_px=7.5, paper_e_px=9)
     e_line = ax.get_lines()[0].get_ydata()
     assert np.isnan(e_line[400:410]).all()  # no feature matched: a gap, not 0
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert legend == ["e", "ē = 7.5 px", "paper ē = 9 px", "τ = 10 px"]
     fig = Figure()
     ax = F.plot_key_index(
         fig.subplots(), {n: c["key_index"] for n, c in controls.items()}, n_keys=32
     )
     assert len(ax.get_lines()) == 5
+    first = ax.get_lines()[0].get_ydata()
+    assert first[0] == controls["A"]["key_index"].iloc[0] + 1  # 1-based, as the text
+    assert ax.get_lines()[-1].get_ydata()[0] == 32
 
 
 def test_run_colors_for_other_names():
@@ -314,7 +327,9 @@ def test_run_colors_for_other_names():
     assert colours["A"] == "red" and colours["scenario_C"] == "blue"
     assert colours["mine"] != colours["other"]
     assert colours["mine"] not in F.SCENARIO_COLORS.values()
-    assert colours["A-fallback"] not in (colours["A"], colours["mine"], colours["other"])
+    # one name parser for colours and numbers: a variant of A is a shade of A's red
+    assert colours["A-fallback"] == "darkred"
+    assert F.run_colors(["A-fallback"])["A-fallback"] == "red"
 
 
 def test_variant_named_after_a_scenario_is_set_beside_it(tmp_path):
@@ -442,6 +457,6 @@ def test_single_run_figures_and_identical_bytes(tmp_path, example):
             name = f.replace(".png", ext)
             assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
     with pytest.raises(EvaluationError, match="lacks column"):
-        F.plot_variables(Figure().subplots(), controls["A"].drop(columns=["omega"]), "A")
+        F.plot_variables(Figure().subplots(4), controls["A"].drop(columns=["omega"]), "A")
     with pytest.raises(EvaluationError, match="no run"):
         F.standard_figures(tmp_path / "c", {}, taught_xy=taught)

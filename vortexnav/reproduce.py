@@ -28,7 +28,7 @@ REPORT_MARKERS = ("report.md", "metrics.json")
 class ReproduceResult:
     out: Path
     work: Path
-    evaluation: object  # vortexnav.evaluation.EvaluationResult
+    evaluation: object  # vortexnav.evaluate.recordings.EvaluationResult
 
     def to_pandas(self):
         return self.evaluation.to_pandas()
@@ -64,7 +64,7 @@ def reproduce(
     ``"A"``, or scenario files) to A-D; ``max_time_s`` limits each replay (a shortened run, for
     a quick check: the report then differs from the paper's)."""
     from vortexnav.database import build_database
-    from vortexnav.evaluation import evaluate
+    from vortexnav.evaluate.recordings import evaluate
     from vortexnav.teach import teach
 
     out, work = Path(out), Path(work)

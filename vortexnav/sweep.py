@@ -386,7 +386,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
         except (OSError, ValueError, KeyError):
             pass
     try:
-        from vortexnav.evaluation import run_metrics
+        from vortexnav.evaluate.recordings import run_metrics
         from vortexnav.params import Params
         from vortexnav.replay import ReplayOptions, replay
         from vortexnav.world import load_world, parse_scenario

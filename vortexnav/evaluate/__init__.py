@@ -1,8 +1,10 @@
-"""Offline evaluation of replays: metrics from a ``/control`` table, paper-style figures and the
-markdown report. Pure: no simulator and no recording format here (the caller reads the MCAP).
+"""Offline evaluation of replays: metrics from a ``/control`` table, the Section V claims,
+paper-style figures and the markdown report.
 
-``metrics`` and ``report`` import pandas and numpy only; ``figures`` (matplotlib, Agg backend) is
-imported on first use of one of its names, so importing this package stays cheap.
+``metrics``, ``behaviour``, ``claims``, ``report`` and ``sweeps`` are pure (pandas and numpy; no
+simulator, no recording format). ``figures`` and ``stages`` (matplotlib, Agg backend) and
+``recordings`` (``vortexnav evaluate`` on MCAP files: :func:`evaluate`, :func:`run_metrics`)
+are imported on first use of one of their names, so importing this package stays cheap.
 """
 
 from __future__ import annotations
@@ -52,6 +54,8 @@ _FIGURES = (
     "standard_figures",
 )
 
+_RECORDINGS = ("EvaluationResult", "evaluate", "run_metrics")
+
 __all__ = [
     "PAPER_RESULTS",
     "Box",
@@ -80,10 +84,13 @@ __all__ = [
     "write_metrics",
     "write_report",
     *_FIGURES,
+    *_RECORDINGS,
 ]
 
 
 def __getattr__(name: str) -> Any:
     if name in _FIGURES:
         return getattr(importlib.import_module("vortexnav.evaluate.figures"), name)
+    if name in _RECORDINGS:
+        return getattr(importlib.import_module("vortexnav.evaluate.recordings"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

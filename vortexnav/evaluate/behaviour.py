@@ -29,7 +29,7 @@ import pandas as pd
 from vortexnav.evaluate.metrics import EvaluationError
 from vortexnav.geometry import cast_rays, polyline_project, rectangle_corners, to_robot_frame
 
-__all__ = ["Box", "RunBehaviour", "SensorGeometry", "analyse_run", "grid_hits"]
+__all__ = ["Box", "RunBehaviour", "SensorGeometry", "activation_spans", "analyse_run", "grid_hits"]
 
 
 @dataclass(frozen=True)
@@ -221,3 +221,19 @@ def analyse_run(
         closest_side=side,
         h_threshold=h_threshold,
     )
+
+
+def activation_spans(h: np.ndarray, behaviour: RunBehaviour) -> list[tuple[int, int, str]]:
+    """Contiguous runs [start, stop) of H > the behaviour's threshold, each named by the
+    obstacle most of its steps are attributed to ("" when none)."""
+    mask = np.asarray(h, dtype=float) > behaviour.h_threshold
+    if not mask.any():
+        return []
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    out = []
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        owners = behaviour.attribution[a:b]
+        owners = owners[owners >= 0]
+        name = behaviour.names[int(np.bincount(owners).argmax())] if owners.size else ""
+        out.append((int(a), int(b), name))
+    return out

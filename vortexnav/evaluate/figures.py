@@ -1,11 +1,16 @@
 """Paper-style figures of replays (matplotlib). Every ``plot_*`` function draws on the
-``ax`` it is given and returns it; nothing here computes a metric or reads a file.
+``ax`` (or the axes) it is given and returns it; nothing here computes a metric or reads a file.
 
 * :func:`plot_paths` — Fig. 3: top view of the taught path (black), the replayed paths (A red,
-  B green, C blue, D brown), the visual features (green points) and the obstacles;
-* :func:`plot_activation` — Fig. 5: the obstacle activation H against the iteration;
-* :func:`plot_variables` — Fig. 6: ω, e, φ and φ̇ of one run, iterations with H > 0 in yellow;
-* :func:`plot_image_error`, :func:`plot_key_index` — e and the key image index of every run;
+  B green, C blue, D brown), the visual features (green points), the obstacles, the start pose
+  with the scanner's reach (the paper's yellow disk) and each replay's end;
+* :func:`plot_activation` — Fig. 5, one row per run: H against the iteration, each activation
+  named by the obstacle it comes from;
+* :func:`plot_variables` — Fig. 6 on four stacked axes: ω, φ̇, φ and e, the iterations with
+  H > 0 in yellow and named by obstacle, the key-image switches marked on e;
+* :func:`plot_image_error` — e of one run with its mean ē (small multiples in the report);
+* :func:`plot_key_index` — the desired key image, 1-based as in the text ("32 of 32");
+* :mod:`vortexnav.evaluate.stages` — Fig. 4;
 * :func:`save_figure` writes PNG and SVG; :func:`standard_figures` makes the whole set.
 
 Figures are made as :class:`matplotlib.figure.Figure` objects, never through ``pyplot``: no
@@ -28,9 +33,16 @@ import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from matplotlib.patches import Polygon
 
 from vortexnav.evaluate.metrics import EvaluationError, paper_scenario
+from vortexnav.plots.topview import (
+    FEATURE_COLOR,
+    draw_features,
+    draw_obstacles,
+    draw_scanner,
+    draw_start,
+    draw_taught_path,
+)
 
 __all__ = [
     "SCENARIO_COLORS",
@@ -49,71 +61,38 @@ log = logging.getLogger(__name__)
 
 #: Colours of the paper's scenarios (Fig. 3 and Fig. 5 captions).
 SCENARIO_COLORS: dict[str, str] = {"A": "red", "B": "green", "C": "blue", "D": "saddlebrown"}
+#: Further runs of the same scenario in one figure (variants such as "A-fallback"): shades.
+_SCENARIO_SHADES: dict[str, tuple[str, ...]] = {
+    "A": ("darkred", "salmon", "orangered"),
+    "B": ("darkolivegreen", "yellowgreen", "seagreen"),
+    "C": ("navy", "deepskyblue", "slateblue"),
+    "D": ("peru", "rosybrown", "sienna"),
+}
 #: Colours of runs that are not a paper scenario, in order of appearance.
 _OTHER_COLORS = ("darkorange", "purple", "magenta", "olive", "teal", "dimgray", "gold", "navy")
 #: Fig. 6 colours (its caption): ω green, e black, φ blue, φ̇ red.
 _VARIABLE_COLORS = {"omega": "green", "e_px": "black", "phi": "blue", "phi_dot": "red"}
-_FEATURE_COLOR = "limegreen"
 _H_SPAN_COLOR = "yellow"
-_SCENARIO_SUFFIX = re.compile(r"(?:^|[_\-/ .:])([A-Da-d])$")
-
-
-def _scenario_of(name: str) -> str | None:
-    """ "A" for names such as "A", "a", "scenario_A", "paper-A"; None for other names."""
-    match = _SCENARIO_SUFFIX.search(str(name))
-    return match.group(1).upper() if match else None
 
 
 def run_colors(names: Sequence[str]) -> dict[str, str]:
-    """A colour per run: the paper's for scenarios A-D, a fixed cycle for the others."""
+    """A colour per run: the paper's for the first run of each scenario A-D (read by
+    :func:`~vortexnav.evaluate.metrics.paper_scenario`, the one name parser), a shade of it for
+    further runs of that scenario ("A-fallback" beside "A"), a fixed cycle for the others."""
     out: dict[str, str] = {}
+    used: dict[str, int] = {}
     i = 0
     for name in names:
-        scenario = _scenario_of(name)
+        scenario = paper_scenario(name)
         if scenario is not None:
-            out[name] = SCENARIO_COLORS[scenario]
+            k = used.get(scenario, 0)
+            used[scenario] = k + 1
+            shades = _SCENARIO_SHADES[scenario]
+            out[name] = SCENARIO_COLORS[scenario] if k == 0 else shades[(k - 1) % len(shades)]
         else:
             out[name] = _OTHER_COLORS[i % len(_OTHER_COLORS)]
             i += 1
     return out
-
-
-def _get(obj: Any, key: str, index: int | None = None, default: Any = None) -> Any:
-    """Field ``key`` of a mapping, an object or (by ``index``) a tuple."""
-    if isinstance(obj, Mapping):
-        return obj.get(key, default)
-    if hasattr(obj, key):
-        return getattr(obj, key)
-    if index is not None and isinstance(obj, Sequence) and not isinstance(obj, str):
-        return obj[index] if index < len(obj) else default
-    return default
-
-
-def _obstacle_polygon(obstacle: Any) -> tuple[str, np.ndarray, Any]:
-    """(name, 4x2 corners in the world frame, colour) of an obstacle.
-
-    Accepts a mapping or an object with ``name, center, size, yaw`` (rad) or ``yaw_deg`` and an
-    optional ``color`` (rgb 0..1), or a tuple ``(name, center, size, yaw_rad[, color])``.
-    """
-    name = str(_get(obstacle, "name", 0, "obstacle"))
-    center = np.asarray(_get(obstacle, "center", 1), dtype=float).reshape(-1)[:2]
-    size = np.asarray(_get(obstacle, "size", 2), dtype=float).reshape(-1)
-    yaw = _get(obstacle, "yaw", 3)
-    if yaw is None:
-        yaw_deg = _get(obstacle, "yaw_deg", None, 0.0)
-        yaw = math.radians(float(yaw_deg))
-    color = _get(obstacle, "color", 4)
-    if center.size != 2 or size.size < 2:
-        raise EvaluationError(f"obstacle {name!r}: needs a 2-D center and a size of >= 2 extents")
-    hx, hy = size[0] / 2.0, size[1] / 2.0
-    local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
-    c, s = math.cos(float(yaw)), math.sin(float(yaw))
-    corners = local @ np.array([[c, s], [-s, c]]) + center
-    if color is None:
-        color = "gray"
-    else:
-        color = tuple(float(v) for v in np.asarray(color, dtype=float).reshape(-1)[:3])
-    return name, corners, color
 
 
 def plot_paths(
@@ -124,116 +103,110 @@ def plot_paths(
     features_xy: np.ndarray | None = None,
     obstacles: Sequence[Any] | None = None,
     key_poses: np.ndarray | None = None,
+    start_pose: Sequence[float] | None = None,
+    scanner: Mapping[str, float] | None = None,
     colors: Mapping[str, str] | None = None,
     title: str | None = None,
     margin_m: float | None = 5.0,
+    legend: bool = True,
 ) -> Axes:
     """Fig. 3: top view (world frame, metres) of the taught and replayed paths.
 
     Args:
         ax: where to draw.
-        taught_xy: (M, 2) taught path [m], drawn black.
-        runs: run name -> (x (n,), y (n,)) replayed path [m]; a start marker (circle) and an end
-            marker (cross) are drawn in the run's colour.
+        taught_xy: (M, 2) taught path [m], drawn black (closed).
+        runs: run name -> (x (n,), y (n,)) replayed path [m]; its end is a cross in the run's
+            colour ("end of replay <name>" in the legend).
         features_xy: (F, 2) or (F, 3) visual features (x, y[, z]) [m], drawn as green points.
-        obstacles: boxes drawn as filled rotated rectangles in their colour, labelled by name
-            (see :func:`_obstacle_polygon` for the accepted forms).
+        obstacles: boxes drawn as filled rotated rectangles in their colour, named outside the
+            loop with a leader line (see :mod:`vortexnav.plots.topview`).
         key_poses: (N, 3) key poses (x, y, theta): small gray circles with a heading tick, the
             last one (the pose Δ is measured to) circled in black.
+        start_pose: (x, y, θ) of the start (default: the first key pose): a dot and an arrow.
+        scanner: ``range_m``, ``fov_deg``, ``mount_forward`` of the range scanner, drawn as the
+            paper's yellow disk at the start pose.
         colors: run name -> colour, overriding :func:`run_colors`.
         title: axes title.
         margin_m: show the box around the taught and replayed paths with this margin [m]
             (farther features are cut off); None shows everything.
+        legend: draw the legend.
     """
     palette = {**run_colors(list(runs)), **(dict(colors) if colors else {})}
-    if features_xy is not None:
-        f = np.asarray(features_xy, dtype=float)
-        if f.size:
-            f = f.reshape(f.shape[0], -1)
-            ax.scatter(
-                f[:, 0],
-                f[:, 1],
-                s=6,
-                color=_FEATURE_COLOR,
-                alpha=0.7,
-                linewidths=0,
-                label="visual features",
-                zorder=1,
-            )
-    for i, obstacle in enumerate(obstacles or ()):
-        name, corners, color = _obstacle_polygon(obstacle)
-        ax.add_patch(
-            Polygon(
-                corners,
-                closed=True,
-                facecolor=color,
-                edgecolor="black",
-                linewidth=0.6,
-                alpha=0.9,
-                zorder=2,
-                label="obstacles" if i == 0 else None,
-            )
-        )
-        cx, cy = corners.mean(axis=0)
-        ax.annotate(
-            name,
-            (cx, cy),
-            xytext=(0, 6),
-            textcoords="offset points",
-            ha="center",
-            va="bottom",
-            fontsize=7,
-            zorder=6,
-        )
     taught = np.asarray(taught_xy, dtype=float).reshape(-1, 2)
-    ax.plot(taught[:, 0], taught[:, 1], color="black", linewidth=2.6, label="taught path", zorder=3)
+    draw_features(ax, features_xy, color=FEATURE_COLOR, label="visual features")
+    draw_obstacles(ax, obstacles or (), label_away_from=taught.mean(axis=0))
+    draw_taught_path(ax, taught, label="taught path")
+    k = None
     if key_poses is not None:
         k = np.asarray(key_poses, dtype=float)
-        if k.size:
-            k = k.reshape(k.shape[0], -1)
-            ax.plot(
+        k = k.reshape(k.shape[0], -1) if k.size else None
+    if k is not None:
+        ax.plot(
+            k[:, 0],
+            k[:, 1],
+            linestyle="none",
+            marker="o",
+            markersize=3.5,
+            markerfacecolor="white",
+            markeredgecolor="dimgray",
+            markeredgewidth=0.8,
+            label="key poses (last circled)",
+            zorder=4,
+        )
+        if k.shape[1] >= 3:  # heading of each key pose, 0.4 m long
+            ax.quiver(
                 k[:, 0],
                 k[:, 1],
-                linestyle="none",
-                marker="o",
-                markersize=3.5,
-                markerfacecolor="white",
-                markeredgecolor="dimgray",
-                markeredgewidth=0.8,
-                label="key poses (last circled)",
+                0.4 * np.cos(k[:, 2]),
+                0.4 * np.sin(k[:, 2]),
+                angles="xy",
+                scale_units="xy",
+                scale=1.0,
+                width=0.002,
+                color="dimgray",
                 zorder=4,
             )
-            if k.shape[1] >= 3:  # heading of each key pose, 0.4 m long
-                ax.quiver(
-                    k[:, 0],
-                    k[:, 1],
-                    0.4 * np.cos(k[:, 2]),
-                    0.4 * np.sin(k[:, 2]),
-                    angles="xy",
-                    scale_units="xy",
-                    scale=1.0,
-                    width=0.002,
-                    color="dimgray",
-                    zorder=4,
-                )
-            ax.plot(
-                k[-1, 0],
-                k[-1, 1],
-                linestyle="none",
-                marker="o",
-                markersize=9,
-                markerfacecolor="none",
-                markeredgecolor="black",
-                zorder=4,
+        ax.plot(
+            k[-1, 0],
+            k[-1, 1],
+            linestyle="none",
+            marker="o",
+            markersize=9,
+            markerfacecolor="none",
+            markeredgecolor="black",
+            zorder=4,
+        )
+    if start_pose is None and k is not None and k.shape[1] >= 3:
+        start_pose = tuple(k[0, :3])
+    if start_pose is not None:
+        if scanner:
+            draw_scanner(
+                ax,
+                start_pose,
+                range_m=float(scanner["range_m"]),
+                fov_deg=float(scanner.get("fov_deg", 180.0)),
+                mount_forward=float(scanner.get("mount_forward", 0.0)),
+                label="range scanner (at the start)",
             )
+        draw_start(ax, start_pose, label="start and heading")
     for name, (x, y) in runs.items():
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
         color = palette[name]
         ax.plot(x, y, color=color, linewidth=1.2, label=f"replay {name}", zorder=5)
         if x.size:
-            ax.plot(x[0], y[0], marker="o", markersize=4, color=color, zorder=5)
-            ax.plot(x[-1], y[-1], marker="x", markersize=6, color=color, zorder=5)
+            ax.plot(
+                x[-1],
+                y[-1],
+                linestyle="none",
+                marker="X",
+                markersize=8,
+                color=color,
+                markeredgecolor="black",
+                markeredgewidth=0.5,
+                label=f"end of replay {name}",
+                zorder=9,
+            )
     if margin_m is not None:
         pts = [taught] + [
             np.column_stack((np.asarray(x, float), np.asarray(y, float))) for x, y in runs.values()
@@ -250,29 +223,42 @@ def plot_paths(
     ax.grid(True, linewidth=0.3, alpha=0.5)
     if title:
         ax.set_title(title)
-    ax.legend(loc="best", fontsize=7, framealpha=0.85)
+    if legend:
+        ax.legend(loc="center", fontsize=6.5, framealpha=0.85)
     return ax
 
 
 def plot_activation(
     ax: Axes,
-    runs: Mapping[str, np.ndarray],
+    h: np.ndarray,
+    name: str,
     *,
-    colors: Mapping[str, str] | None = None,
-    title: str | None = "Obstacle activation H",
+    labels: Sequence[tuple[int, str]] = (),
+    color: str | None = None,
+    xlabel: bool = True,
 ) -> Axes:
-    """Fig. 5: the activation H (dimensionless, 0..1) against the iteration, a line per run."""
-    palette = {**run_colors(list(runs)), **(dict(colors) if colors else {})}
-    for name, h in runs.items():
-        h = np.asarray(h, dtype=float)
-        ax.plot(np.arange(h.size), h, color=palette[name], linewidth=1.0, label=name)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("H [-]")
-    ax.set_ylim(-0.05, 1.05)
+    """Fig. 5, one row: the activation H (0..1) of run ``name`` against the iteration, each
+    ``(iteration, obstacle)`` of ``labels`` written above the activation it starts."""
+    h = np.asarray(h, dtype=float)
+    color = color or run_colors([name])[name]
+    ax.fill_between(np.arange(h.size), 0.0, h, color=color, alpha=0.25, linewidth=0)
+    ax.plot(np.arange(h.size), h, color=color, linewidth=0.9, label=name)
+    for step, obstacle in labels:
+        ax.annotate(
+            obstacle,
+            (step, 1.0),
+            xytext=(2, 3),
+            textcoords="offset points",
+            fontsize=7,
+            ha="left",
+            va="bottom",
+        )
+    ax.set_ylim(-0.05, 1.35)
+    ax.set_yticks([0, 1])
+    ax.set_ylabel(f"H ({name})", fontsize=8)
     ax.grid(True, linewidth=0.3, alpha=0.5)
-    if title:
-        ax.set_title(title)
-    ax.legend(loc="upper right", fontsize=8)
+    if xlabel:
+        ax.set_xlabel("iteration")
     return ax
 
 
@@ -295,92 +281,128 @@ def _image_error(control: pd.DataFrame) -> np.ndarray:
     return e
 
 
+def _switch_steps(control: pd.DataFrame) -> np.ndarray:
+    if "switched" in control.columns:
+        return np.flatnonzero(control["switched"].to_numpy(dtype=bool))
+    k = control["key_index"].to_numpy(dtype=float)
+    return np.flatnonzero(np.diff(k) > 0)
+
+
 def plot_variables(
-    ax: Axes,
+    axes: Sequence[Axes],
     control: pd.DataFrame,
     name: str,
     *,
+    spans: Sequence[tuple[int, int, str]] | None = None,
     h_threshold: float = 0.0,
     title: str | None = None,
-) -> Axes:
-    """Fig. 6: ω (green, rad/s), φ (blue, rad), φ̇ (red, rad/s) on ``ax``, and the image error e
-    (black, px) on a twin y axis at the right; iterations with H > ``h_threshold`` in yellow.
-
-    Returns ``ax``; the twin axis is ``ax.vortexnav_error_axis``.
+) -> Sequence[Axes]:
+    """Fig. 6 on four stacked axes (sharing x): ω (green, rad/s), φ̇ (red, rad/s), φ (blue,
+    rad) and e (black, px). Iterations with H > ``h_threshold`` are yellow in every panel;
+    ``spans`` = (start, stop, obstacle) name them (default: unnamed spans of H); the key-image
+    switches (``switched``, else steps of ``key_index``) are dotted gray lines on the e panel.
     """
     missing = [c for c in ("omega", "phi", "phi_dot", "e_px", "H") if c not in control.columns]
     if missing:
         raise EvaluationError(f"control table lacks column(s): {', '.join(missing)}")
+    if len(axes) != 4:
+        raise EvaluationError(f"plot_variables needs 4 axes, got {len(axes)}")
     it = np.arange(len(control))
-    spans = h_positive_spans(control["H"].to_numpy(dtype=float), h_threshold)
-    for i, (a, b) in enumerate(spans):
-        ax.axvspan(
-            a - 0.5,
-            b - 0.5,
-            color=_H_SPAN_COLOR,
-            alpha=0.35,
-            linewidth=0,
-            zorder=0,
-            label=f"H > {h_threshold:g}" if i == 0 else None,
-        )
-    ax.axhline(0.0, color="gray", linewidth=0.5, zorder=1)
-    for column, label in (
+    if spans is None:
+        spans = [(a, b, "") for a, b in h_positive_spans(control["H"].to_numpy(float), h_threshold)]
+    rows = (
         ("omega", "ω [rad/s]"),
-        ("phi", "φ [rad]"),
         ("phi_dot", "φ̇ [rad/s]"),
-    ):
-        ax.plot(
-            it,
-            control[column].to_numpy(dtype=float),
-            color=_VARIABLE_COLORS[column],
-            linewidth=1.0,
-            label=label,
-            zorder=3,
-        )
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("ω [rad/s], φ [rad], φ̇ [rad/s]")
-    ax.grid(True, linewidth=0.3, alpha=0.5)
-    twin = ax.twinx()
-    twin.plot(
-        it,
-        _image_error(control),
-        color=_VARIABLE_COLORS["e_px"],
-        linewidth=1.0,
-        label="e [px] (right axis)",
+        ("phi", "φ [rad]"),
+        ("e_px", "e [px]"),
     )
-    twin.set_ylabel("image error e [px]")
-    twin.set_ylim(bottom=0.0)
-    handles, labels = ax.get_legend_handles_labels()
-    h2, l2 = twin.get_legend_handles_labels()
-    ax.legend(handles + h2, labels + l2, loc="upper right", fontsize=7, framealpha=0.85)
-    ax.set_title(title if title is not None else f"Scenario {name}: ω, e, φ, φ̇")
-    ax.vortexnav_error_axis = twin  # type: ignore[attr-defined]
-    return ax
+    for ax, (column, label) in zip(axes, rows, strict=True):
+        for i, (a, b, _) in enumerate(spans):
+            ax.axvspan(
+                a - 0.5,
+                b - 0.5,
+                color=_H_SPAN_COLOR,
+                alpha=0.45,
+                linewidth=0,
+                zorder=0,
+                label=f"H > {h_threshold:g}" if i == 0 and column == "omega" else None,
+            )
+        values = _image_error(control) if column == "e_px" else control[column].to_numpy(float)
+        ax.plot(it, values, color=_VARIABLE_COLORS[column], linewidth=0.9, label=label, zorder=3)
+        ax.axhline(0.0, color="gray", linewidth=0.5, zorder=1)
+        ax.set_ylabel(label, fontsize=8)
+        ax.grid(True, linewidth=0.3, alpha=0.5)
+        ax.tick_params(labelsize=7)
+    top, e_ax = axes[0], axes[3]
+    named: dict[str, int] = {}
+    for a, _, obstacle in spans:
+        if obstacle and obstacle not in named:  # name each obstacle at its first band
+            named[obstacle] = a
+    for obstacle, a in named.items():
+        top.annotate(
+            obstacle,
+            (a, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(1, 2),
+            textcoords="offset points",
+            fontsize=7,
+            ha="left",
+            va="bottom",
+        )
+    switches = _switch_steps(control)
+    for i, s in enumerate(switches):
+        e_ax.axvline(
+            s,
+            color="0.45",
+            linestyle=":",
+            linewidth=0.7,
+            zorder=2,
+            label="key image switch" if i == 0 else None,
+        )
+    e_ax.set_ylim(bottom=0.0)
+    e_ax.legend(loc="upper right", fontsize=6.5, framealpha=0.85)
+    top.legend(loc="upper right", fontsize=6.5, framealpha=0.85)
+    e_ax.set_xlabel("iteration")
+    if title is None:
+        title = f"Scenario {name}: ω, φ̇, φ, e (yellow: H > {h_threshold:g}, named by obstacle)"
+    top.set_title(title, fontsize=9, pad=12)
+    return axes
 
 
 def plot_image_error(
     ax: Axes,
-    runs: Mapping[str, pd.DataFrame | np.ndarray],
+    control: pd.DataFrame | np.ndarray,
+    name: str,
     *,
+    e_mean_px: float | None = None,
     tau_px: float | None = 10.0,
-    colors: Mapping[str, str] | None = None,
-    title: str | None = "Image error e",
+    color: str | None = None,
+    paper_e_px: float | None = None,
 ) -> Axes:
-    """e [px] against the iteration for every run (a control table, or an e array with NaN
-    where no feature is matched); the switching threshold τ dashed."""
-    palette = {**run_colors(list(runs)), **(dict(colors) if colors else {})}
-    for name, data in runs.items():
-        e = _image_error(data) if isinstance(data, pd.DataFrame) else np.asarray(data, float)
-        ax.plot(np.arange(e.size), e, color=palette[name], linewidth=0.9, label=name)
+    """e [px] of run ``name`` against the iteration (a control table, or an e array with NaN
+    where no feature is matched), its mean ē solid, the paper's ē and τ dashed."""
+    e = _image_error(control) if isinstance(control, pd.DataFrame) else np.asarray(control, float)
+    color = color or run_colors([name])[name]
+    ax.plot(np.arange(e.size), e, color=color, linewidth=0.7, label="e")
+    if e_mean_px is not None:
+        ax.axhline(e_mean_px, color="black", linewidth=1.0, label=f"ē = {e_mean_px:.1f} px")
+    if paper_e_px is not None:
+        ax.axhline(
+            paper_e_px,
+            color="black",
+            linestyle="--",
+            linewidth=0.8,
+            label=f"paper ē = {paper_e_px:g} px",
+        )
     if tau_px is not None:
-        ax.axhline(tau_px, color="black", linestyle="--", linewidth=0.8, label=f"τ = {tau_px:g} px")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("image error e [px]")
+        ax.axhline(tau_px, color="gray", linestyle=":", linewidth=0.8, label=f"τ = {tau_px:g} px")
     ax.set_ylim(bottom=0.0)
+    ax.set_title(name, fontsize=9)
+    ax.set_xlabel("iteration", fontsize=8)
+    ax.set_ylabel("e [px]", fontsize=8)
+    ax.tick_params(labelsize=7)
     ax.grid(True, linewidth=0.3, alpha=0.5)
-    if title:
-        ax.set_title(title)
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="upper right", fontsize=6.5, framealpha=0.85)
     return ax
 
 
@@ -392,21 +414,19 @@ def plot_key_index(
     colors: Mapping[str, str] | None = None,
     title: str | None = "Current key image",
 ) -> Axes:
-    """The index of the desired key image (0-based) against the iteration, a step line per run."""
+    """The desired key image, 1-based as in the text ("32 of 32"), against the iteration, a step
+    line per run (``runs`` give the 0-based ``key_index`` of /control)."""
     palette = {**run_colors(list(runs)), **(dict(colors) if colors else {})}
     for name, k in runs.items():
-        k = np.asarray(k, dtype=float)
+        k = np.asarray(k, dtype=float) + 1.0
         ax.step(np.arange(k.size), k, where="post", color=palette[name], linewidth=1.0, label=name)
     if n_keys is not None:
         ax.axhline(
-            n_keys - 1,
-            color="black",
-            linestyle="--",
-            linewidth=0.8,
-            label=f"last key image ({n_keys - 1})",
+            n_keys, color="black", linestyle="--", linewidth=0.8, label=f"last key image ({n_keys})"
         )
     ax.set_xlabel("iteration")
-    ax.set_ylabel("key image index [-]")
+    ax.set_ylabel("key image (1-based)")
+    ax.set_ylim(bottom=0.5)
     ax.grid(True, linewidth=0.3, alpha=0.5)
     if title:
         ax.set_title(title)
@@ -468,18 +488,33 @@ def standard_figures(
     key_poses: np.ndarray | None = None,
     variables_run: str | None = None,
     tau_px: float = 10.0,
+    spans: Mapping[str, Sequence[tuple[int, int, str]]] | None = None,
+    e_means: Mapping[str, float | None] | None = None,
+    scanner: Mapping[str, float] | None = None,
+    h_threshold: float = 0.0,
+    stages: Any = None,
 ) -> list[str]:
     """The report's figure set, written as PNG + SVG under ``out_dir``; the PNG names, relative
     to ``out_dir``, in order (ready for :func:`vortexnav.evaluate.report.write_report`).
 
     * ``paths`` — Fig. 3, one panel per run (its own obstacles: ``obstacles`` maps run name ->
       obstacles, or is one list shared by all), and ``paths_all`` with every run on one panel;
-    * ``activation`` — Fig. 5; ``variables_<run>`` — Fig. 6 for ``variables_run`` (default: C
-      when present, else the first run); ``image_error``; ``key_index``.
+    * ``stages_<run>`` — Fig. 4, when ``stages`` = (run name, [Stage, ...], obstacle name);
+    * ``activation`` — Fig. 5, a row per run; ``variables_<run>`` — Fig. 6 for
+      ``variables_run`` (default: C when present, else the first run); ``image_error`` (small
+      multiples with ē); ``key_index``.
+
+    ``spans`` maps a run to its (start, stop, obstacle) activations (H > ``h_threshold``), which
+    name the bands of Fig. 5 and 6; ``e_means`` gives each run's ē.
     """
+    from vortexnav.evaluate.stages import stages_figure
+
     if not controls:
         raise EvaluationError("no run to plot")
     names = list(controls)
+    palette = run_colors(names)
+    spans = dict(spans or {})
+    e_means = dict(e_means or {})
     xy = {n: (c["x"].to_numpy(float), c["y"].to_numpy(float)) for n, c in controls.items()}
     written: list[str] = []
     n_keys = None if key_poses is None else int(np.asarray(key_poses).shape[0])
@@ -496,7 +531,8 @@ def standard_figures(
             features_xy=features_xy,
             obstacles=_per_run(obstacles, name),
             key_poses=key_poses,
-            colors=run_colors(names),
+            scanner=scanner,
+            colors=palette,
             title=f"Scenario {name}",
         )
     for ax in list(axes.flat)[len(names) :]:
@@ -515,15 +551,47 @@ def standard_figures(
         features_xy=features_xy,
         obstacles=shared,
         key_poses=key_poses,
+        scanner=scanner,
         title="Taught and replayed paths",
     )
     fig.tight_layout()
     save_figure(fig, out_dir, "paths_all")
     written.append("paths_all.png")
 
-    fig = Figure(figsize=(8.0, 3.5))
-    ax = fig.subplots()
-    plot_activation(ax, {n: c["H"].to_numpy(float) for n, c in controls.items()})
+    if stages is not None:
+        run, steps, obstacle = stages
+        fig = stages_figure(
+            steps,
+            taught_xy=taught_xy,
+            obstacles=_per_run(obstacles, run) or (),
+            title=f"Scenario {run}: the robot overtakes the {obstacle} obstacle "
+            "(current and key image; grid μ with the field f; top view)",
+            **(
+                {
+                    "scanner_range_m": scanner["range_m"],
+                    "scanner_mount_m": scanner.get("mount_forward", 0.0),
+                }
+                if scanner
+                else {}
+            ),
+        )
+        stem = f"stages_{_safe(run)}"
+        save_figure(fig, out_dir, stem)
+        written.append(f"{stem}.png")
+
+    fig = Figure(figsize=(8.0, 1.5 + 1.3 * len(names)))
+    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
+    for i, (ax, name) in enumerate(zip(axes, names, strict=True)):
+        labels = _first_labels(spans.get(name, ()))
+        plot_activation(
+            ax,
+            controls[name]["H"].to_numpy(float),
+            name,
+            labels=labels,
+            color=palette[name],
+            xlabel=i == len(names) - 1,
+        )
+    axes[0].set_title("Obstacle activation H, named by the obstacle each activation comes from")
     fig.tight_layout()
     save_figure(fig, out_dir, "activation")
     written.append("activation.png")
@@ -531,19 +599,41 @@ def standard_figures(
     if variables_run is None:
         variables_run = next((n for n in names if paper_scenario(n) == "C"), names[0])
     if variables_run in controls:
-        fig = Figure(figsize=(8.0, 4.0))
-        ax = fig.subplots()
-        plot_variables(ax, controls[variables_run], variables_run)
+        fig = Figure(figsize=(9.0, 7.0))
+        axes = fig.subplots(4, 1, sharex=True)
+        plot_variables(
+            axes,
+            controls[variables_run],
+            variables_run,
+            spans=spans.get(variables_run),
+            h_threshold=h_threshold,
+        )
         fig.tight_layout()
-        stem = f"variables_{re.sub(r'[^A-Za-z0-9_.-]', '_', variables_run)}"
+        stem = f"variables_{_safe(variables_run)}"
         save_figure(fig, out_dir, stem)
         written.append(f"{stem}.png")
     else:
         log.warning("no run %r: Fig. 6 (variables) not drawn", variables_run)
 
-    fig = Figure(figsize=(8.0, 3.5))
-    ax = fig.subplots()
-    plot_image_error(ax, dict(controls), tau_px=tau_px)
+    cols = min(2, len(names))
+    rows = math.ceil(len(names) / cols)
+    fig = Figure(figsize=(5.0 * cols, 2.6 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
+    for ax, name in zip(axes.flat, names, strict=False):
+        scenario = paper_scenario(name)
+        from vortexnav.evaluate.metrics import PAPER_RESULTS
+
+        plot_image_error(
+            ax,
+            controls[name],
+            name,
+            e_mean_px=e_means.get(name),
+            tau_px=tau_px,
+            color=palette[name],
+            paper_e_px=PAPER_RESULTS[scenario][0] if scenario else None,
+        )
+    for ax in list(axes.flat)[len(names) :]:
+        ax.set_visible(False)
     fig.tight_layout()
     save_figure(fig, out_dir, "image_error")
     written.append("image_error.png")
@@ -557,3 +647,16 @@ def standard_figures(
     save_figure(fig, out_dir, "key_index")
     written.append("key_index.png")
     return written
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+
+
+def _first_labels(spans: Sequence[tuple[int, int, str]]) -> list[tuple[int, str]]:
+    """(first step, obstacle) of each named obstacle's first band."""
+    seen: dict[str, int] = {}
+    for a, _, obstacle in spans:
+        if obstacle and obstacle not in seen:
+            seen[obstacle] = a
+    return [(a, o) for o, a in seen.items()]
