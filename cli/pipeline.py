@@ -7,6 +7,7 @@ import math
 import click
 
 from vortexnav import resources
+from vortexnav.nav.switching import SWITCH_RULES
 from vortexnav.params import Params, parse_overrides
 
 
@@ -101,12 +102,12 @@ def build_db(
 )
 @click.option(
     "--switch-rule",
-    type=click.Choice(["raw", "matched-set", "fallback"]),
+    type=click.Choice(list(SWITCH_RULES)),
     default="raw",
     show_default=True,
-    help="Key-image switching: raw (the paper: e < tau and the mean e rises), matched-set "
-    "(opt-in: the rise judged on the features matched at both steps) or fallback (opt-in: "
-    "the paper's rule, plus a switch when the next key image looks closer for 5 steps).",
+    help="Key-image switching: "
+    + "; ".join(f"{name} ({rule.summary})" for name, rule in SWITCH_RULES.items())
+    + ". All but raw are opt-in variants.",
 )
 @click.option("--max-time", default=None, type=float, help="Time limit [s].")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")

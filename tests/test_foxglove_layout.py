@@ -20,7 +20,7 @@ from vortexnav.params import Params
 
 ROOT = Path(__file__).resolve().parent.parent
 LAYOUT = ROOT / "datasets" / "foxglove" / "vortexnav-layout.json"
-REPLAY_SOURCE = ROOT / "vortexnav" / "replay.py"
+REPLAY_SOURCE = ROOT / "vortexnav" / "nav" / "logger.py"  # owns the /control record
 
 #: /control fields a replay writes beyond DESIGN.md's required set (see vortexnav/replay.py)
 REPLAY_EXTRAS = (

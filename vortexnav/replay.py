@@ -1,9 +1,11 @@
 """Replay: closed-loop visual path following with vortex-field obstacle avoidance (Section IV).
 
-Each 30 Hz step senses (image -> features matched with the current key image -> X, X^, e;
-scan -> occupancy grid -> mu -> f -> alpha -> H), computes (v, omega, phi_dot) with law (13),
-applies it in pybullet and logs every variable to MCAP. The desired key image switches when
-e < tau and e starts to rise, until the last one is reached.
+:func:`replay` wires the parts of :mod:`vortexnav.nav` (a :class:`SimPlatform`, a
+:class:`Navigator` with the paper's front-end, avoidance and switching rule by default, and a
+:class:`RunLogger` over an MCAP recorder) and runs :func:`drive`: each 30 Hz step (the period is
+``params.dt``) observes, logs the sensors, steps the navigator, applies its command and logs the
+step. The desired key image switches when e < tau and e starts to rise, until the last one is
+reached.
 
 Stop reasons (``stop_reason`` in the metadata): ``completed`` (last key image reached),
 ``features_lost`` (no feature matched for longer than ``lost_timeout_s``), ``time_limit``, and
@@ -15,7 +17,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,20 +25,18 @@ import numpy as np
 from tqdm import tqdm
 
 from vortexnav import __version__
-from vortexnav.core.activation import activation
-from vortexnav.core.grid import GridMemory, GridSpec, occupancy
-from vortexnav.core.matching import image_error, matched_distances, rises
-from vortexnav.core.switching import KeySwitch
-from vortexnav.core.visual import closed_form_law
-from vortexnav.core.vortex import heading_alpha, vortex_field
+from vortexnav.clock import step_time_ns
 from vortexnav.errors import ConfigError, ParameterError
+from vortexnav.nav.avoidance import NoAvoidance, VortexAvoidance
+from vortexnav.nav.frontend import IdentityFrontEnd
+from vortexnav.nav.logger import RunLogger
+from vortexnav.nav.navigator import Navigator
+from vortexnav.nav.platform import Platform, SimPlatform, StageClock
+from vortexnav.nav.switching import SWITCH_RULES, make_switch_rule
+from vortexnav.nav.types import NavOutput, Observation
 from vortexnav.params import Params
-from vortexnav.teach import record_sensors, step_time_ns, world_sha256
 
 log = logging.getLogger(__name__)
-
-SWITCH_RULES = ("raw", "matched-set", "fallback")
-FALLBACK_STEPS = 5  # steps in a row the next key image must look closer (fallback variant)
 
 
 @dataclass(frozen=True)
@@ -51,14 +51,9 @@ class ReplayOptions:
         max_time_s: time limit; None -> 2 x the teach duration + 10 s.
         lost_timeout_s: stop when no feature has matched for this long.
         stop_on_collision: stop at the first contact.
-        switch_rule: how "e starts to rise" is judged for the key-image switch: "raw" (the
-            paper's rule, the default: the mean e of each step as it is) or "matched-set"
-            (an opt-in variant: on the features matched at both steps, so a feature entering
-            or leaving the view does not fake a rise) or "fallback" (an opt-in variant: the
-            paper's rule, plus a switch to the next key image once the image error with
-            respect to it has been smaller than with respect to the current one for
-            ``FALLBACK_STEPS`` steps in a row — for a robot that a detour left where e never
-            falls below tau).
+        switch_rule: how the key-image switch is decided, a name of
+            :data:`vortexnav.nav.switching.SWITCH_RULES`: "raw" (the paper's rule, the default)
+            or an opt-in variant.
     """
 
     params: Params = field(default_factory=Params)
@@ -97,11 +92,130 @@ class ReplayResult:
     collisions: int
     min_clearance_m: float
     timings_s: dict[str, float] = field(default_factory=dict)
-    """Total wall-clock time per stage of the loop: render, features, scan, contact, grid,
-    control, physics, logging."""
+    """Total wall-clock time per stage of the loop: render, features, scan, contact (the
+    simulator's sensing), navigate, physics, logging."""
 
 
-def _obstacle_boxes(obstacles):
+class StopRule:
+    """When a closed-loop run ends: the last key image reached (``completed``), no feature
+    matched for ``lost_steps`` steps in a row (``features_lost``), or a contact when
+    ``stop_on_collision`` (``collision``). Called once per step; None to go on."""
+
+    def __init__(self, lost_steps: int, stop_on_collision: bool = False) -> None:
+        self.lost_steps = lost_steps
+        self.stop_on_collision = stop_on_collision
+        self._lost = 0
+
+    def __call__(self, obs: Observation, out: NavOutput) -> str | None:
+        if out.done:
+            return "completed"
+        self._lost = self._lost + 1 if out.error.n_matched == 0 else 0
+        if self._lost >= self.lost_steps:
+            return "features_lost"
+        if self.stop_on_collision and obs.contact is not None and obs.contact.collision:
+            return "collision"
+        return None
+
+
+@dataclass
+class RunStats:
+    """What :func:`drive` measured: steps run, why it stopped, the last observation, the sums
+    behind e_mean (over the steps with a match), collision steps and the smallest clearance."""
+
+    steps: int = 0
+    stop_reason: str = "time_limit"
+    last: Observation | None = None
+    e_sum: float = 0.0
+    e_n: int = 0
+    collisions: int = 0
+    min_clearance: float = math.inf
+
+    def add(self, obs: Observation, out: NavOutput) -> None:
+        self.steps += 1
+        self.last = obs
+        if out.error.n_matched:
+            self.e_sum += out.error.e_px
+            self.e_n += 1
+        if obs.contact is not None:
+            self.collisions += int(obs.contact.collision)
+            self.min_clearance = min(self.min_clearance, obs.contact.min_clearance)
+
+    @property
+    def e_mean_px(self) -> float:
+        return self.e_sum / self.e_n if self.e_n else math.nan
+
+
+def drive(
+    platform: Platform,
+    navigator: Navigator,
+    logger: RunLogger,
+    times_ns: Iterable[int],
+    dt: float,
+    stop: Callable[[Observation, NavOutput], str | None] | None = None,
+    *,
+    clock: StageClock | None = None,
+    on_switch: Callable[[], None] | None = None,
+) -> RunStats:
+    """The navigation loop: at each time of ``times_ns``, observe, log the sensors, step the
+    navigator, apply its command for ``dt`` [s], log the step, and ask ``stop``."""
+    clock = clock or StageClock()
+    stats = RunStats()
+    for step, t_ns in enumerate(times_ns):
+        obs = platform.observe(t_ns)
+        clock.start()
+        logger.sensors(obs)
+        clock.lap("logging")
+        out = navigator.step(obs)
+        clock.lap("navigate")
+        applied = platform.act(out.command, dt)
+        navigator.applied(applied.v, dt)
+        clock.start()
+        logger.step(step, obs, out, applied)
+        clock.lap("logging")
+        stats.add(obs, out)
+        if out.switched and on_switch is not None:
+            on_switch()
+        reason = stop(obs, out) if stop is not None else None
+        if reason is not None:
+            stats.stop_reason = reason
+            break
+    return stats
+
+
+def make_navigator(db, options: ReplayOptions) -> Navigator:
+    """The navigator a replay with ``options`` runs: ideal matching, the vortex field (or none)
+    and the named switching rule."""
+    p = options.params
+    avoidance = (VortexAvoidance if options.avoidance else NoAvoidance).from_params(p)
+    rule = make_switch_rule(options.switch_rule, p.tau_px)
+    return Navigator(db, p, IdentityFrontEnd(), avoidance, rule)
+
+
+def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
+    """The ``vortexnav`` metadata record of a replay, before the run's outcome is added."""
+    p = options.params
+    return {
+        "stage": "replay",
+        "version": __version__,
+        **{k: repr(v) for k, v in p.to_dict().items()},
+        "seed": str(options.seed),
+        "avoidance": str(options.avoidance).lower(),
+        "switch_rule": options.switch_rule,
+        "pixel_noise_px": repr(options.pixel_noise_px),
+        "scenario_name": scn.name,
+        "scenario_file": str(scn.source_path),
+        "scenario": scn.source_text,
+        "world": scn.world.source_text,
+        "world_sha256": scn.world.sha256,
+        "db_path": str(db_path),
+        "db_sha256": db.content_sha256,
+        "db_source_sha256": db.source_sha256,
+        "n_keys": str(db.n_keys),
+    }
+
+
+def obstacle_boxes(obstacles) -> list[tuple]:
+    """(name, center, size, yaw, color) of each obstacle, for ``/obstacles``."""
     return [(o.name, o.center, o.size, o.yaw, o.color) for o in obstacles]
 
 
@@ -124,235 +238,80 @@ def replay(
     """
     from vortexnav.database import load_database
     from vortexnav.io.writer import Recorder
-    from vortexnav.sim import Simulator
-    from vortexnav.sim.simulator import Frame
     from vortexnav.world import load_scenario
 
     options = options or ReplayOptions()
     p = options.params
-    if not isinstance(scenario, str | Path):
-        scn = scenario
-    else:
-        scn = load_scenario(scenario)
+    scn = load_scenario(scenario) if isinstance(scenario, str | Path) else scenario
     db = load_database(db_path)
-    if db.world_sha256 and db.world_sha256 != world_sha256(scn.world):
+    if db.world_sha256 and db.world_sha256 != scn.world.sha256:
         raise ConfigError(
             f"{scn.source_path}: its world differs from the one the database {db_path} was "
             "taught in (world hash mismatch)"
         )
-    rng = np.random.default_rng(options.seed)
-    spec = GridSpec(p.cell_size, p.grid_lateral, p.grid_forward)
-    memory = GridMemory(spec, p.K)
-    switch = KeySwitch(0, db.n_keys, p.tau_px)
-    dt = p.dt
+    navigator = make_navigator(db, options)
     teach_s = db.keys[-1].t_ns / 1e9
     max_time = options.max_time_s if options.max_time_s is not None else 2 * teach_s + 10
-    max_steps = int(max_time / dt)
-    lost_steps_max = max(1, round(options.lost_timeout_s / dt))
-    keys_ids = [k.ids for k in db.keys]
-    v_int = 0.0
-    prev_dists = None
-    closer_steps = 0
-    lost = 0
-    stop_reason = "time_limit"
-    e_sum, e_n, n_coll, min_clear = 0.0, 0, 0, math.inf
-    steps = 0
-    boxes = _obstacle_boxes(scn.obstacles)
-    meta = {
-        "stage": "replay",
-        "version": __version__,
-        **{k: repr(v) for k, v in p.to_dict().items()},
-        "seed": str(options.seed),
-        "avoidance": str(options.avoidance).lower(),
-        "switch_rule": options.switch_rule,
-        "pixel_noise_px": repr(options.pixel_noise_px),
-        "scenario_name": scn.name,
-        "scenario_file": str(scn.source_path),
-        "scenario": scn.source_text,
-        "world": scn.world.source_text,
-        "world_sha256": world_sha256(scn.world),
-        "db_path": str(db_path),
-        "db_sha256": db.content_sha256,
-        "db_source_sha256": db.source_sha256,
-        "n_keys": str(db.n_keys),
-    }
-    x0, y0, th0 = db.keys[0].pose
+    times = (step_time_ns(k, p.dt) for k in range(int(max_time / p.dt)))
+    stop = StopRule(max(1, round(options.lost_timeout_s / p.dt)), options.stop_on_collision)
+    meta = run_metadata(options, scn, db, db_path)
+    clock = StageClock()
     show = None if progress is None else not progress
     with (
-        Simulator(scn.world, scn.obstacles) as sim,
+        SimPlatform(
+            scn.world,
+            scn.obstacles,
+            pose=db.keys[0].pose,
+            pixel_noise_px=options.pixel_noise_px,
+            rng=np.random.default_rng(options.seed),
+            clock=clock,
+        ) as platform,
         Recorder(out, force=force) as rec,
         tqdm(total=db.n_keys, disable=show, desc=f"replay {scn.name}", unit="key") as bar,
     ):
-        sim.reset(x0, y0, th0, 0.0)
-        clock = _StageClock()
-        for step in range(max_steps):
-            t_ns = step_time_ns(step)
-            clock.start()
-            rgb, seg = sim.capture()
-            clock.lap("render")
-            feats = sim.extract_features(seg)
-            clock.lap("features")
-            frame = Frame(rgb=rgb, features=feats, state=sim.state)
-            scan = sim.scan()
-            clock.lap("scan")
-            contact = sim.contact()
-            state = sim.state
-            clock.lap("contact")
-            record_sensors(rec, sim, t_ns, frame, scan)
-            clock.lap("logging")
-            key = db.keys[switch.index]
-            uv = np.asarray(feats.uv, dtype=float)
-            XY = np.asarray(feats.XY, dtype=float)
-            if options.pixel_noise_px > 0 and len(uv):
-                noise = rng.normal(0.0, options.pixel_noise_px, uv.shape)
-                uv = uv + noise
-                cam = scn.world.camera
-                XY = XY + noise / np.array([cam.fx, cam.fy])
-            m = image_error(feats.ids, uv, XY, keys_ids[switch.index], key.uv_px, key.XY)
-            dists, rising = None, None
-            if options.switch_rule == "matched-set":
-                dists = matched_distances(feats.ids, uv, keys_ids[switch.index], key.uv_px)
-                rising = rises(prev_dists, dists)
-            fallback = False
-            if options.switch_rule == "fallback" and switch.index + 1 < db.n_keys:
-                nk = db.keys[switch.index + 1]
-                m_next = image_error(feats.ids, uv, XY, nk.ids, nk.uv_px, nk.XY)
-                closer = m.n_matched and m_next.n_matched and m_next.e_px < m.e_px
-                closer_steps = closer_steps + 1 if closer else 0
-                fallback = closer_steps >= FALLBACK_STEPS
-            clock.lap("features")
-            memory = memory.push(occupancy(spec, scan.points_robot))
-            mu = memory.mu()
-            f = vortex_field(spec, mu)
-            alpha_field = heading_alpha(f)
-            alpha = alpha_field if options.avoidance else 0.0
-            H = activation(alpha, p.beta)
-            clock.lap("grid")
-            cmd = closed_form_law(m.X, m.X_hat, state.phi, alpha, v_int, p, H=H)
-            clock.lap("control")
-            applied = sim.step(cmd.v, cmd.omega, cmd.phi_dot, dt)
-            clock.lap("physics")
-            v_int += (p.v_hat - applied.v) * dt
-            steps = step + 1
-            next_switch = switch.update(m.e_px if m.n_matched else None, rising)
-            if fallback and next_switch.index == switch.index and not next_switch.done:
-                next_switch = switch.advance()
-                log.info(
-                    "key image %d skipped at step %d (fallback), e = %.2f px",
-                    switch.index,
-                    step,
-                    m.e_px,
-                )
-            if next_switch.index != switch.index:
-                closer_steps = 0
-            switched = next_switch.index != switch.index or (next_switch.done and not switch.done)
-            if switched:
-                log.info("key image %d reached at step %d, e = %.2f px", switch.index, step, m.e_px)
-                bar.update(1)
-            rec.control(
-                t_ns,
-                {
-                    "step": step,
-                    "t": t_ns / 1e9,
-                    "key_index": switch.index,
-                    "X": m.X,
-                    "X_hat": m.X_hat,
-                    "e_px": m.e_px,
-                    "n_matched": m.n_matched,
-                    "phi": state.phi,
-                    "phi_dot": cmd.phi_dot,
-                    "v": cmd.v,
-                    "v_hat": p.v_hat,
-                    "omega": cmd.omega,
-                    "alpha": alpha,
-                    "alpha_field": alpha_field,
-                    "H": H,
-                    "x": state.x,
-                    "y": state.y,
-                    "theta": state.theta,
-                    "collision": bool(contact.collision),
-                    "min_clearance": float(min(contact.min_clearance, 1e3)),
-                    "v_applied": applied.v,
-                    "omega_applied": applied.omega,
-                    "phi_dot_applied": applied.phi_dot,
-                    "v_integral": v_int,
-                    "switched": switched,
-                    "fallback": fallback,
-                },
-            )
-            rec.grid(t_ns, mu, cell_size=spec.cell_size, lateral=spec.lateral)
-            rec.vortex(t_ns, f, alpha_field, H)
-            if step % 30 == 0:
-                rec.scene(t_ns, boxes)
-            if switched or step % 30 == 0:
-                rec.key_image(t_ns, db.key_image_bytes(next_switch.index))
-            clock.lap("logging")
-            if m.n_matched:
-                e_sum += m.e_px
-                e_n += 1
-            n_coll += int(contact.collision)
-            min_clear = min(min_clear, contact.min_clearance)
-            prev_dists = None if next_switch.index != switch.index or not m.n_matched else dists
-            switch = next_switch
-            if switch.done:
-                stop_reason = "completed"
-                break
-            lost = lost + 1 if m.n_matched == 0 else 0
-            if lost >= lost_steps_max:
-                stop_reason = "features_lost"
-                break
-            if contact.collision and options.stop_on_collision:
-                stop_reason = "collision"
-                break
-        final = state  # the last logged pose: the one evaluate measures Delta from
-        kx, ky, _ = db.keys[-1].pose
-        delta_cm = 100.0 * math.hypot(final.x - kx, final.y - ky)
-        reached = db.n_keys if switch.done else switch.index
+        spec = navigator.avoidance.spec
+        logger = RunLogger(
+            [rec],
+            dt=p.dt,
+            db=db,
+            boxes=obstacle_boxes(scn.obstacles),
+            grid_geometry=(spec.cell_size, spec.lateral),
+        )
+        stats = drive(
+            platform, navigator, logger, times, p.dt, stop, clock=clock, on_switch=bar.update
+        )
+        reached = db.n_keys if navigator.done else navigator.key_index
         meta.update(
             {
-                "completed": str(switch.done).lower(),
-                "stop_reason": stop_reason,
-                "steps": str(steps),
+                "completed": str(navigator.done).lower(),
+                "stop_reason": stats.stop_reason,
+                "steps": str(stats.steps),
                 "key_images_reached": str(reached),
                 "params_json": json.dumps(p.to_dict(), sort_keys=True),
             }
         )
-        rec.metadata("vortexnav", meta)
-    e_mean = e_sum / e_n if e_n else math.nan
+        logger.metadata("vortexnav", meta)
+    final = stats.last.pose  # the last logged pose: the one evaluate measures Delta from
+    kx, ky, _ = db.keys[-1].pose
+    delta_cm = 100.0 * math.hypot(final.x - kx, final.y - ky)
     log.info(
         "replay %s: %s after %d steps, e_mean %.1f px, delta %.0f cm, %d collision steps",
         scn.name,
-        stop_reason,
-        steps,
-        e_mean,
+        stats.stop_reason,
+        stats.steps,
+        stats.e_mean_px,
         delta_cm,
-        n_coll,
+        stats.collisions,
     )
     return ReplayResult(
         Path(out),
-        steps,
-        switch.done,
-        stop_reason,
+        stats.steps,
+        navigator.done,
+        stats.stop_reason,
         reached,
-        e_mean,
+        stats.e_mean_px,
         delta_cm,
-        n_coll,
-        min_clear,
+        stats.collisions,
+        stats.min_clearance,
         dict(clock.totals),
     )
-
-
-class _StageClock:
-    """Accumulates wall-clock time per named stage of a loop (for the benchmark)."""
-
-    def __init__(self) -> None:
-        self.totals: dict[str, float] = {}
-        self._t = time.perf_counter()
-
-    def start(self) -> None:
-        self._t = time.perf_counter()
-
-    def lap(self, stage: str) -> None:
-        now = time.perf_counter()
-        self.totals[stage] = self.totals.get(stage, 0.0) + now - self._t
-        self._t = now

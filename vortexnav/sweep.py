@@ -9,7 +9,7 @@ A sweep file (TOML)::
     feature_seeds = [1, 2, 3]                 # optional: re-draw the features with these seeds
     seeds = [0]                               # replay seeds (default [0])
     avoidance = [true]                        # optional; [true, false] adds the baseline
-    switch_rules = ["raw"]                    # optional; "matched-set", "fallback": variants
+    switch_rules = ["raw"]                    # optional; vortexnav.nav.SWITCH_RULES: variants
     max_time_s = 90.0                         # optional time limit of each replay
     [params]                                  # optional grids, one list per parameter
     beta = [0.3, 0.45]
@@ -49,6 +49,7 @@ from tqdm import tqdm
 
 from vortexnav.errors import ConfigError, VortexnavError
 from vortexnav.io.reader import file_sha256
+from vortexnav.nav.switching import SWITCH_RULES
 
 log = logging.getLogger(__name__)
 
@@ -233,12 +234,10 @@ def load_sweep(path: str | Path) -> SweepSpec:
             raise _fail(file, "db", "a database fixes the features: drop feature_seeds")
         db = (base / data["db"]).resolve()
     rules = data.get("switch_rules", ["raw"])
-    if (
-        not isinstance(rules, list)
-        or not rules
-        or not set(rules) <= {"raw", "matched-set", "fallback"}
-    ):
-        raise _fail(file, "switch_rules", f'expected a list of "raw"/"matched-set", got {rules!r}')
+    if not isinstance(rules, list) or not rules or not set(rules) <= set(SWITCH_RULES):
+        raise _fail(
+            file, "switch_rules", f"expected a list of {', '.join(SWITCH_RULES)}, got {rules!r}"
+        )
     name = data.get("name", file.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise _fail(file, "name", f"expected a plain name, got {name!r}")

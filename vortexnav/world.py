@@ -34,6 +34,7 @@ Unknown keys, wrong types, NaN/inf, non-positive sizes, missing files and TOML s
 
 from __future__ import annotations
 
+import hashlib
 import math
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -181,6 +182,12 @@ class World:
     @property
     def n_features(self) -> int:
         return len(self.features)
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 of the world's TOML text: what a database records of the world it was taught
+        in, and what a replay checks."""
+        return hashlib.sha256(self.source_text.encode()).hexdigest()
 
 
 @dataclass(frozen=True, eq=False)

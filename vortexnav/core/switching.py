@@ -16,6 +16,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
+def key_reached(
+    last_e_px: float | None, e_px: float, tau_px: float, rising: bool | None = None
+) -> bool:
+    """The paper's test: the previous error ``last_e_px`` was below ``tau_px`` [px] and the error
+    rises now (``e_px > last_e_px``, or ``rising`` when it is given). False without a previous
+    error (right after a switch, or after a step with nothing matched)."""
+    if last_e_px is None or last_e_px >= tau_px:
+        return False
+    return e_px > last_e_px if rising is None else rising
+
+
 @dataclass(frozen=True)
 class KeySwitch:
     """State of the topological navigation: target key index and the last error seen for it.
@@ -37,9 +48,7 @@ class KeySwitch:
     def reached(self, e_px: float, rising: bool | None = None) -> bool:
         """True when e_px marks the target as reached (e was below tau and starts to rise).
         ``rising``: whether e rises on the features matched at both steps (None: e_px > last)."""
-        if self.last_e_px is None or self.last_e_px >= self.tau_px:
-            return False
-        return e_px > self.last_e_px if rising is None else rising
+        return key_reached(self.last_e_px, e_px, self.tau_px, rising)
 
     def advance(self) -> KeySwitch:
         """Make the next key image the target now (the opt-in fallback of a replay); on the

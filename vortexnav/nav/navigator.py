@@ -1,0 +1,103 @@
+"""The navigator: one control step of visual path following with obstacle avoidance (Section IV).
+
+:meth:`Navigator.step` takes an :class:`~vortexnav.nav.types.Observation` and returns a
+:class:`~vortexnav.nav.types.NavOutput`: it matches the observation with the current key image
+(the front-end), measures X, X^ and e, asks the switching rule whether the key image is reached,
+updates the avoidance (alpha, H) from the scan and computes (v, omega, phi_dot) with law (13).
+It owns the key-image index and the integral of (v_hat - v) dt; it touches no simulator and no
+file, so the same observations give the same commands on any platform.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from vortexnav.core.visual import closed_form_law
+from vortexnav.nav.avoidance import Avoidance, VortexAvoidance
+from vortexnav.nav.frontend import FrontEnd, IdentityFrontEnd
+from vortexnav.nav.switching import RawRule, SwitchRule, SwitchStep
+from vortexnav.nav.types import NavOutput, Observation
+
+log = logging.getLogger(__name__)
+
+
+class Navigator:
+    """Teach-and-repeat navigation along a key-image database.
+
+    Args:
+        db: the key images (anything with ``keys``, a sequence of ``KeyImage``, and ``n_keys``).
+        params: the controller parameters (``lambda1, lambda2, z, delta, v_hat, tau_px``, and
+            the grid and ``beta`` for the default avoidance).
+        frontend: matching; the paper's ideal matching by default.
+        avoidance: the paper's vortex field by default.
+        switch_rule: the paper's rule by default.
+    """
+
+    def __init__(
+        self,
+        db,
+        params,
+        frontend: FrontEnd | None = None,
+        avoidance: Avoidance | None = None,
+        switch_rule: SwitchRule | None = None,
+    ) -> None:
+        self.keys = tuple(db.keys)
+        if not self.keys:
+            raise ValueError("the database has no key image")
+        self.params = params
+        self.frontend = frontend if frontend is not None else IdentityFrontEnd()
+        self.avoidance = avoidance if avoidance is not None else VortexAvoidance.from_params(params)
+        self.switch_rule = switch_rule if switch_rule is not None else RawRule(params.tau_px)
+        self.key_index = 0
+        self.done = False
+        self.v_integral = 0.0
+
+    @property
+    def n_keys(self) -> int:
+        return len(self.keys)
+
+    def step(self, obs: Observation) -> NavOutput:
+        """One control step on ``obs``; advances the key index when the rule says so."""
+        p = self.params
+        index = self.key_index
+        matches = self.frontend.match(obs, self.keys[index])
+        error = matches.error()
+        has_next = index + 1 < self.n_keys
+
+        def error_next():
+            return self.frontend.match(obs, self.keys[index + 1]).error()
+
+        decision = self.switch_rule.update(SwitchStep(matches, error, has_next, error_next))
+        av = self.avoidance.update(obs.scan.points_robot)
+        cmd = closed_form_law(error.X, error.X_hat, obs.phi, av.alpha, self.v_integral, p, H=av.H)
+        v_integral = self.v_integral
+        if not self.done and (decision.reached or decision.fallback):
+            how = "reached" if decision.reached else "skipped (fallback)"
+            log.info("key image %d %s at t = %d ns, e = %.2f px", index, how, obs.t_ns, error.e_px)
+            if has_next:
+                self.key_index = index + 1
+                self.switch_rule.reset()
+            else:
+                self.done = True
+            switched = True
+        else:
+            switched = False
+        return NavOutput(
+            command=cmd,
+            key_index=index,
+            next_key_index=self.key_index,
+            switched=switched,
+            done=self.done,
+            fallback=decision.fallback,
+            error=error,
+            avoidance=av,
+            phi=obs.phi,
+            v_hat=p.v_hat,
+            v_integral=v_integral,
+            extra=dict(matches.info),
+        )
+
+    def applied(self, v: float, dt: float) -> None:
+        """Integrate the linear velocity the platform applied over ``dt`` [s] into the
+        integral of (v_hat - v) dt of law (13)."""
+        self.v_integral += (self.params.v_hat - v) * dt
