@@ -79,10 +79,17 @@ def build_db(
 )
 @click.option(
     "--scenario",
-    required=True,
     type=click.Path(dir_okay=False),
     help="Scenario TOML file (names its world and lists obstacles); datasets/... names the "
-    "shipped files when no such file is here.",
+    "shipped files when no such file is here. Required unless --from-recording.",
+)
+@click.option(
+    "--from-recording",
+    "recording",
+    type=click.Path(dir_okay=False),
+    help="Instead of simulating, run the navigator open loop on this recorded drive (MCAP with "
+    "/camera/image, /camera/calibration, /camera/features, /scan, /robot/pose) and log what it "
+    "would have commanded at every frame.",
 )
 @click.option(
     "--out", required=True, type=click.Path(dir_okay=False), help="MCAP recording to write."
@@ -113,7 +120,8 @@ def build_db(
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def replay(
     db: str,
-    scenario: str,
+    scenario: str | None,
+    recording: str | None,
     out: str,
     seed: int,
     params: tuple[str, ...],
@@ -122,9 +130,13 @@ def replay(
     max_time: float | None,
     force: bool,
 ) -> None:
-    """Replay the taught visual path among a scenario's obstacles, closed loop, to MCAP."""
-    from vortexnav.replay import ReplayOptions
+    """Replay the taught visual path among a scenario's obstacles, closed loop, to MCAP (or,
+    with --from-recording, open loop on a recorded drive)."""
+    from vortexnav.replay import ReplayOptions, replay_recording
     from vortexnav.replay import replay as run
+
+    if (scenario is None) == (recording is None):
+        raise click.UsageError("give exactly one of --scenario and --from-recording")
 
     p = Params().with_overrides(parse_overrides(params))
     opts = ReplayOptions(
@@ -134,7 +146,10 @@ def replay(
         max_time_s=max_time,
         switch_rule=switch_rule,
     )
-    r = run(db, resources.resolve(scenario), out, options=opts, force=force)
+    if recording is not None:
+        r = replay_recording(recording, db, out, options=opts, force=force)
+    else:
+        r = run(db, resources.resolve(scenario), out, options=opts, force=force)
     e = "n/a" if math.isnan(r.e_mean_px) else f"{r.e_mean_px:.1f} px"
     click.echo(
         f"replay: {r.stop_reason}, {r.key_images_reached} key images, {r.steps} steps, "

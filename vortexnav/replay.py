@@ -315,3 +315,91 @@ def replay(
         stats.min_clearance,
         dict(clock.totals),
     )
+
+
+def replay_recording(
+    recording: str | Path,
+    db_path: str | Path,
+    out: str | Path,
+    *,
+    options: ReplayOptions | None = None,
+    force: bool = False,
+    progress: bool | None = None,
+) -> ReplayResult:
+    """Run the navigator open loop on a recorded drive and record, at every frame, what it
+    would have commanded (``/control``, ``/grid``, ``/vortex``, ``/key_image``) beside the
+    recorded sensor topics, to ``out`` (MCAP).
+
+    This is how a controller is evaluated on data from a real robot: the observations are the
+    recording's (:class:`~vortexnav.nav.recording.RecordingPlatform`), nothing is applied, and
+    the ``*_applied`` fields are the commands themselves. Every frame is processed
+    (``stop_reason`` is ``end_of_recording``, or ``completed`` when the last key image is reached
+    on the last frame or before). ``options.max_time_s``, ``lost_timeout_s`` and
+    ``stop_on_collision`` do not apply; a recording has no contact sensor (``collision`` is
+    false, ``min_clearance`` the cap).
+    """
+    from vortexnav.database import load_database
+    from vortexnav.io.reader import file_sha256
+    from vortexnav.io.writer import Recorder
+    from vortexnav.nav.recording import RecordingPlatform
+
+    options = options or ReplayOptions()
+    p = options.params
+    db = load_database(db_path)
+    platform = RecordingPlatform(recording)
+    navigator = make_navigator(db, options)
+    meta = {
+        "stage": "open-loop",
+        "version": __version__,
+        **{k: repr(v) for k, v in p.to_dict().items()},
+        "seed": str(options.seed),
+        "avoidance": str(options.avoidance).lower(),
+        "switch_rule": options.switch_rule,
+        "source_recording": str(recording),
+        "source_recording_sha256": file_sha256(recording),
+        "db_path": str(db_path),
+        "db_sha256": db.content_sha256,
+        "db_source_sha256": db.source_sha256,
+        "n_keys": str(db.n_keys),
+    }
+    source = platform.metadata.get("vortexnav", {})
+    for key in ("scenario_name", "scenario", "world", "world_sha256"):
+        if key in source:
+            meta[key] = source[key]
+    clock = StageClock()
+    show = None if progress is None else not progress
+    with (
+        Recorder(out, force=force) as rec,
+        tqdm(total=db.n_keys, disable=show, desc="open loop", unit="key") as bar,
+    ):
+        spec = navigator.avoidance.spec
+        logger = RunLogger([rec], dt=p.dt, db=db, grid_geometry=(spec.cell_size, spec.lateral))
+        stats = drive(
+            platform, navigator, logger, platform.times_ns, p.dt, clock=clock, on_switch=bar.update
+        )
+        reason = "completed" if navigator.done else "end_of_recording"
+        reached = db.n_keys if navigator.done else navigator.key_index
+        meta.update(
+            {
+                "completed": str(navigator.done).lower(),
+                "stop_reason": reason,
+                "steps": str(stats.steps),
+                "key_images_reached": str(reached),
+                "params_json": json.dumps(p.to_dict(), sort_keys=True),
+            }
+        )
+        logger.metadata("vortexnav", meta)
+    final = stats.last.pose
+    kx, ky, _ = db.keys[-1].pose
+    return ReplayResult(
+        Path(out),
+        stats.steps,
+        navigator.done,
+        reason,
+        reached,
+        stats.e_mean_px,
+        100.0 * math.hypot(final.x - kx, final.y - ky),
+        0,
+        math.inf,
+        dict(clock.totals),
+    )
