@@ -582,6 +582,37 @@ class Simulator:
         ground = (rows >= v_min) & (seg[top:] < 0)
         np.copyto(rgba[top:].view(np.uint32)[:, :, 0], self._ground_rgba32, where=ground)
 
+    def depth_image(self) -> np.ndarray:
+        """(H, W) distance along the optical axis [m] of each pixel of the current view (far
+        where nothing is seen). Ground truth for evaluating image matches (a separate render;
+        replay never calls it)."""
+        cid = self._client()
+        cam = self.world.camera
+        pos, quat = self._camera_link()
+        rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
+        view = p.computeViewMatrix(
+            pos.tolist(), (pos + rot[:, 0]).tolist(), rot[:, 2].tolist(), physicsClientId=cid
+        )
+        _, _, _, depth, _ = p.getCameraImage(
+            cam.width,
+            cam.height,
+            viewMatrix=view,
+            projectionMatrix=self._proj,
+            renderer=p.ER_TINY_RENDERER,
+            shadow=0,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=cid,
+        )
+        d = np.asarray(depth, dtype=np.float64).reshape(cam.height, cam.width)
+        z = cam.far * cam.near / (cam.far - (cam.far - cam.near) * d)
+        # the composited ground is not in the depth buffer: the ground plane z = 0 seen by the
+        # level camera at height h is at depth h fy / (v - cy) on row v below the horizon
+        h = float(pos[2])
+        rows = np.arange(cam.height, dtype=np.float64)[:, None]
+        with np.errstate(divide="ignore"):
+            ground = np.where(rows > cam.cy, h * cam.fy / (rows - cam.cy), np.inf)
+        return np.where(z >= 0.999 * cam.far, np.minimum(ground, cam.far), z)
+
     def extract_features(self, seg: np.ndarray) -> FeatureObs:
         """Ideal features from a segmentation mask (H*W,): ids, pixel centroids, normalized
         coordinates and pixel counts of the spheres with >= ``camera.min_pixels`` pixels."""
