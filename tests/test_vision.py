@@ -280,3 +280,55 @@ def test_version_1_database_still_loads(database, tmp_path) -> None:
     (old / DB_FILE).write_text(json.dumps(content))
     with pytest.raises(DatabaseError, match="version 3"):
         load_database(old)
+
+
+# ------------------------------------------------------------------------------------------
+# the image front-end in the replay loop
+
+
+def test_replay_with_image_features_logs_its_matches(orb_db, small_teach, tmp_path) -> None:
+    """A short closed-loop replay on ORB features: the database picks the front-end; /control
+    carries frontend, n_putative, n_inliers (= the matched points used) and match_ms; the same
+    run again gives the same values except the wall-clock match_ms."""
+    from vortexnav.io.reader import Recording
+    from vortexnav.replay import ReplayOptions, replay
+    from vortexnav.world import Scenario, load_world
+
+    world = load_world(small_teach.parent / "small.toml")
+    scn = Scenario("small", world)
+    opts = ReplayOptions(max_time_s=3.0, switch_rule="matched-set")
+    frames = []
+    for name in ("a", "b"):
+        replay(orb_db.path, scn, tmp_path / f"{name}.mcap", options=opts, progress=False)
+        rec = Recording.open(tmp_path / f"{name}.mcap")
+        assert rec.metadata["vortexnav"]["frontend"] == "orb"
+        frames.append(rec.control_frame())
+    df = frames[0]
+    assert set(df.frontend) == {"orb"}
+    assert (df.n_inliers == df.n_matched).all() and (df.n_putative >= df.n_inliers).all()
+    assert (df.match_ms > 0).all()
+    assert df.n_matched.min() >= 8 and df.key_index.max() >= 2
+    assert not df.collision.any()
+    cols = [c for c in df.columns if c != "match_ms"]
+    assert frames[0][cols].equals(frames[1][cols])
+
+
+def test_median_switch_rule_ignores_a_one_step_rise() -> None:
+    from vortexnav.nav.switching import SwitchStep, make_switch_rule
+    from vortexnav.nav.types import ImageError, Matches
+
+    z = np.zeros((0, 2))
+    empty = Matches(np.zeros(0, np.int64), z, z, z, z)
+
+    def run(errors):
+        rule = make_switch_rule("median", 10.0)
+        out = []
+        for e in errors:
+            step = SwitchStep(empty, ImageError(0.0, 0.0, e, 5), False, lambda: None)
+            out.append(rule.update(step).reached)
+        return out
+
+    # a one-step blip (6 -> 8 -> 5) is not a rise of the median; a lasting one is
+    assert run([9.0, 7.0, 6.0, 8.0, 5.0, 4.0]) == [False] * 6
+    assert run([9.0, 7.0, 6.0, 5.0, 8.0, 9.0]) == [False] * 5 + [True]
+    assert run([30.0, 25.0, 20.0, 22.0, 24.0]) == [False] * 5  # above tau: never

@@ -336,8 +336,9 @@ def _image_keys(frames: list[Frame], camera: dict, rule: SelectionRule, kind: st
     intr = Intrinsics.from_dict(camera)
     matcher = ImageMatcher(intr, det, mspec)
     images = (decode_jpeg(f.jpeg, source=f"frame t_ns={f.t_ns}") for f in frames)
-    kps = describe(images, matcher)
-    idx = select_keys(frames, rule, image_measure(kps, matcher))
+    kps, grays = describe(images, matcher)
+    idx = select_keys(frames, rule, image_measure(kps, matcher, grays))
+    del grays
     keys = tuple(
         KeyImage(
             n,

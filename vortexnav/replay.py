@@ -29,6 +29,7 @@ from vortexnav.clock import step_time_ns
 from vortexnav.errors import ConfigError, ParameterError
 from vortexnav.nav.avoidance import NoAvoidance, VortexAvoidance
 from vortexnav.nav.frontend import IdentityFrontEnd
+from vortexnav.nav.image_frontend import ImageFrontEnd
 from vortexnav.nav.logger import RunLogger
 from vortexnav.nav.navigator import Navigator
 from vortexnav.nav.platform import Platform, SimPlatform, StageClock
@@ -183,12 +184,14 @@ def drive(
 
 
 def make_navigator(db, options: ReplayOptions) -> Navigator:
-    """The navigator a replay with ``options`` runs: ideal matching, the vortex field (or none)
-    and the named switching rule."""
+    """The navigator a replay with ``options`` runs: the database's front-end (ideal matching,
+    or image features for a database built with ``--features orb|sift``), the vortex field (or
+    none) and the named switching rule."""
     p = options.params
     avoidance = (VortexAvoidance if options.avoidance else NoAvoidance).from_params(p)
     rule = make_switch_rule(options.switch_rule, p.tau_px)
-    return Navigator(db, p, IdentityFrontEnd(), avoidance, rule)
+    frontend = IdentityFrontEnd() if db.frontend == "ideal" else ImageFrontEnd(db)
+    return Navigator(db, p, frontend, avoidance, rule)
 
 
 def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
@@ -211,6 +214,7 @@ def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
         "db_sha256": db.content_sha256,
         "db_source_sha256": db.source_sha256,
         "n_keys": str(db.n_keys),
+        "frontend": db.frontend,
     }
 
 

@@ -117,6 +117,14 @@ CONTROL_FIELDS: dict[str, str] = {
     "min_clearance": "smallest robot-obstacle distance [m]",
 }
 
+#: fields an image front-end adds (DESIGN.md "Contract additions")
+CONTROL_FIELDS_IMAGE: dict[str, str] = {
+    "frontend": "matching front-end: ideal, orb or sift",
+    "n_putative": "descriptor matches before the geometric check",
+    "n_inliers": "matches kept by the geometric check (the matched points used)",
+    "match_ms": "wall-clock time of keypoint detection and matching [ms]",
+}
+
 
 # --------------------------------------------------------------------------- scalars and time
 
@@ -554,11 +562,15 @@ def scene_update(
 
 # --------------------------------------------------------------------------- /control (JSON)
 
-_JSON_TYPE = {bool: "boolean", int: "integer", float: "number"}
+_JSON_TYPE = {bool: "boolean", int: "integer", float: "number", str: "string"}
+
+LABEL_FIELDS = frozenset({"frontend", "switch_rule", "variant"})
+"""/control fields that carry a name (DESIGN.md "Contract additions"), not a number."""
 
 
-def control_values(values: Mapping[str, Any]) -> dict[str, bool | int | float]:
-    """Plain Python scalars from numbers or numpy scalars; NaN/inf and non-numbers are refused."""
+def control_values(values: Mapping[str, Any]) -> dict[str, bool | int | float | str]:
+    """Plain Python scalars from numbers or numpy scalars; NaN/inf and non-numbers are refused,
+    except a non-empty string in one of the ``LABEL_FIELDS``."""
     if not isinstance(values, Mapping) or not values:
         raise ValueError("control values must be a non-empty mapping name -> number")
     out: dict[str, bool | int | float] = {}
@@ -570,7 +582,9 @@ def control_values(values: Mapping[str, Any]) -> dict[str, bool | int | float]:
             v = v.item()
         if isinstance(v, np.generic):
             v = v.item()
-        if isinstance(v, bool):
+        if key in LABEL_FIELDS and isinstance(v, str) and v:
+            out[key] = v
+        elif isinstance(v, bool):
             out[key] = v
         elif isinstance(v, numbers.Integral):
             out[key] = int(v)
@@ -594,8 +608,8 @@ def control_schema(values: Mapping[str, bool | int | float]) -> dict[str, Any]:
     props: dict[str, Any] = {}
     for key, v in values.items():
         prop: dict[str, Any] = {"type": _JSON_TYPE[type(v)]}
-        if key in CONTROL_FIELDS:
-            prop["description"] = CONTROL_FIELDS[key]
+        if key in CONTROL_FIELDS or key in CONTROL_FIELDS_IMAGE:
+            prop["description"] = CONTROL_FIELDS.get(key) or CONTROL_FIELDS_IMAGE[key]
         props[key] = prop
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",

@@ -133,9 +133,42 @@ class FallbackRule(RawRule):
         return Decision(self._reached(step.error), fallback)
 
 
+class MedianRule(RawRule):
+    """Opt-in variant for noisy (image) matches: the paper's test on a short running median of
+    e, the median of the last ``MEDIAN_STEPS`` steps' errors since the key image became the
+    target ("e < tau and e starts to rise" read on the median, so one step whose inlier set
+    happens to give a larger e does not count as a rise). No decision before ``MEDIAN_STEPS``
+    matched steps; a step with nothing matched starts the window again."""
+
+    name = "median"
+    summary = "the paper's test on the median of the last 3 steps' e (noisy image matches)"
+    MEDIAN_STEPS = 3
+
+    def __init__(self, tau_px: float) -> None:
+        super().__init__(tau_px)
+        self._window: list[float] = []
+
+    def reset(self) -> None:
+        super().reset()
+        self._window = []
+
+    def update(self, step: SwitchStep) -> Decision:
+        if not step.error.n_matched:
+            self._window = []
+            self._last_e = None
+            return Decision(False)
+        self._window = [*self._window, step.error.e_px][-self.MEDIAN_STEPS :]
+        if len(self._window) < self.MEDIAN_STEPS:
+            return Decision(False)
+        median = sorted(self._window)[self.MEDIAN_STEPS // 2]
+        reached = key_reached(self._last_e, median, self.tau_px)
+        self._last_e = median
+        return Decision(reached)
+
+
 #: every switching rule by name; "raw" (the paper's) first
 SWITCH_RULES: dict[str, type[RawRule]] = {
-    rule.name: rule for rule in (RawRule, MatchedSetRule, FallbackRule)
+    rule.name: rule for rule in (RawRule, MatchedSetRule, FallbackRule, MedianRule)
 }
 
 

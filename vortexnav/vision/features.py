@@ -73,6 +73,14 @@ class DetectorSpec:
         }
 
 
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """(H, W) uint8 grayscale of an (H, W, 3) RGB or (H, W) image."""
+    import cv2
+
+    img = np.asarray(image)
+    return cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img
+
+
 class Detector:
     """One OpenCV detector/descriptor (not thread-safe: one per process or thread)."""
 
@@ -99,10 +107,7 @@ class Detector:
 
     def detect(self, image: np.ndarray) -> Keypoints:
         """Keypoints of an (H, W, 3) RGB or (H, W) grayscale uint8 image."""
-        import cv2
-
-        img = np.asarray(image)
-        gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img
+        gray = to_gray(image)
         kps, desc = self._cv.detectAndCompute(gray, None)
         dim, dtype = (32, np.uint8) if self.kind == "orb" else (128, np.float32)
         if desc is None or not kps:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vortexnav.core.matching import ImageError, pairs_error
-from vortexnav.vision.features import Detector, DetectorSpec, Keypoints
+from vortexnav.vision.features import Detector, DetectorSpec, Keypoints, to_gray
 from vortexnav.vision.match import Matcher, MatchSpec, PairMatches
 
 
@@ -65,8 +65,15 @@ class ImageMatcher:
     def keypoints(self, image: np.ndarray) -> Keypoints:
         return self.detector.detect(image)
 
-    def match_keypoints(self, cur: Keypoints, key: Keypoints) -> tuple[ImageError, PairMatches]:
-        pairs = self.matcher.match(cur, key)
+    def match_keypoints(
+        self,
+        cur: Keypoints,
+        key: Keypoints,
+        cur_gray: np.ndarray | None = None,
+        key_gray: np.ndarray | None = None,
+    ) -> tuple[ImageError, PairMatches]:
+        """X, X^, e and the pairs; refined when both grayscale images are given."""
+        pairs = self.matcher.match(cur, key, cur_gray, key_gray)
         err = pairs_error(
             pairs.uv_px,
             pairs.key_uv_px,
@@ -75,10 +82,15 @@ class ImageMatcher:
         )
         return err, pairs
 
-    def match_image(self, image: np.ndarray, key: Keypoints) -> ImageMatch:
-        """Detect in ``image`` (H, W, 3) RGB and match with the key image's keypoints."""
+    def match_image(
+        self, image: np.ndarray, key: Keypoints, key_image: np.ndarray | None = None
+    ) -> ImageMatch:
+        """Detect in ``image`` (H, W, 3) RGB and match with the key image's keypoints (refined
+        against ``key_image``, RGB or grayscale, when given)."""
         t0 = time.perf_counter()
-        cur = self.keypoints(image)
-        err, pairs = self.match_keypoints(cur, key)
+        gray = to_gray(image)
+        cur = self.keypoints(gray)
+        key_gray = None if key_image is None else to_gray(key_image)
+        err, pairs = self.match_keypoints(cur, key, gray, key_gray)
         ms = (time.perf_counter() - t0) * 1e3
         return ImageMatch(err, pairs, pairs.n_matched, ms)

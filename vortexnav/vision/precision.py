@@ -117,7 +117,7 @@ def match_precision(recording: str | Path, db_path: str | Path, *, every: int = 
     module docstring)."""
     from vortexnav.database import load_database
     from vortexnav.errors import DatabaseError
-    from vortexnav.io.reader import Recording
+    from vortexnav.io.reader import Recording, decode_jpeg
     from vortexnav.sim.simulator import Simulator
     from vortexnav.vision.features import DetectorSpec, Keypoints
     from vortexnav.vision.frontend import ImageMatcher, Intrinsics
@@ -141,6 +141,7 @@ def match_precision(recording: str | Path, db_path: str | Path, *, every: int = 
     cam = world.camera
     K = cam.K
     key_views: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = {}
+    key_images: dict[int, np.ndarray] = {}
     errors: list[np.ndarray] = []
     occluded = skipped = mismatch = steps = 0
     with Simulator(world) as teach_sim, Simulator(world, scn.obstacles) as sim:
@@ -153,7 +154,9 @@ def match_precision(recording: str | Path, db_path: str | Path, *, every: int = 
             sim.reset(float(row.x), float(row.y), float(row.theta), float(row.phi))
             rgb, _ = sim.capture()
             key = db.keys[k]
-            m = matcher.match_image(rgb, Keypoints(key.uv_px, key.descriptors))
+            if k not in key_images:
+                key_images[k] = decode_jpeg(db.key_image_bytes(k), source=f"key image {k}")
+            m = matcher.match_image(rgb, Keypoints(key.uv_px, key.descriptors), key_images[k])
             steps += 1
             if abs(m.error.e_px - float(row.e_px)) > 1e-6 or m.error.n_matched != row.n_matched:
                 mismatch += 1

@@ -1,0 +1,99 @@
+"""The image front-end: ORB or SIFT keypoints of the current camera frame matched to the key
+image's stored keypoints (:mod:`vortexnav.vision`), so the controller runs on real image
+matches instead of the paper's ideal ones.
+
+Replay picks it when the database was built with ``--features orb|sift``; the detector and
+matcher settings are the database's own, so replay matches exactly as key-image selection did.
+The checked pairs (inliers of the geometric check) are the matched points: X, X^ and e come
+from them (:meth:`vortexnav.nav.types.Matches.error`), and ``n_matched`` counts them. Each step
+adds to ``/control``: ``frontend``, ``n_putative`` (descriptor matches before the geometric
+check), ``n_inliers`` (= ``n_matched``) and ``match_ms`` (wall-clock time of detection and
+matching; the only field of a replay that is not bit-identical across runs).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vortexnav.nav.types import Matches, Observation
+
+
+class ImageFrontEnd:
+    """Match the observation's image with a key image by their keypoints.
+
+    Args:
+        db: a database with an image front-end (``db.frontend`` orb/sift, ``db.vision`` its
+            detector and matcher settings, ``db.camera`` the intrinsics of the key images).
+    """
+
+    def __init__(self, db) -> None:
+        from vortexnav.vision.features import DetectorSpec, Keypoints
+        from vortexnav.vision.frontend import ImageMatcher, Intrinsics
+        from vortexnav.vision.match import MatchSpec
+
+        if db.frontend not in ("orb", "sift"):
+            raise ValueError(f"database front-end {db.frontend!r} is not an image front-end")
+        vision = db.vision or {}
+        self.name = db.frontend
+        self._matcher = ImageMatcher(
+            Intrinsics.from_dict(db.camera),
+            DetectorSpec(**vision.get("detector", {})),
+            MatchSpec(**vision.get("matcher", {})),
+        )
+        self._keys = {k.index: Keypoints(k.uv_px, k.descriptors) for k in db.keys}
+        self._db = db
+        self._key_gray: dict[int, np.ndarray] = {}
+        self._current: tuple | None = None  # (observation, gray, keypoints)
+
+    def _key_image(self, index: int) -> np.ndarray:
+        """The key image (grayscale, decoded from the database's JPEG, as build-db saw it)."""
+        if index not in self._key_gray:
+            from vortexnav.io.reader import decode_jpeg
+            from vortexnav.vision.features import to_gray
+
+            rgb = decode_jpeg(self._db.key_image_bytes(index), source=f"key image {index}")
+            self._key_gray[index] = to_gray(rgb)
+        return self._key_gray[index]
+
+    def _keypoints(self, obs: Observation):
+        """The observation's grayscale and keypoints, detected once per observation (the
+        fallback switching rule matches one observation with two key images)."""
+        import time
+
+        from vortexnav.vision.features import to_gray
+
+        if self._current is not None and self._current[0] is obs:
+            return self._current[1], self._current[2], 0.0
+        if obs.image is None:
+            raise ValueError("the image front-end needs an observation with an image")
+        t0 = time.perf_counter()
+        gray = to_gray(obs.image)
+        kp = self._matcher.keypoints(gray)
+        self._current = (obs, gray, kp)
+        return gray, kp, (time.perf_counter() - t0) * 1e3
+
+    def match(self, observation: Observation, key) -> Matches:
+        import time
+
+        gray, cur, detect_ms = self._keypoints(observation)
+        key_gray = self._key_image(key.index)
+        t0 = time.perf_counter()
+        pairs = self._matcher.matcher.match(cur, self._keys[key.index], gray, key_gray)
+        ms = detect_ms + (time.perf_counter() - t0) * 1e3
+        order = np.argsort(pairs.key_index, kind="stable")  # ids increasing
+        intr = self._matcher.intrinsics
+        uv = pairs.uv_px[order]
+        kuv = pairs.key_uv_px[order]
+        return Matches(
+            ids=pairs.key_index[order],
+            uv_px=uv,
+            key_uv_px=kuv,
+            XY=intr.normalized(uv),
+            key_XY=intr.normalized(kuv),
+            info={
+                "frontend": self.name,
+                "n_putative": int(pairs.n_matched),
+                "n_inliers": int(pairs.n_inliers),
+                "match_ms": float(ms),
+            },
+        )
