@@ -332,3 +332,27 @@ def test_median_switch_rule_ignores_a_one_step_rise() -> None:
     assert run([9.0, 7.0, 6.0, 8.0, 5.0, 4.0]) == [False] * 6
     assert run([9.0, 7.0, 6.0, 5.0, 8.0, 9.0]) == [False] * 5 + [True]
     assert run([30.0, 25.0, 20.0, 22.0, 24.0]) == [False] * 5  # above tau: never
+
+
+def test_reprojection_geometry() -> None:
+    """Same pose: every point maps to itself; camera moved by b along its x axis in front of a
+    wall at depth Z: points shift by -fx b / Z; sky (far) points are not valid."""
+    from vortexnav.vision.precision import reproject
+
+    K = np.array([[134.3, 0.0, 159.5], [0.0, 134.3, 119.5], [0.0, 0.0, 1.0]])
+    depth = np.full((240, 320), 5.0)
+    depth[:20] = 60.0  # sky rows
+    q = np.array([0.3, -0.2, 0.1, 0.9])
+    q = q / np.linalg.norm(q)
+    pose = (np.array([1.0, 2.0, 0.8]), q)
+    rng = np.random.default_rng(3)
+    uv = np.column_stack((rng.uniform(5, 315, 50), rng.uniform(30, 235, 50)))
+    proj, z, valid = reproject(uv, depth, pose, pose, K, 60.0)
+    assert valid.all() and np.allclose(proj, uv) and np.allclose(z, 5.0)
+    ident = np.array([0.0, 0.0, 0.0, 1.0])
+    moved = (np.array([0.5, 0.0, 0.0]), ident)
+    proj, _, _ = reproject(uv, depth, (np.zeros(3), ident), moved, K, 60.0)
+    assert np.allclose(proj[:, 0], uv[:, 0] - 134.3 * 0.5 / 5.0)
+    assert np.allclose(proj[:, 1], uv[:, 1])
+    _, _, valid = reproject(np.array([[100.0, 5.0]]), depth, pose, pose, K, 60.0)
+    assert not valid.any()

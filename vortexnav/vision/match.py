@@ -20,7 +20,8 @@
    integer grid of their pyramid level (up to 1.2^7 = 3.6 px apart at the top level): against
    the ground truth (:mod:`vortexnav.vision.precision`, 20 textured-world views up to 1.9 m and
    1.5 m off a key image) 85 % of the raw inliers were within 2 px of the true point, median
-   0.89 px; refined, 95.7 %, median 0.44 px, for 1.2 ms a frame.
+   0.89 px; refined (9 x 9 patch, at most 2 px), 96.3 %, median 0.44 px, keeping 84 % of
+   the pairs (at most 3 px: 95.7 %, 94 % kept), for 1-2 ms a frame.
 
 The result is a pair list in pixels, from which :func:`vortexnav.core.matching.pairs_error`
 computes X, X^ and e exactly as the paper defines them.
@@ -48,7 +49,7 @@ class MatchSpec:
     confidence: float = 0.999
     method: str = "ransac"
     refine_px: int = 9
-    refine_max_px: float = 3.0
+    refine_max_px: float = 2.0
 
     def __post_init__(self) -> None:
         if self.method not in ("ransac", "magsac"):
