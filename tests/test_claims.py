@@ -181,6 +181,8 @@ def test_activations_order_and_durations():
     )
     assert check(one("h_zero_from", value=l0 + 10, tolerance=0), ev).held is True
     assert check(one("h_zero_from", value=l0, tolerance=5), ev).held is False
+    short = evidence(c.iloc[: l0 + 12], [RIGHT_BOX, LEFT_BOX])  # stopped: cannot say "onwards"
+    assert check(one("h_zero_from", value=l0 + 10, tolerance=5), short).held is False
 
 
 def test_phi_reset_counts_iterations_after_the_last_activation():
@@ -209,6 +211,9 @@ def test_min_matched_and_path_away():
     few.loc[100:110, "n_matched"] = 3
     few.loc[200, "n_matched"] = 0  # lost for a step: not "navigation on 0 points"
     assert check(one("min_matched", value=3), evidence(few, [RIGHT_BOX], taught)).held is True
+    m = compute_metrics(few, np.array([[60.0, 0.0, 0.0]]), completed=False)
+    lost = RunEvidence(few, m, analyse_run(few, [RIGHT_BOX]), taught)
+    assert check(one("min_matched", value=3), lost).held is False  # few points, but lost
     # off the path by 1 m only within 3 m of path length of the box (s = 15 m): holds
     detour = base.copy()
     near = np.abs(detour["x"] - 10.0) <= 2.5

@@ -272,11 +272,15 @@ def _check(c: Claim, ev: RunEvidence, s: Mapping[str, float]) -> tuple[str, bool
             return _never(ev, c.obstacle), False
         return f"iteration {first}", abs(first - float(c.value or 0)) <= c.tolerance
     if c.kind == "h_zero_from":
-        active = np.flatnonzero(_col(ev, "H") > s["h_threshold"])
-        last = int(active[-1]) if len(active) else None
-        if last is None:
+        h = _col(ev, "H")
+        active = np.flatnonzero(h > s["h_threshold"])
+        end = float(c.value or 0) + c.tolerance
+        if len(h) <= end:  # a run that stopped early has not shown "from then on"
+            return f"run ends at iteration {len(h) - 1}, before {end:g}", False
+        if not len(active):
             return "H never > 0", True
-        return f"last H > 0 at iteration {last}", last < float(c.value or 0) + c.tolerance
+        last = int(active[-1])
+        return f"last H > 0 at iteration {last}", last < end
     if c.kind == "phi_reset":
         active = np.flatnonzero(_col(ev, "H") > s["h_threshold"])
         phi = np.abs(_col(ev, "phi"))
@@ -295,7 +299,10 @@ def _check(c: Claim, ev: RunEvidence, s: Mapping[str, float]) -> tuple[str, bool
         n = n[n > 0]
         if not n.size:
             return "no point ever matched", False
-        return f"at least {int(n.min())} points matched", int(n.min()) <= int(c.value or 0)
+        ours = f"at least {int(n.min())} points matched"
+        if not m.completed:  # "navigation was possible using only 3 points"
+            return ours + " (the run did not complete)", False
+        return ours, int(n.min()) <= int(c.value or 0)
     if c.kind == "path_away":
         return _path_away(ev, s)
     if c.kind == "shorter_activation":

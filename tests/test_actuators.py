@@ -1,0 +1,47 @@
+"""The opt-in actuator model: limits are respected, a feasible command passes unchanged."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vortexnav.actuators import ActuatorLimits, apply_limits, chatter, limit_step
+from vortexnav.errors import ParameterError
+
+DT = 1 / 30
+
+
+def test_limits_hold_on_random_commands():
+    rng = np.random.default_rng(5)
+    lim = ActuatorLimits()
+    cmd = rng.uniform(-4, 4, (500, 3))
+    out = apply_limits(cmd[:, 0], cmd[:, 1], cmd[:, 2], lim, DT)
+    step = np.abs(np.diff(np.vstack([[0, 0, 0], out]), axis=0))
+    assert np.all(step[:, 0] <= lim.accel * DT + 1e-12)
+    assert np.all(step[:, 1] <= lim.omega_accel * DT + 1e-12)
+    assert np.all(step[:, 2] <= lim.pan_accel * DT + 1e-12)
+    assert np.all(np.abs(out) <= [lim.v_max, lim.omega_max, lim.pan_rate_max])
+
+
+def test_feasible_commands_pass_unchanged():
+    lim = ActuatorLimits()
+    t = np.arange(300) * DT
+    omega = 0.5 * np.sin(t)  # 0.5 rad/s^2 at most, far below 8
+    out = apply_limits(np.full(300, 2.0), omega, -omega, lim, DT, start=(2.0, 0.0, 0.0))
+    np.testing.assert_allclose(out[:, 1], omega, atol=1e-12)
+    np.testing.assert_allclose(out[:, 0], 2.0)
+
+
+def test_a_jump_is_spread_over_steps():
+    lim = ActuatorLimits()
+    v, w, p = limit_step((2.0, 0.93, 0.5), (2.0, -1.10, 0.0), lim, DT)
+    assert v == 2.0 and p == pytest.approx(0.5)
+    assert w == pytest.approx(-1.10 + 8.0 * DT)  # the jump of issue 14 takes 8 steps
+    c = chatter(np.array([-1.1, 0.93, -1.0, 1.0]), DT)
+    assert c["max_step"] == pytest.approx(2.03) and c["sign_changes"] == 3
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), True])
+def test_bad_limits_are_refused(bad):
+    with pytest.raises(ParameterError):
+        ActuatorLimits(omega_accel=bad)
