@@ -233,6 +233,7 @@ class Simulator:
         self._poster_ids = self._build_posters()
         # obstacles
         self._obstacle_ids: list[int] = []
+        self._obstacle_corners: list[np.ndarray] = []
         for ob in self.obstacles:
             he = [ob.size[0] / 2, ob.size[1] / 2, ob.size[2] / 2]
             col = p.createCollisionShape(p.GEOM_BOX, halfExtents=he, physicsClientId=cid)
@@ -251,6 +252,12 @@ class Simulator:
                 bid, -1, OBSTACLE_GROUP, OBSTACLE_GROUP | ROBOT_GROUP, physicsClientId=cid
             )
             self._obstacle_ids.append(bid)
+            sx, sy, sz = (np.array([-1.0, 1.0])[:, None] * np.asarray(he)[None, :]).T
+            local = np.array([[a, b, c] for a in sx for b in sy for c in sz])
+            cy_, sy_ = math.cos(ob.yaw), math.sin(ob.yaw)
+            rz = np.array([[cy_, -sy_, 0.0], [sy_, cy_, 0.0], [0.0, 0.0, 1.0]])
+            centre = np.array([ob.center[0], ob.center[1], ob.size[2] / 2])
+            self._obstacle_corners.append(local @ rz.T + centre)
         # robot
         r = w.robot
         he = [s / 2 for s in r.body_size]
@@ -612,6 +619,79 @@ class Simulator:
         with np.errstate(divide="ignore"):
             ground = np.where(rows > cam.cy, h * cam.fy / (rows - cam.cy), np.inf)
         return np.where(z >= 0.999 * cam.far, np.minimum(ground, cam.far), z)
+
+    # -- analytic vision mode (issue 15) --------------------------------------------------
+    def _camera_basis(self) -> tuple[np.ndarray, np.ndarray]:
+        """Optical centre (3,) and the optical axes as columns (3, 3): x right, y down,
+        z forward, in the world frame."""
+        pos, quat = self._camera_link()
+        rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=self._cid)).reshape(3, 3)
+        return pos, np.column_stack((-rot[:, 1], -rot[:, 2], rot[:, 0]))
+
+    def _obstacle_rects(
+        self, pos: np.ndarray, basis: np.ndarray
+    ) -> list[tuple[float, float, float, float, float]]:
+        """Per obstacle in front of the camera: the image rectangle (u0, u1, v0, v1) [px]
+        bounding it (the whole image for one that straddles the camera's plane) and its
+        distance [m] from the optical centre (exact: the camera clamped into the box)."""
+        cam = self.world.camera
+        rects = []
+        for ob, corners in zip(self.obstacles, self._obstacle_corners, strict=True):
+            c = (corners - pos) @ basis
+            dx, dy = pos[0] - ob.center[0], pos[1] - ob.center[1]
+            ca, sa = math.cos(ob.yaw), math.sin(ob.yaw)
+            local = np.array([ca * dx + sa * dy, -sa * dx + ca * dy, pos[2] - ob.size[2] / 2])
+            half = np.asarray(ob.size) / 2
+            dist = float(np.linalg.norm(local - np.clip(local, -half, half)))
+            z = c[:, 2]
+            if np.all(z <= cam.near):
+                continue
+            if np.any(z <= cam.near):
+                rects.append((-np.inf, np.inf, -np.inf, np.inf, dist))
+                continue
+            u = cam.fx * c[:, 0] / z + cam.cx
+            v = cam.fy * c[:, 1] / z + cam.cy
+            rects.append((u.min() - 1, u.max() + 1, v.min() - 1, v.max() + 1, dist))
+        return rects
+
+    def analytic_features(self) -> FeatureObs:
+        """Ideal features without rendering (:mod:`vortexnav.sim.analytic`): the spheres'
+        image points and pixel counts from geometry, occlusion by obstacles from one
+        rayTestBatch, by other spheres in numpy. Same fields as :meth:`extract_features`."""
+        from vortexnav.sim import analytic
+
+        cid = self._client()
+        w = self.world
+        cam = w.camera
+        pos, basis = self._camera_basis()
+        r = w.feature_radius
+        if not w.n_features:
+            empty = np.zeros(0, dtype=int)
+            return FeatureObs(empty, np.zeros((0, 2)), np.zeros((0, 2)), empty)
+        P_cam = (w.features - pos) @ basis
+        tan_h = (cam.width / 2) / cam.fx
+        tan_v = (cam.height / 2) / cam.fy
+        cand = analytic.frustum_mask(P_cam, r, tan_h, tan_v, cam.near, cam.far)
+        cand &= (np.linalg.norm(P_cam, axis=1) > 1.01 * r) & (P_cam[:, 2] > cam.near)
+        idx = np.flatnonzero(cand)
+        rects = self._obstacle_rects(pos, basis)
+
+        def blocked(pts_cam: np.ndarray) -> np.ndarray:
+            ends = pos + pts_cam @ basis.T
+            starts = np.broadcast_to(pos, ends.shape)
+            res = p.rayTestBatch(
+                starts.tolist(),
+                ends.tolist(),
+                numThreads=1,
+                collisionFilterMask=OBSTACLE_GROUP,
+                physicsClientId=cid,
+            )
+            return np.array([hit[0] >= 0 for hit in res], dtype=bool)
+
+        keep, uv, n_px = analytic.analytic_features(P_cam[idx], r, cam, blocked, rects)
+        ids = idx[keep]
+        uv = uv[keep]
+        return FeatureObs(ids=ids, uv=uv, XY=cam.to_normalized(uv), n_pixels=n_px[keep])
 
     def extract_features(self, seg: np.ndarray) -> FeatureObs:
         """Ideal features from a segmentation mask (H*W,): ids, pixel centroids, normalized
