@@ -74,7 +74,7 @@ def test_a_nearer_sphere_hides_the_one_behind():
     assert hidden[0].all()  # the far one is fully behind the middle one
     assert not hidden[1].any() and not hidden[2].any()
     # half behind: only some samples hidden
-    P2 = np.array([[1.0, 0.0, 20.0], [0.0, 0.0, 10.0]])
+    P2 = np.array([[0.8, 0.0, 20.0], [0.0, 0.0, 10.0]])
     h2 = analytic.hidden_by_spheres(analytic.disc_samples(P2, 0.35), P2, 0.35)
     assert 0 < h2[0].sum() < analytic.N_SAMPLES
 
