@@ -1,0 +1,368 @@
+"""The benchmark suite (issue 15): one command, one run, every number side by side.
+
+    python benchmarks/run_all.py [--work DIR] [--out reports] [--sweep-runs 8] [--quick]
+
+Measures, on the shipped world and scenario A:
+- teach and build-db throughput;
+- the render-only loop (``Simulator.capture`` at every pose of A's replay: the limit of a
+  rendered replay), with the fast render path and with the reference one (everything drawn:
+  the "before");
+- a full replay of A per vision mode: real-time factor and the per-step split by stage;
+- the ratio replay step / render-only step;
+- sweep runs per minute on 1 and 2 workers (scenario A, short replays).
+
+Wall-clock and CPU time (``time.process_time``) are both reported, with the load average
+before and after: the machine may be shared, and CPU time is what a busy neighbour disturbs
+least. Prints a table and writes ``<out>/benchmarks.json`` and ``<out>/benchmarks.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import shutil
+import tempfile
+import time
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+WORLD = ROOT / "datasets" / "worlds" / "paper.toml"
+SCEN_A = ROOT / "datasets" / "scenarios" / "A.toml"
+RATE_HZ = 30.0
+
+
+def _load() -> list[float]:
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+class _Timer:
+    def __enter__(self):
+        self.w0, self.c0 = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc):
+        self.wall = time.perf_counter() - self.w0
+        self.cpu = time.process_time() - self.c0
+
+
+def _children_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def bench_setup(work: Path) -> dict:
+    from vortexnav.database import build_database
+    from vortexnav.teach import teach
+
+    with _Timer() as t_teach:
+        tr = teach(WORLD, work / "teach.mcap", force=True, progress=False)
+    with _Timer() as t_db:
+        db = build_database(work / "teach.mcap", work / "db", force=True)
+    return {
+        "teach_steps": tr.steps,
+        "teach_wall_s": t_teach.wall,
+        "teach_cpu_s": t_teach.cpu,
+        "teach_steps_per_s": tr.steps / t_teach.wall,
+        "teach_real_time_factor": tr.steps / RATE_HZ / t_teach.wall,
+        "build_db_wall_s": t_db.wall,
+        "build_db_cpu_s": t_db.cpu,
+        "build_db_frames_per_s": tr.steps / t_db.wall,
+        "n_keys": db.n_keys,
+    }
+
+
+def _vision_supported() -> bool:
+    from vortexnav.replay import ReplayOptions
+
+    return "vision" in {f.name for f in fields(ReplayOptions)}
+
+
+def bench_replay(work: Path, vision: str, image_rate_hz: float | None = None) -> dict:
+    from vortexnav.replay import ReplayOptions, replay
+
+    kwargs = {}
+    if vision != "rendered" or _vision_supported():
+        kwargs["vision"] = vision
+        if image_rate_hz is not None:
+            kwargs["image_rate_hz"] = image_rate_hz
+    opts = ReplayOptions(**kwargs)
+    out = work / f"A-{vision}.mcap"
+    with _Timer() as t:
+        r = replay(work / "db", SCEN_A, out, options=opts, force=True, progress=False)
+    sim_s = r.steps / RATE_HZ
+    return {
+        "vision": vision,
+        "image_rate_hz": image_rate_hz,
+        "steps": r.steps,
+        "completed": r.completed,
+        "e_mean_px": r.e_mean_px,
+        "collisions": r.collisions,
+        "wall_s": t.wall,
+        "cpu_s": t.cpu,
+        "real_time_factor": sim_s / t.wall,
+        "real_time_factor_cpu": sim_s / t.cpu,
+        "ms_per_step": 1000 * t.wall / r.steps,
+        "cpu_ms_per_step": 1000 * t.cpu / r.steps,
+        "stages_ms_per_step": {k: 1000 * v / r.steps for k, v in sorted(r.timings_s.items())},
+        "recording": str(out),
+    }
+
+
+def _poses(recording: Path) -> np.ndarray:
+    from vortexnav.io.reader import Recording
+
+    with Recording(recording) as rec:
+        df = rec.control_frame()
+    return df[["x", "y", "theta", "phi"]].to_numpy(dtype=float)
+
+
+def bench_render_only(poses: np.ndarray, *, fast: bool) -> dict:
+    import inspect
+
+    from vortexnav.sim import Simulator
+    from vortexnav.world import load_scenario
+
+    scn = load_scenario(SCEN_A)
+    kw = {"fast_render": fast} if "fast_render" in inspect.signature(Simulator).parameters else {}
+    if not fast and not kw:
+        return {}
+    with Simulator(scn.world, scn.obstacles, **kw) as sim:
+        t_feat = 0.0
+        with _Timer() as t:
+            for x, y, th, phi in poses:
+                sim.reset(x, y, th, phi)
+                sim.capture()
+        for x, y, th, phi in poses[::5]:
+            sim.reset(x, y, th, phi)
+            _, seg = sim.capture()
+            c0 = time.perf_counter()
+            sim.extract_features(seg)
+            t_feat += time.perf_counter() - c0
+    n = len(poses)
+    return {
+        "fast_render": fast,
+        "frames": n,
+        "ms_per_step": 1000 * t.wall / n,
+        "cpu_ms_per_step": 1000 * t.cpu / n,
+        "real_time_factor": n / RATE_HZ / t.wall,
+        "features_ms_per_step": 1000 * t_feat / len(poses[::5]),
+    }
+
+
+def bench_analytic_features(poses: np.ndarray) -> dict:
+    from vortexnav.sim import Simulator
+    from vortexnav.world import load_scenario
+
+    scn = load_scenario(SCEN_A)
+    with Simulator(scn.world, scn.obstacles) as sim:
+        if not hasattr(sim, "analytic_features"):
+            return {}
+        with _Timer() as t:
+            for x, y, th, phi in poses:
+                sim.reset(x, y, th, phi)
+                sim.analytic_features()
+    n = len(poses)
+    return {"frames": n, "ms_per_step": 1000 * t.wall / n, "cpu_ms_per_step": 1000 * t.cpu / n}
+
+
+def bench_sweep(work: Path, runs: int, max_time: float, vision: str) -> dict:
+    from vortexnav.sweep import run_sweep
+
+    spec = work / f"bench-{vision}.toml"
+    lines = [
+        f'name = "bench-{vision}"',
+        f'world = "{WORLD}"',
+        f'db = "{work / "db"}"',
+        f'scenarios = ["{SCEN_A}"]',
+        f"seeds = {list(range(runs))}",
+        f"max_time_s = {max_time}",
+    ]
+    if vision != "rendered":
+        lines.append(f'vision = "{vision}"')
+    spec.write_text("\n".join(lines) + "\n")
+    out: dict = {"runs": runs, "max_time_s": max_time, "vision": vision}
+    for workers in (1, 2):
+        dest = work / f"sweep-{vision}-{workers}"
+        shutil.rmtree(dest, ignore_errors=True)
+        c0 = _children_cpu()
+        with _Timer() as t:
+            r = run_sweep(spec, dest, engine="local", workers=workers, progress=False)
+        ok = sum(row["status"] == "ok" for row in r.rows)
+        out[f"workers_{workers}"] = {
+            "ok": ok,
+            "wall_s": t.wall,
+            "runs_per_min": 60 * runs / t.wall,
+            "children_cpu_s": _children_cpu() - c0,
+        }
+    out["speedup_2_workers"] = out["workers_2"]["runs_per_min"] / out["workers_1"]["runs_per_min"]
+    return out
+
+
+def _md(res: dict) -> str:
+    L = []
+    m = res["machine"]
+    L.append("# Benchmarks")
+    L.append("")
+    L.append(
+        f"`python benchmarks/run_all.py`, {res['date_utc']} on {m['cpus']} cores "
+        f"({m['platform']}, Python {m['python']}). Load average (1, 5, 15 min) before "
+        f"{res['load_before']}, after {res['load_after']}: wall-clock numbers are only "
+        "comparable at a load below ~1.5; CPU time is shown beside them."
+    )
+    L.append("")
+    L.append("## Must show (issue 15)")
+    L.append("")
+    L.append("| check | target | measured (wall) | measured (CPU) |")
+    L.append("| --- | --- | ---: | ---: |")
+    for row in res["checks"]:
+        L.append(f"| {row['check']} | {row['target']} | {row['wall']} | {row['cpu']} |")
+    L.append("")
+    L.append("## Per step")
+    L.append("")
+    L.append("| loop | ms/step wall | ms/step CPU | real-time factor (wall) |")
+    L.append("| --- | ---: | ---: | ---: |")
+    for label, d in res["loops"].items():
+        if d:
+            L.append(
+                f"| {label} | {d['ms_per_step']:.2f} | {d['cpu_ms_per_step']:.2f} | "
+                f"{d.get('real_time_factor', float('nan')):.2f}× |"
+            )
+    L.append("")
+    for r in res["replays"]:
+        L.append(
+            f"### Replay of A, vision `{r['vision']}`"
+            + (
+                f", images at {r['image_rate_hz']:g} Hz"
+                if r.get("image_rate_hz") is not None
+                else ""
+            )
+        )
+        L.append("")
+        L.append(
+            f"{r['steps']} steps ({r['steps'] / RATE_HZ:.1f} s simulated) in {r['wall_s']:.1f} s "
+            f"wall ({r['cpu_s']:.1f} s CPU): **{r['real_time_factor']:.2f}× real time** "
+            f"({r['real_time_factor_cpu']:.2f}× on CPU time); completed {r['completed']}, "
+            f"ē {r['e_mean_px']:.2f} px, {r['collisions']} collision steps."
+        )
+        L.append("")
+        L.append("| stage | ms/step | share |")
+        L.append("| --- | ---: | ---: |")
+        tot = sum(r["stages_ms_per_step"].values())
+        for k, v in sorted(r["stages_ms_per_step"].items(), key=lambda kv: -kv[1]):
+            L.append(f"| {k} | {v:.3f} | {100 * v / tot:.1f} % |")
+        L.append("")
+    s = res["setup"]
+    L.append("## Teach, build-db, sweeps")
+    L.append("")
+    L.append(
+        f"- teach: {s['teach_steps']} steps in {s['teach_wall_s']:.1f} s "
+        f"({s['teach_steps_per_s']:.0f} steps/s, {s['teach_real_time_factor']:.2f}× real time)"
+    )
+    L.append(
+        f"- build-db: {s['n_keys']} key images from {s['teach_steps']} frames in "
+        f"{s['build_db_wall_s']:.2f} s ({s['build_db_frames_per_s']:.0f} frames/s)"
+    )
+    for sw in res["sweeps"]:
+        w1, w2 = sw["workers_1"], sw["workers_2"]
+        L.append(
+            f"- sweep (`{sw['vision']}`, {sw['runs']} replays of A, {sw['max_time_s']:g} s "
+            f"simulated each): {w1['runs_per_min']:.1f} runs/min on 1 worker, "
+            f"{w2['runs_per_min']:.1f} on 2: speed-up **{sw['speedup_2_workers']:.2f}×**"
+        )
+    L.append("")
+    return "\n".join(L)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", default=None, help="scratch folder (default: a temp dir)")
+    parser.add_argument("--out", default=str(ROOT / "reports"), help="where benchmarks.* go")
+    parser.add_argument("--sweep-runs", type=int, default=8)
+    parser.add_argument("--sweep-max-time", type=float, default=10.0)
+    parser.add_argument("--quick", action="store_true", help="skip the sweeps")
+    args = parser.parse_args()
+    work = Path(args.work or tempfile.mkdtemp(prefix="vortexnav-bench-"))
+    work.mkdir(parents=True, exist_ok=True)
+    res: dict = {
+        "date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "machine": {
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+        },
+        "load_before": _load(),
+    }
+    res["setup"] = bench_setup(work)
+    replays = [bench_replay(work, "rendered")]
+    analytic = _vision_supported()
+    if analytic:
+        replays.append(bench_replay(work, "analytic", image_rate_hz=0.0))
+        replays.append(bench_replay(work, "analytic", image_rate_hz=2.0))
+    res["replays"] = replays
+    poses = _poses(Path(replays[0]["recording"]))
+    loops = {
+        "render only, fast path (capture)": bench_render_only(poses, fast=True),
+        "render only, reference path (everything drawn: before)": bench_render_only(
+            poses, fast=False
+        ),
+        "analytic features only": bench_analytic_features(poses),
+    }
+    rendered = replays[0]
+    loops["full replay, rendered"] = rendered
+    res["loops"] = loops
+    ro = loops["render only, fast path (capture)"]
+    checks = [
+        {
+            "check": "rendered replay of A, real-time factor",
+            "target": "≥ 3×",
+            "wall": f"{rendered['real_time_factor']:.2f}×",
+            "cpu": f"{rendered['real_time_factor_cpu']:.2f}×",
+        },
+        {
+            "check": "replay step / render-only step",
+            "target": "≤ 1.25",
+            "wall": f"{rendered['ms_per_step'] / ro['ms_per_step']:.2f}",
+            "cpu": f"{rendered['cpu_ms_per_step'] / ro['cpu_ms_per_step']:.2f}",
+        },
+    ]
+    for r in replays[1:]:
+        checks.append(
+            {
+                "check": f"analytic replay of A (images {r['image_rate_hz']:g} Hz), "
+                "real-time factor",
+                "target": "≥ 20×",
+                "wall": f"{r['real_time_factor']:.2f}×",
+                "cpu": f"{r['real_time_factor_cpu']:.2f}×",
+            }
+        )
+    res["sweeps"] = []
+    if not args.quick:
+        for vision in ("rendered", "analytic") if analytic else ("rendered",):
+            sw = bench_sweep(work, args.sweep_runs, args.sweep_max_time, vision)
+            res["sweeps"].append(sw)
+            checks.append(
+                {
+                    "check": f"sweep speed-up on 2 workers (`{vision}`)",
+                    "target": "≥ 1.9×",
+                    "wall": f"{sw['speedup_2_workers']:.2f}×",
+                    "cpu": "",
+                }
+            )
+    res["checks"] = checks
+    res["load_after"] = _load()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "benchmarks.json").write_text(json.dumps(res, indent=2, default=str) + "\n")
+    md = _md(res)
+    (out / "benchmarks.md").write_text(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
