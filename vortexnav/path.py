@@ -155,19 +155,45 @@ class ClosedPath:
 
     def distance_to(self, xy: np.ndarray) -> np.ndarray:
         """Unsigned distance [m] from each of the (n, 2) points to the closed polyline through
-        ``points`` (chord error under 0.1 mm for curvature radii over 3 m at 20 samples/m)."""
+        ``points`` (chord error under 0.1 mm for curvature radii over 3 m at 20 samples/m).
+
+        Exact and bit-identical to the distance to every segment: the segment formula is
+        evaluated only on the ``_NEAR_SEGMENTS`` segments with the smallest lower bound
+        |q - m_i| - |a_i b_i| / 2 (m_i the segment's midpoint), and on all of them for a point
+        where that set could miss the nearest one (the next lower bound not above the minimum
+        found)."""
         q = np.asarray(xy, dtype=float).reshape(-1, 2)
         a = self.points
         ab = np.roll(a, -1, axis=0) - a
         ab2 = np.einsum("ij,ij->i", ab, ab)
+        mid, half = a + 0.5 * ab, 0.5 * np.sqrt(ab2)
         out = np.empty(len(q))
+        k = min(_NEAR_SEGMENTS, len(a) - 1)
         chunk = max(1, 1_000_000 // len(a))
         for lo in range(0, len(q), chunk):
-            p = q[lo : lo + chunk, None, :]
-            u = np.clip(((p - a) * ab).sum(axis=2) / ab2, 0.0, 1.0)
-            d2 = ((p - (a + u[..., None] * ab)) ** 2).sum(axis=2)
-            out[lo : lo + chunk] = np.sqrt(d2.min(axis=1))
+            p = q[lo : lo + chunk]
+            # lower bound of the distance to segment i: to its midpoint, less half its length
+            dm = np.sqrt(((p[:, None, :] - mid) ** 2).sum(axis=2))
+            bound = dm - half
+            near = np.argpartition(bound, k, axis=1)
+            cand, nxt = near[:, :k], np.take_along_axis(bound, near[:, k : k + 1], axis=1)[:, 0]
+            d = _segment_distance(p[:, None, :], a[cand], ab[cand], ab2[cand])
+            full = nxt <= d
+            if full.any():
+                d[full] = _segment_distance(p[full, None, :], a, ab, ab2)
+            out[lo : lo + chunk] = d
         return out
+
+
+_NEAR_SEGMENTS = 48
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, ab: np.ndarray, ab2: np.ndarray):
+    """min over the segments (a, a + ab) of the distance to points p (c, 1, 2); a, ab (c, m, 2)
+    or (m, 2), ab2 their squared lengths."""
+    u = np.clip(((p - a) * ab).sum(axis=-1) / ab2, 0.0, 1.0)
+    d2 = ((p - (a + u[..., None] * ab)) ** 2).sum(axis=-1)
+    return np.sqrt(d2.min(axis=-1))
 
 
 def _evaluate(pts, knots, m, t, order: int) -> np.ndarray:

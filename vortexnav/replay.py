@@ -32,7 +32,7 @@ from vortexnav.nav.frontend import IdentityFrontEnd
 from vortexnav.nav.image_frontend import ImageFrontEnd
 from vortexnav.nav.logger import RunLogger
 from vortexnav.nav.navigator import Navigator
-from vortexnav.nav.platform import Platform, SimPlatform, StageClock
+from vortexnav.nav.platform import VISION_MODES, Platform, SimPlatform, StageClock
 from vortexnav.nav.switching import SWITCH_RULES, make_switch_rule
 from vortexnav.nav.types import NavOutput, Observation
 from vortexnav.params import Params
@@ -55,6 +55,10 @@ class ReplayOptions:
         switch_rule: how the key-image switch is decided, a name of
             :data:`vortexnav.nav.switching.SWITCH_RULES`: "raw" (the paper's rule, the default)
             or an opt-in variant.
+        vision: ``"rendered"`` (the paper's pipeline, the default) or ``"analytic"`` (ideal
+            features from geometry, for Monte-Carlo sweeps: :class:`SimPlatform`).
+        image_rate_hz: analytic mode only: camera images rendered per second for the
+            recording (0: none; None: ``DEFAULT_IMAGE_RATE_HZ``).
     """
 
     params: Params = field(default_factory=Params)
@@ -65,8 +69,22 @@ class ReplayOptions:
     lost_timeout_s: float = 1.0
     stop_on_collision: bool = False
     switch_rule: str = "raw"
+    vision: str = "rendered"
+    image_rate_hz: float | None = None
 
     def __post_init__(self) -> None:
+        if self.vision not in VISION_MODES:
+            raise ParameterError(
+                f"vision must be one of {', '.join(VISION_MODES)}, got {self.vision!r}"
+            )
+        if self.image_rate_hz is not None and (
+            self.vision != "analytic"
+            or not (math.isfinite(self.image_rate_hz) and self.image_rate_hz >= 0)
+        ):
+            raise ParameterError(
+                f"image_rate_hz must be >= 0 and needs vision 'analytic', got "
+                f"{self.image_rate_hz} with vision {self.vision!r}"
+            )
         if self.switch_rule not in SWITCH_RULES:
             raise ParameterError(
                 f"switch_rule must be one of {', '.join(SWITCH_RULES)}, got {self.switch_rule!r}"
@@ -205,6 +223,7 @@ def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
         "avoidance": str(options.avoidance).lower(),
         "switch_rule": options.switch_rule,
         "pixel_noise_px": repr(options.pixel_noise_px),
+        **_vision_metadata(options),
         "scenario_name": scn.name,
         "scenario_file": str(scn.source_path),
         "scenario": scn.source_text,
@@ -216,6 +235,17 @@ def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
         "n_keys": str(db.n_keys),
         "frontend": db.frontend,
     }
+
+
+def _vision_metadata(options: ReplayOptions) -> dict[str, str]:
+    """``vision`` (and ``image_rate_hz``) for the metadata; nothing for the default, so the
+    paper's recordings keep their exact metadata."""
+    if options.vision == "rendered":
+        return {}
+    from vortexnav.nav.platform import DEFAULT_IMAGE_RATE_HZ
+
+    rate = DEFAULT_IMAGE_RATE_HZ if options.image_rate_hz is None else options.image_rate_hz
+    return {"vision": options.vision, "image_rate_hz": repr(float(rate))}
 
 
 def obstacle_boxes(obstacles) -> list[tuple]:
@@ -269,6 +299,8 @@ def replay(
             pixel_noise_px=options.pixel_noise_px,
             rng=np.random.default_rng(options.seed),
             clock=clock,
+            vision=options.vision,
+            image_rate_hz=options.image_rate_hz,
         ) as platform,
         Recorder(out, force=force) as rec,
         tqdm(total=db.n_keys, disable=show, desc=f"replay {scn.name}", unit="key") as bar,

@@ -11,6 +11,8 @@ A sweep file (TOML)::
     avoidance = [true]                        # optional; [true, false] adds the baseline
     switch_rules = ["raw"]                    # optional; vortexnav.nav.SWITCH_RULES: variants
     max_time_s = 90.0                         # optional time limit of each replay
+    vision = "analytic"                       # optional: "rendered" (default) or "analytic"
+    image_rate_hz = 0.0                       # optional, analytic only: replay images per s
     [params]                                  # optional grids, one list per parameter
     beta = [0.3, 0.45]
     [random_obstacles]                        # optional: scenarios with random boxes on the path
@@ -64,6 +66,8 @@ _TOP_KEYS = {
     "avoidance",
     "switch_rules",
     "max_time_s",
+    "vision",
+    "image_rate_hz",
     "params",
     "random_obstacles",
 }
@@ -95,6 +99,8 @@ class SweepSpec:
     random_obstacles: RandomObstacles = RandomObstacles()
     db: Path | None = None
     switch_rules: tuple[str, ...] = ("raw",)
+    vision: str = "rendered"
+    image_rate_hz: float | None = None
 
 
 @dataclass(frozen=True)
@@ -103,6 +109,7 @@ class TeachTask:
     world_file: str
     teach_file: str
     db_dir: str
+    vision: str = "rendered"
 
 
 @dataclass(frozen=True)
@@ -121,6 +128,8 @@ class RunTask:
     max_time_s: float | None
     run_dir: str
     switch_rule: str = "raw"
+    vision: str = "rendered"
+    image_rate_hz: float | None = None
 
 
 def _fail(file: Path, where: str, msg: str) -> ConfigError:
@@ -238,6 +247,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         raise _fail(
             file, "switch_rules", f"expected a list of {', '.join(SWITCH_RULES)}, got {rules!r}"
         )
+    vision, image_rate = _vision(file, data)
     name = data.get("name", file.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise _fail(file, "name", f"expected a plain name, got {name!r}")
@@ -254,7 +264,29 @@ def load_sweep(path: str | Path) -> SweepSpec:
         ro,
         db,
         tuple(rules),
+        vision,
+        image_rate,
     )
+
+
+def _vision(file: Path, data: dict) -> tuple[str, float | None]:
+    """The sweep's vision mode (``vision``, default "rendered") and, for analytic sweeps, the
+    replays' ``image_rate_hz`` (default 0: no images; teaching renders at 2 Hz regardless)."""
+    from vortexnav.nav.platform import VISION_MODES
+
+    vision = data.get("vision", "rendered")
+    if vision not in VISION_MODES:
+        raise _fail(file, "vision", f"expected one of {', '.join(VISION_MODES)}, got {vision!r}")
+    rate = data.get("image_rate_hz")
+    if rate is not None:
+        if vision != "analytic":
+            raise _fail(file, "image_rate_hz", 'applies to vision = "analytic" only')
+        if isinstance(rate, bool) or not isinstance(rate, int | float) or not rate >= 0:
+            raise _fail(file, "image_rate_hz", f"expected a number >= 0, got {rate!r}")
+        rate = float(rate)
+    elif vision == "analytic":
+        rate = 0.0
+    return vision, rate
 
 
 def world_text_with_seed(text: str, seed: int) -> str:
@@ -312,7 +344,9 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
         world_file = str(spec.world) if fseed is None else str(wdir / "world.toml")
         db_dir = str(spec.db) if spec.db else str(wdir / "db")
         if spec.db is None:
-            teach_tasks.append(TeachTask(fseed, world_file, str(wdir / "teach.mcap"), db_dir))
+            teach_tasks.append(
+                TeachTask(fseed, world_file, str(wdir / "teach.mcap"), db_dir, spec.vision)
+            )
         for (sname, stext, sfile), seed, avoid, rule, values in itertools.product(
             scen_texts, spec.seeds, spec.avoidance, spec.switch_rules, grid
         ):
@@ -336,6 +370,8 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
                     spec.max_time_s,
                     str(out / "runs" / label),
                     rule,
+                    spec.vision,
+                    spec.image_rate_hz,
                 )
             )
     return teach_tasks, runs
@@ -358,7 +394,7 @@ def _prepare_teach(task: TeachTask, world_src: str) -> dict:
         return {"db_dir": task.db_dir, "status": "cached"}
     except VortexnavError:
         pass
-    teach(task.world_file, task.teach_file, progress=False, force=True)
+    teach(task.world_file, task.teach_file, progress=False, force=True, vision=task.vision)
     build_database(task.teach_file, task.db_dir, force=True)
     return {"db_dir": task.db_dir, "status": "ok"}
 
@@ -373,6 +409,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
         "seed": task.seed,
         "avoidance": task.avoidance,
         "switch_rule": task.switch_rule,
+        "vision": task.vision,
         **dict(task.params),
     }
     done = run_dir / "metrics.json"
@@ -398,6 +435,8 @@ def run_task(task: RunTask, world_file: str) -> dict:
             seed=task.seed,
             max_time_s=task.max_time_s,
             switch_rule=task.switch_rule,
+            vision=task.vision,
+            image_rate_hz=task.image_rate_hz if task.vision == "analytic" else None,
         )
         run_dir.mkdir(parents=True, exist_ok=True)
         replay(task.db_dir, scenario, mcap, options=opts, force=True, progress=False)

@@ -45,6 +45,17 @@ def write_sweep_outputs(result, spec) -> Path:
     fig.tight_layout()
     save_figure(fig, out, "distributions", dpi=110, formats=("png",))
     failed = df[df["status"] != "ok"] if len(df) else df
+    text = render_summary(spec.name, spec.file.name, s, failed)
+    if "vision" in df:  # which vision mode produced the rows (issue 15); per row in results.csv
+        modes = ", ".join(f"`{v}`" for v in sorted(set(df["vision"].astype(str))))
+        note = f"Vision mode: {modes} (the `vision` column of results.csv, per row)."
+        if set(df["vision"].astype(str)) != {"rendered"}:
+            note += (
+                " `analytic`: ideal features from geometry, validated against the rendered"
+                " mode (reports/analytic-validation.md), never used for the paper's report."
+            )
+        head, sep, rest = text.partition("\n\n| quantity")
+        text = f"{head}\n\n{note}{sep}{rest}"
     with atomic_output(out / "summary.md", force=True) as tmp:
-        tmp.write_text(render_summary(spec.name, spec.file.name, s, failed), encoding="utf-8")
+        tmp.write_text(text, encoding="utf-8")
     return out / "summary.md"

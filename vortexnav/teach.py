@@ -57,6 +57,7 @@ def teach(
     dt: float = DEFAULT_DT,
     force: bool = False,
     progress: bool | None = None,
+    vision: str = "rendered",
 ) -> TeachResult:
     """Drive the closed taught path of a world once and record it to ``out`` (MCAP).
 
@@ -69,6 +70,9 @@ def teach(
             :func:`vortexnav.clock.step_time_ns` (k, dt).
         force: overwrite an existing ``out``.
         progress: show a progress bar (None: only on a terminal).
+        vision: ``"rendered"`` (the default) or ``"analytic"`` (features from geometry, images
+            rendered at ``DEFAULT_IMAGE_RATE_HZ`` and held in between: for the sweeps that
+            re-teach per feature draw; see :class:`vortexnav.nav.platform.SimPlatform`).
     """
     from vortexnav.io.writer import Recorder
     from vortexnav.nav.logger import RunLogger
@@ -97,11 +101,13 @@ def teach(
         "world_sha256": world.sha256,
         "path_length_m": repr(path.length),
     }
+    if vision != "rendered":
+        meta["vision"] = vision
     travelled = 0.0
     s_prev = 0.0
     steps = 0
     with (
-        SimPlatform(world, pose=path.pose_at(0.0)) as platform,
+        SimPlatform(world, pose=path.pose_at(0.0), vision=vision) as platform,
         Recorder(out, force=force) as rec,
         tqdm(
             total=expected,

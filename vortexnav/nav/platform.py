@@ -33,6 +33,21 @@ class Platform(Protocol):
         """Sense at time ``t_ns`` [ns from the run's start]."""
         ...
 
+    def _analytic_image(self, t_ns: int) -> tuple[np.ndarray | None, bytes | None]:
+        """Analytic mode: a rendered frame at the first step of each image period (held as
+        JPEG bytes until the next one), none at all at rate 0."""
+        if not self.image_rate_hz:
+            return None, None
+        slot = t_ns * self.image_rate_hz // 1_000_000_000
+        if slot != self._image_slot or self._jpeg is None:
+            from vortexnav.io.messages import compressed_image
+
+            self._image_slot = slot
+            rgb, _ = self.sim.capture()
+            self._jpeg = compressed_image(t_ns, rgb).data
+            return rgb, self._jpeg
+        return None, self._jpeg
+
     def act(self, command: Command, dt: float) -> Applied:
         """Apply (v, omega, phi_dot) for ``dt`` [s]; returns what was applied."""
         ...
@@ -41,6 +56,13 @@ class Platform(Protocol):
 def intrinsics(camera) -> Intrinsics:
     """The :class:`Intrinsics` of a camera spec (``width, height, fx, fy, cx, cy``)."""
     return Intrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy)
+
+
+VISION_MODES = ("rendered", "analytic")
+"""How a :class:`SimPlatform` sees features (DESIGN.md "Vision modes"); rendered is the
+default and the paper's pipeline."""
+DEFAULT_IMAGE_RATE_HZ = 2.0
+"""Images rendered per second for the recording in analytic mode, unless told."""
 
 
 class StageClock:
@@ -69,6 +91,12 @@ class SimPlatform:
             normalized ones accordingly); 0 for ideal features.
         rng: the run's random generator (used only for the noise).
         clock: optional :class:`StageClock` timing render, features, scan and contact.
+        vision: ``"rendered"`` (the default: features from the rendered frame's segmentation
+            mask) or ``"analytic"`` (:mod:`vortexnav.sim.analytic`: projected sphere centres
+            with ray-tested occlusion, for Monte-Carlo sweeps; never for the paper's report).
+        image_rate_hz: analytic mode only: render a camera image this often [Hz] for the
+            recording, logged as held JPEG bytes in between (0: never, no ``/camera/image``);
+            default ``DEFAULT_IMAGE_RATE_HZ``. Rendered mode renders every step.
 
     Use as a context manager (or call :meth:`close`).
     """
@@ -82,8 +110,22 @@ class SimPlatform:
         pixel_noise_px: float = 0.0,
         rng: np.random.Generator | None = None,
         clock: StageClock | None = None,
+        vision: str = "rendered",
+        image_rate_hz: float | None = None,
     ) -> None:
         from vortexnav.sim import Simulator
+
+        if vision not in VISION_MODES:
+            raise ValueError(f"vision must be one of {', '.join(VISION_MODES)}, got {vision!r}")
+        if vision == "rendered" and image_rate_hz is not None:
+            raise ValueError("image_rate_hz applies to the analytic vision mode only")
+        rate = DEFAULT_IMAGE_RATE_HZ if image_rate_hz is None else float(image_rate_hz)
+        if not (math.isfinite(rate) and rate >= 0):
+            raise ValueError(f"image_rate_hz must be >= 0, got {image_rate_hz}")
+        self.vision = vision
+        self.image_rate_hz = rate if vision == "analytic" else None
+        self._image_slot = -1
+        self._jpeg: bytes | None = None
 
         if not (math.isfinite(pixel_noise_px) and pixel_noise_px >= 0):
             raise ValueError(f"pixel_noise_px must be >= 0, got {pixel_noise_px}")
@@ -108,9 +150,15 @@ class SimPlatform:
     def observe(self, t_ns: int) -> Observation:
         sim, clock = self.sim, self.clock
         clock.start()
-        rgb, seg = sim.capture()
-        clock.lap("render")
-        feats = sim.extract_features(seg)
+        rgb, jpeg = None, None
+        if self.vision == "rendered":
+            rgb, seg = sim.capture()
+            clock.lap("render")
+            feats = sim.extract_features(seg)
+        else:
+            rgb, jpeg = self._analytic_image(t_ns)
+            clock.lap("render")
+            feats = sim.analytic_features()
         uv = np.asarray(feats.uv, dtype=float)
         XY = np.asarray(feats.XY, dtype=float)
         if self.pixel_noise_px > 0 and len(uv):
@@ -130,10 +178,26 @@ class SimPlatform:
             scan=ScanData(scan.angles, scan.ranges, scan.points_robot),
             features=Features(feats.ids, uv, XY),
             image=rgb,
+            image_jpeg=jpeg,
             camera=self.camera,
             contact=Contact(bool(contact.collision), float(contact.min_clearance)),
             transforms=sim.transforms(),
         )
+
+    def _analytic_image(self, t_ns: int) -> tuple[np.ndarray | None, bytes | None]:
+        """Analytic mode: a rendered frame at the first step of each image period (held as
+        JPEG bytes until the next one), none at all at rate 0."""
+        if not self.image_rate_hz:
+            return None, None
+        slot = t_ns * self.image_rate_hz // 1_000_000_000
+        if slot != self._image_slot or self._jpeg is None:
+            from vortexnav.io.messages import compressed_image
+
+            self._image_slot = slot
+            rgb, _ = self.sim.capture()
+            self._jpeg = compressed_image(t_ns, rgb).data
+            return rgb, self._jpeg
+        return None, self._jpeg
 
     def act(self, command: Command, dt: float) -> Applied:
         self.clock.start()

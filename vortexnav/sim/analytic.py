@@ -153,6 +153,32 @@ def in_rects(uv: np.ndarray, depth: np.ndarray, rects) -> np.ndarray:
     return out
 
 
+def hidden_by_boxes(
+    origin: np.ndarray,
+    points: np.ndarray,
+    centres: np.ndarray,
+    world_to_box: np.ndarray,
+    half: np.ndarray,
+) -> np.ndarray:
+    """(m,) bool: the segment from ``origin`` (3,) to each of ``points`` (m, 3) (world frame)
+    crosses one of the boxes (centres (b, 3), rotations world -> box (b, 3, 3), half extents
+    (b, 3)): the slab test, exact for the boxes the renderer draws."""
+    out = np.zeros(len(points), dtype=bool)
+    for c, rot, h in zip(centres, world_to_box, half, strict=True):
+        o = rot @ (origin - c)
+        d = (points - c) @ rot.T - o
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = (-h - o) / d
+            t2 = (h - o) / d
+        inside = np.abs(o) <= h
+        lo = np.where(d == 0, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
+        hi = np.where(d == 0, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
+        t_in = lo.max(axis=1)
+        t_out = hi.min(axis=1)
+        out |= (t_in <= t_out) & (t_out >= 0.0) & (t_in <= 1.0)
+    return out
+
+
 def analytic_features(
     P_cam: np.ndarray,
     radius: float,

@@ -53,6 +53,8 @@ from vortexnav.world import Obstacle, World
 log = logging.getLogger(__name__)
 OBSTACLE_GROUP = 1
 ROBOT_GROUP = 2
+OCCLUSION_TESTS = ("raytest", "boxes")
+"""How :meth:`Simulator.analytic_features` tests occlusion by obstacles."""
 CLEARANCE_CAP_M = 10.0
 """``contact().min_clearance`` is capped here: the value when no obstacle is within 10 m (or the
 scenario has none), so it is always finite (JSON-safe)."""
@@ -258,6 +260,22 @@ class Simulator:
             rz = np.array([[cy_, -sy_, 0.0], [sy_, cy_, 0.0], [0.0, 0.0, 1.0]])
             centre = np.array([ob.center[0], ob.center[1], ob.size[2] / 2])
             self._obstacle_corners.append(local @ rz.T + centre)
+        nb = len(self.obstacles)
+        self._corners_all = np.concatenate(self._obstacle_corners) if nb else np.zeros((0, 3))
+        self._box_centres = np.array(
+            [[o.center[0], o.center[1], o.size[2] / 2] for o in self.obstacles]
+        ).reshape(nb, 3)
+        self._box_half = np.array([np.asarray(o.size) / 2 for o in self.obstacles]).reshape(nb, 3)
+        self._box_world_to_local = np.array(
+            [
+                [
+                    [math.cos(o.yaw), math.sin(o.yaw), 0.0],
+                    [-math.sin(o.yaw), math.cos(o.yaw), 0.0],
+                    [0.0, 0.0, 1.0],
+                ]
+                for o in self.obstacles
+            ]
+        ).reshape(nb, 3, 3)
         # robot
         r = w.robot
         he = [s / 2 for s in r.body_size]
@@ -635,29 +653,40 @@ class Simulator:
         bounding it (the whole image for one that straddles the camera's plane) and its
         distance [m] from the optical centre (exact: the camera clamped into the box)."""
         cam = self.world.camera
+        if not self.obstacles:
+            return []
+        nb = len(self.obstacles)
+        c = ((self._corners_all - pos) @ basis).reshape(nb, 8, 3)
+        # the camera in each box's frame, clamped into the box: the nearest point's distance
+        rel = pos - self._box_centres  # (nb, 3)
+        local = np.einsum("bij,bj->bi", self._box_world_to_local, rel)
+        dist = np.linalg.norm(local - np.clip(local, -self._box_half, self._box_half), axis=1)
+        z = c[:, :, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = cam.fx * c[:, :, 0] / z + cam.cx
+            v = cam.fy * c[:, :, 1] / z + cam.cy
         rects = []
-        for ob, corners in zip(self.obstacles, self._obstacle_corners, strict=True):
-            c = (corners - pos) @ basis
-            dx, dy = pos[0] - ob.center[0], pos[1] - ob.center[1]
-            ca, sa = math.cos(ob.yaw), math.sin(ob.yaw)
-            local = np.array([ca * dx + sa * dy, -sa * dx + ca * dy, pos[2] - ob.size[2] / 2])
-            half = np.asarray(ob.size) / 2
-            dist = float(np.linalg.norm(local - np.clip(local, -half, half)))
-            z = c[:, 2]
-            if np.all(z <= cam.near):
+        for b in range(nb):
+            zb = z[b]
+            if np.all(zb <= cam.near):
                 continue
-            if np.any(z <= cam.near):
-                rects.append((-np.inf, np.inf, -np.inf, np.inf, dist))
+            if np.any(zb <= cam.near):
+                rects.append((-np.inf, np.inf, -np.inf, np.inf, float(dist[b])))
                 continue
-            u = cam.fx * c[:, 0] / z + cam.cx
-            v = cam.fy * c[:, 1] / z + cam.cy
-            rects.append((u.min() - 1, u.max() + 1, v.min() - 1, v.max() + 1, dist))
+            rects.append(
+                (u[b].min() - 1, u[b].max() + 1, v[b].min() - 1, v[b].max() + 1, float(dist[b]))
+            )
         return rects
 
-    def analytic_features(self) -> FeatureObs:
+    def analytic_features(self, occlusion: str = "raytest") -> FeatureObs:
         """Ideal features without rendering (:mod:`vortexnav.sim.analytic`): the spheres'
-        image points and pixel counts from geometry, occlusion by obstacles from one
-        rayTestBatch, by other spheres in numpy. Same fields as :meth:`extract_features`."""
+        image points and pixel counts from geometry, occlusion by other spheres in numpy and
+        by obstacles with ``occlusion``: ``"raytest"`` (one pybullet rayTestBatch over the
+        samples that may be hidden; the collision boxes carry pybullet's margin) or
+        ``"boxes"`` (the same segments against the boxes the renderer draws, in numpy).
+        Same fields as :meth:`extract_features`."""
+        if occlusion not in OCCLUSION_TESTS:
+            raise ParameterError(f"occlusion must be one of {OCCLUSION_TESTS}, got {occlusion!r}")
         from vortexnav.sim import analytic
 
         cid = self._client()
@@ -672,12 +701,16 @@ class Simulator:
         tan_h = (cam.width / 2) / cam.fx
         tan_v = (cam.height / 2) / cam.fy
         cand = analytic.frustum_mask(P_cam, r, tan_h, tan_v, cam.near, cam.far)
-        cand &= (np.linalg.norm(P_cam, axis=1) > 1.01 * r) & (P_cam[:, 2] > cam.near)
+        cand &= P_cam[:, 2] > max(cam.near, 1.01 * r)  # wholly in front: an ellipse
         idx = np.flatnonzero(cand)
         rects = self._obstacle_rects(pos, basis)
 
         def blocked(pts_cam: np.ndarray) -> np.ndarray:
             ends = pos + pts_cam @ basis.T
+            if occlusion == "boxes":
+                return analytic.hidden_by_boxes(
+                    pos, ends, self._box_centres, self._box_world_to_local, self._box_half
+                )
             starts = np.broadcast_to(pos, ends.shape)
             res = p.rayTestBatch(
                 starts.tolist(),
