@@ -525,6 +525,8 @@ def run_sweep(
     teach_tasks, runs = plan(spec, out)
     if limit is not None:
         runs = runs[:limit]
+        needed = {r.db_dir for r in runs}  # teach only the feature draws these runs replay
+        teach_tasks = [t for t in teach_tasks if t.db_dir in needed]
     for _n, text, file in [(r.scenario_name, r.scenario_text, r.scenario_file) for r in runs]:
         if str(out) in file:
             Path(file).parent.mkdir(parents=True, exist_ok=True)
