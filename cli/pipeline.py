@@ -116,6 +116,12 @@ def build_db(
     + "; ".join(f"{name} ({rule.summary})" for name, rule in SWITCH_RULES.items())
     + ". All but raw are opt-in variants.",
 )
+@click.option(
+    "--actuators",
+    is_flag=True,
+    help="Opt-in: rate and acceleration limits of the base and the pan unit after law (13) "
+    "(vortexnav.actuators.ActuatorLimits defaults); the applied values go to *_applied.",
+)
 @click.option("--max-time", default=None, type=float, help="Time limit [s].")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def replay(
@@ -127,11 +133,13 @@ def replay(
     params: tuple[str, ...],
     no_avoidance: bool,
     switch_rule: str,
+    actuators: bool,
     max_time: float | None,
     force: bool,
 ) -> None:
     """Replay the taught visual path among a scenario's obstacles, closed loop, to MCAP (or,
     with --from-recording, open loop on a recorded drive)."""
+    from vortexnav.actuators import ActuatorLimits
     from vortexnav.replay import ReplayOptions, replay_recording
     from vortexnav.replay import replay as run
 
@@ -145,6 +153,7 @@ def replay(
         seed=seed,
         max_time_s=max_time,
         switch_rule=switch_rule,
+        actuators=ActuatorLimits() if actuators else None,
     )
     if recording is not None:
         r = replay_recording(recording, db, out, options=opts, force=force)

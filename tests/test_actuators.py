@@ -45,3 +45,40 @@ def test_a_jump_is_spread_over_steps():
 def test_bad_limits_are_refused(bad):
     with pytest.raises(ParameterError):
         ActuatorLimits(omega_accel=bad)
+
+
+class FakePlatform:
+    """Applies whatever it is told, except a pan rate clipped at 1 rad/s (like a pan range)."""
+
+    def __init__(self):
+        self.seen = []
+        self.clock = "inner clock"
+
+    def observe(self, t_ns):
+        return ("obs", t_ns)
+
+    def act(self, command, dt):
+        from vortexnav.nav.types import Applied
+
+        self.seen.append(tuple(command))
+        return Applied(command.v, command.omega, max(-1.0, min(1.0, command.phi_dot)), 0.0)
+
+
+def test_actuated_platform_limits_what_reaches_the_robot():
+    from vortexnav.actuators import ActuatedPlatform
+    from vortexnav.core.visual import Command
+
+    inner = FakePlatform()
+    lim = ActuatorLimits()
+    plat = ActuatedPlatform(inner, lim)
+    assert plat.observe(5) == ("obs", 5) and plat.clock == "inner clock"
+    applied = [plat.act(Command(2.0, -1.1, 2.0), DT) for _ in range(40)]
+    v = [a.v for a in applied]
+    assert v[0] == pytest.approx(lim.accel * DT)  # starts at rest
+    assert v[-1] == pytest.approx(2.0)
+    assert applied[-1].omega == pytest.approx(-1.1)
+    # the pan unit is limited by the inner platform at 1 rad/s: the next step starts from there
+    assert max(abs(a.phi_dot) for a in applied) == pytest.approx(1.0)
+    w = plat.act(Command(2.0, 0.93, 0.0), DT).omega
+    assert w == pytest.approx(-1.1 + lim.omega_accel * DT)
+    assert inner.seen[-1][1] == pytest.approx(w)

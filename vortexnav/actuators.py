@@ -18,12 +18,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from vortexnav.core.visual import Command
 from vortexnav.errors import ParameterError
 
-__all__ = ["ActuatorLimits", "actuator_effect", "apply_limits", "chatter", "limit_step"]
+__all__ = [
+    "ActuatedPlatform",
+    "ActuatorLimits",
+    "actuator_effect",
+    "apply_limits",
+    "chatter",
+    "limit_step",
+]
 
 
 @dataclass(frozen=True)
@@ -122,3 +131,30 @@ def actuator_effect(
         "phi_dot_max_dev": float(d_p.max()),
         "steps_off_law13": float(np.count_nonzero((d_w > 0.05) | (d_p > 0.05))),
     }
+
+
+class ActuatedPlatform:
+    """A :class:`vortexnav.nav.platform.Platform` whose commands pass through the limits first
+    (``replay --actuators``). Observations pass through unchanged; :meth:`act` limits law (13)'s
+    command from what was applied the step before (the robot starts at rest) and returns what
+    the inner platform applied, which the run logger writes under ``*_applied``; the command
+    itself is logged as law (13) produced it."""
+
+    def __init__(self, inner: Any, limits: ActuatorLimits) -> None:
+        self.inner = inner
+        self.limits = limits
+        self._prev = (0.0, 0.0, 0.0)
+
+    def observe(self, t_ns: int) -> Any:
+        return self.inner.observe(t_ns)
+
+    def act(self, command: Any, dt: float) -> Any:
+        v, w, p = limit_step(
+            (command.v, command.omega, command.phi_dot), self._prev, self.limits, dt
+        )
+        applied = self.inner.act(Command(v, w, p), dt)
+        self._prev = (float(applied.v), float(applied.omega), float(applied.phi_dot))
+        return applied
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)

@@ -25,6 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from vortexnav import __version__
+from vortexnav.actuators import ActuatedPlatform, ActuatorLimits
 from vortexnav.clock import step_time_ns
 from vortexnav.errors import ConfigError, ParameterError
 from vortexnav.nav.avoidance import NoAvoidance, VortexAvoidance
@@ -59,6 +60,9 @@ class ReplayOptions:
             features from geometry, for Monte-Carlo sweeps: :class:`SimPlatform`).
         image_rate_hz: analytic mode only: camera images rendered per second for the
             recording (0: none; None: ``DEFAULT_IMAGE_RATE_HZ``).
+        actuators: opt-in rate and acceleration limits of the base and the pan unit, applied
+            after law (13) (:class:`vortexnav.actuators.ActuatorLimits`); None (the paper's
+            kinematic robot, the default) applies every command at once.
     """
 
     params: Params = field(default_factory=Params)
@@ -71,6 +75,7 @@ class ReplayOptions:
     switch_rule: str = "raw"
     vision: str = "rendered"
     image_rate_hz: float | None = None
+    actuators: ActuatorLimits | None = None
 
     def __post_init__(self) -> None:
         if self.vision not in VISION_MODES:
@@ -234,7 +239,7 @@ def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
         "db_source_sha256": db.source_sha256,
         "n_keys": str(db.n_keys),
         "frontend": db.frontend,
-    }
+    } | ({"actuators": repr(options.actuators)} if options.actuators else {})
 
 
 def _vision_metadata(options: ReplayOptions) -> dict[str, str]:
@@ -301,10 +306,13 @@ def replay(
             clock=clock,
             vision=options.vision,
             image_rate_hz=options.image_rate_hz,
-        ) as platform,
+        ) as sim_platform,
         Recorder(out, force=force) as rec,
         tqdm(total=db.n_keys, disable=show, desc=f"replay {scn.name}", unit="key") as bar,
     ):
+        platform = sim_platform
+        if options.actuators is not None:  # opt-in: limits between law (13) and the robot
+            platform = ActuatedPlatform(sim_platform, options.actuators)
         spec = navigator.avoidance.spec
         logger = RunLogger(
             [rec],

@@ -94,6 +94,8 @@ def load_run(recording_path: str | Path, db: Database) -> LoadedRun:
         name += f"-{meta['switch_rule']}"
     if meta.get("avoidance") == "false":
         name += "-no-avoidance"
+    if meta.get("actuators"):
+        name += "-actuators"
     return LoadedRun(Path(recording_path), name, control, dict(meta), scenario)
 
 

@@ -38,8 +38,9 @@ def actuator_table(limits: ActuatorLimits) -> list[str]:
     for name in "ABCD":
         c = Recording.open(REF / f"{name}.mcap").control_frame()
         dt = float(c["t"].diff().median())
-        e = actuator_effect(c["v"].to_numpy(), c["omega"].to_numpy(), c["phi_dot"].to_numpy(),
-                            limits, dt)  # fmt: skip
+        e = actuator_effect(
+            c["v"].to_numpy(), c["omega"].to_numpy(), c["phi_dot"].to_numpy(), limits, dt
+        )
         lines.append(
             f"| {name} | {e['omega_max_step_cmd']:.2f} → {e['omega_max_step_exec']:.2f} "
             f"| {e['omega_variation_cmd']:.1f} → {e['omega_variation_exec']:.1f} "
