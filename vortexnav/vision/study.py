@@ -15,6 +15,7 @@ import concurrent.futures as cf
 import json
 import logging
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,6 +82,7 @@ def run_study(
     from vortexnav.pool import SpawnPool
     from vortexnav.teach import teach
 
+    load_start = os.getloadavg()[0]
     out, work = Path(out), Path(work)
     work.mkdir(parents=True, exist_ok=True)
     out.mkdir(parents=True, exist_ok=True)
@@ -130,6 +132,7 @@ def run_study(
         "key_images": {fe: dbs[fe].n_keys for fe in FRONTENDS},
         "build_db_s": build_s,
         "precision_every": every,
+        "load_average": [load_start, os.getloadavg()[0]],
         "runs": {k: runs[k] for k in sorted(runs)},
     }
     (out / "metrics.json").write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
@@ -170,15 +173,39 @@ def report_markdown(result: dict) -> str:
             f"{_fmt(pr['median_px'], '.2f') if pr else '–'} | "
             f"{_fmt(r['realtime_factor'], '.2f')} |"
         )
+    image = [r for r in runs.values() if r["frontend"] != "ideal"]
+    ok = [r for r in image if r["completed"] and r["collisions"] == 0]
+    within = [(r["precision"]["within_2px"], r) for r in image if r.get("precision")]
+    lines += [""]
+    if within:
+        worst, wr = min(within, key=lambda w: w[0])
+        lines.append(
+            f"Image runs: {len(ok)} of {len(image)} completed without collision; inliers within "
+            f"2 px of their ground-truth reprojection: {100 * worst:.1f} % in the worst run "
+            f"({wr['scenario']}, {wr['rule']}), {100 * max(w for w, _ in within):.1f} % in the "
+            "best."
+        )
+    n = result["precision_every"]
+    nth = {1: "every", 2: "every 2nd", 3: "every 3rd"}.get(n, f"every {n}th")
     lines += [
         "",
-        "Precision: every "
-        f"{result['precision_every']}rd step of each image run is rendered again at its logged "
+        f"Precision: {nth} step of each image run is rendered again at its logged "
         "pose, matched again (the same pairs: the step's e is checked against the logged one) "
         "and each inlier's key-image point is reprojected with the rendered depth and the known "
         "poses (`vortexnav.vision.precision`). Real-time factor: simulated time over wall-clock "
         "time of the whole replay (render, matching, logging), two replays at a time, on a "
-        "shared 2-core machine.",
+        "shared 2-core machine"
+        + (
+            " (1-minute load average "
+            + ", ".join(
+                f"{v:.1f} at the {when}"
+                for v, when in zip(result["load_average"], ("start", "end"), strict=False)
+                if v is not None
+            )
+            + ": these factors are not the machine's; see `benchmarks/vision_matching.py`)."
+            if "load_average" in result
+            else "."
+        ),
         "",
     ]
     return "\n".join(lines)
