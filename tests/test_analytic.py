@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from vortexnav.sim import analytic
-from vortexnav.sim.camera import CameraSpec
 from vortexnav.sim.simulator import Simulator
+from vortexnav.specs import CameraSpec
 from vortexnav.world import Obstacle, load_scenario
 
 SCEN = Path(__file__).resolve().parent.parent / "datasets" / "scenarios"

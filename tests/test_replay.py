@@ -162,3 +162,18 @@ def test_switch_rule_variants_run_and_are_recorded(database, tmp_path, rule):
     assert "fallback" in df.columns and df.fallback.dtype == bool
     with pytest.raises(ValueError, match="switch_rule"):
         ReplayOptions(switch_rule="sometimes")
+
+
+def test_dt_sets_the_time_axis(database, tmp_path):
+    """--param dt=0.05: steps 50 ms apart on every topic, throttled topics once a second."""
+    out = tmp_path / "dt.mcap"
+    opts = ReplayOptions(params=Params(dt=0.05), max_time_s=2.0)
+    replay(database.path, SCENARIOS / "A.toml", out, options=opts, progress=False)
+    rec = Recording.open(out)
+    df = rec.control_frame()
+    assert len(df) == 40
+    assert np.all(np.diff(df.t_ns.to_numpy()) == 50_000_000)
+    assert np.array_equal(df.t.to_numpy(), df.t_ns.to_numpy() / 1e9)
+    images = [t for _, t, _ in rec.messages(["/camera/image"], decode=False)]
+    assert images == df.t_ns.tolist()
+    assert rec.message_count("/obstacles") == 2  # steps 0 and 20

@@ -11,7 +11,7 @@ import pytest
 
 from vortexnav.errors import ConfigError, VortexnavError
 from vortexnav.path import ClosedPath
-from vortexnav.sim.camera import CameraSpec, RobotSpec, ScannerSpec
+from vortexnav.specs import CameraSpec, RobotSpec, ScannerSpec
 from vortexnav.world import (
     Obstacle,
     Scenario,

@@ -39,6 +39,7 @@ import numpy as np
 
 from vortexnav.core.matching import image_error
 from vortexnav.errors import DatabaseError, RecordingError
+from vortexnav.io.topics import FEATURES as FEATURES_TOPIC
 
 DB_VERSION = 2
 READ_VERSIONS = (1, 2)
@@ -48,7 +49,6 @@ IMAGE_MIN_SHARED = 0.25
 """The default rule's min_shared with image features (measured on the textured world's teach
 recording with ORB: 0.5 -> 67 key images, 0.35 -> 40, 0.25 -> 33, about the paper's N = 32: the
 travelled distance then sets most key images, as with ideal features)."""
-FEATURES_TOPIC = "/camera/features"
 
 log = logging.getLogger(__name__)
 

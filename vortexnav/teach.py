@@ -19,13 +19,14 @@ from vortexnav import __version__
 from vortexnav.clock import rate_hz, step_time_ns
 from vortexnav.errors import ParameterError
 from vortexnav.nav.types import Command
+from vortexnav.params import Params
 
 log = logging.getLogger(__name__)
 
 TEACH_FEATURE_DECIMALS = (4, 8)
 """``/camera/features`` of a teach recording: pixels rounded to 1e-4 px, normalized coordinates to
 1e-8 (the key images of a database hold these values)."""
-DEFAULT_DT = 1.0 / 30.0  # the sensor period of the paper (30 Hz) [s]
+DEFAULT_DT = Params().dt  # the sensor period of the paper (30 Hz) [s]
 
 
 def pure_pursuit(x: float, y: float, theta: float, target_xy: np.ndarray, v: float) -> float:

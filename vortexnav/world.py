@@ -47,7 +47,7 @@ import numpy as np
 from vortexnav.errors import ConfigError
 from vortexnav.geometry import rectangle_corners
 from vortexnav.path import ClosedPath
-from vortexnav.sim.camera import CameraSpec, RobotSpec, ScannerSpec
+from vortexnav.specs import CameraSpec, RobotSpec, ScannerSpec
 
 DEFAULT_OBSTACLE_COLOR = (0.55, 0.55, 0.55)
 DEFAULT_FEATURE_COLOR = (0.1, 0.75, 0.1)

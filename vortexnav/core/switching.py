@@ -5,10 +5,10 @@ starts to rise". We read it as: at step k, I^ is reached when the previous error
 e rises at step k (the minimum of e fell below tau). The next key image then becomes the target;
 the error history restarts with it.
 
-Without ``rising`` the raw rule e_k > e_{k-1} is used (the paper's, the default of a replay).
-The opt-in "matched-set" variant passes ``rising`` judged on the features matched at both steps
-(:func:`vortexnav.core.matching.rises`): a feature entering or leaving the view changes the
-matched set and can make the raw mean e jump up while the robot still approaches the key.
+Without ``rising`` the raw rule e_k > e_{k-1} is used (the paper's). ``rising`` lets a rule judge
+the rise otherwise (e.g. on the features matched at both steps,
+:func:`vortexnav.core.matching.rises`). The rules a replay can use, with their memory, are in
+:mod:`vortexnav.nav.switching`; :class:`KeySwitch` is the same state machine as one value.
 """
 
 from __future__ import annotations

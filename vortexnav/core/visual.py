@@ -8,13 +8,25 @@ closed forms below are derived from J1 J1+ = I and P1 = I - J1+ J1, and the test
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from vortexnav.core.activation import activation
 from vortexnav.core.redundancy import projected_gradient_law
-from vortexnav.params import Params
+
+
+class LawParams(Protocol):
+    """The numbers law (13) reads (:class:`vortexnav.params.Params` has them all): gains
+    lambda1, lambda2 [1/s], activation width beta [rad], depth z [m], R-to-C distance delta
+    [m], desired linear velocity v_hat [m/s]."""
+
+    lambda1: float
+    lambda2: float
+    beta: float
+    z: float
+    delta: float
+    v_hat: float
 
 
 class Command(NamedTuple):
@@ -75,7 +87,7 @@ def closed_form_law(
     phi: float,
     alpha: float,
     v_integral: float,
-    params: Params,
+    params: LawParams,
     H: float | None = None,
 ) -> Command:
     """Law (13).
@@ -104,7 +116,7 @@ def generic_law(
     phi: float,
     alpha: float,
     v_integral: float,
-    params: Params,
+    params: LawParams,
     H: float | None = None,
 ) -> Command:
     """The same command computed through the generic projected-gradient law (8), with

@@ -1,16 +1,16 @@
 """The simulated robot and its sensors.
 
-``vortexnav.sim.camera`` holds the pure sensor/robot specs; ``vortexnav.sim.simulator`` the
-pybullet side (imported lazily, so the specs can be used without pybullet).
+``vortexnav.sim.simulator`` is the pybullet side, imported lazily. The sensor and robot specs
+belong to the world (:mod:`vortexnav.specs`); they are re-exported here.
 """
 
-from vortexnav.sim.camera import CameraSpec, RobotSpec, ScannerSpec
+from vortexnav.specs import CameraSpec, RobotSpec, ScannerSpec
 
 __all__ = [
+    "CameraFrame",
     "CameraSpec",
     "Contact",
     "FeatureObs",
-    "Frame",
     "RobotSpec",
     "RobotState",
     "Scan",
@@ -19,7 +19,7 @@ __all__ = [
     "StepApplied",
 ]
 
-_LAZY = {"Contact", "FeatureObs", "Frame", "RobotState", "Scan", "Simulator", "StepApplied"}
+_LAZY = {"Contact", "FeatureObs", "CameraFrame", "RobotState", "Scan", "Simulator", "StepApplied"}
 
 
 def __getattr__(name: str):

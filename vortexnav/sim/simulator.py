@@ -113,7 +113,7 @@ class FeatureObs:
 
 
 @dataclass(frozen=True, eq=False)
-class Frame:
+class CameraFrame:
     """One camera image: rgb (H, W, 3) uint8, the features, and the state it was taken at."""
 
     rgb: np.ndarray
@@ -485,12 +485,12 @@ class Simulator:
         )
         return np.array(ls[4], dtype=float), ls[5]
 
-    def render(self) -> Frame:
+    def render(self) -> CameraFrame:
         """Render the camera (tiny renderer) and extract the visible features from the
         segmentation mask: a sphere is observed when at least ``camera.min_pixels`` of its pixels
         are visible; its image point is the centroid of those pixels."""
         rgb, seg = self.capture()
-        return Frame(rgb=rgb, features=self.extract_features(seg), state=self.state)
+        return CameraFrame(rgb=rgb, features=self.extract_features(seg), state=self.state)
 
     def capture(self) -> tuple[np.ndarray, np.ndarray]:
         """The raw camera image: rgb (H, W, 3) uint8 and the segmentation mask (H*W,) int64.

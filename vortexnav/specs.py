@@ -1,4 +1,7 @@
-"""Sensor and robot geometry specs (pure, no pybullet).
+"""The sensor and robot specs of a world (pure, no pybullet): the camera, the scanner, the robot.
+
+A world file's ``[camera]``, ``[scanner]`` and ``[robot]`` tables become these dataclasses; the
+simulator builds its robot and sensors from them.
 
 Frames: the world frame has z up; the robot frame F_R has its origin at R on the ground, x
 forward, y left (the paper's image-style robot frame has x' to the RIGHT and z' FORWARD, used by
