@@ -163,6 +163,24 @@ def test_the_package_check_sees_through_modules():
     assert cycles(package_graph(graph)) == [["vortexnav.sim", "vortexnav.world"]]
 
 
+def test_readme_layout_names_every_module():
+    """The README's layout tree names each subpackage and top-level module of the library."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    tree = text.split("- Layout (the import graph", 1)[1].split("  ```", 2)[1]
+    words = set(tree.replace(",", " ").split())
+    missing = []
+    for file in sorted((ROOT / "vortexnav").iterdir()):
+        if file.is_dir() and (file / "__init__.py").is_file():
+            name = file.name + "/"
+        elif file.suffix == ".py" and file.name != "__init__.py":
+            name = file.name
+        else:
+            continue
+        if name not in words:
+            missing.append(name)
+    assert not missing, f"README layout lacks {missing}"
+
+
 def test_cycle_finder_finds_cycles():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
