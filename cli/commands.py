@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from vortexnav.cli.types import COUNT, WORKERS, positive
+
 
 @click.command()
 @click.argument("recordings", nargs=-1, required=True, type=click.Path(dir_okay=False))
@@ -37,7 +39,9 @@ def evaluate(
         vortexnav evaluate runs/A.mcap runs/B.mcap --db runs/db --out reports/mine
     """
     from vortexnav.evaluate.recordings import evaluate as run
+    from vortexnav.io.atomic import check_output_path
 
+    check_output_path(out, force, directory=True, inputs=[*recordings, db])
     r = run(list(recordings), db, out, force=force, claims=claims)
     click.echo(r.to_pandas().to_string(index=False))
     if r.claims:
@@ -61,7 +65,9 @@ def evaluate(
     type=click.Path(file_okay=False),
     help="Folder for the recordings and the database.",
 )
-@click.option("--workers", default=None, type=int, help="Parallel replays (default: cores).")
+@click.option(
+    "--workers", default=None, type=WORKERS, help="Parallel replays, >= 1 (default: cores)."
+)
 @click.option(
     "--scenarios",
     default="A,B,C,D",
@@ -71,7 +77,7 @@ def evaluate(
 @click.option(
     "--max-time",
     default=None,
-    type=float,
+    type=positive(),
     help="Time limit of each replay [s], for a quick check (the report then is not the paper's).",
 )
 @click.option("--force", is_flag=True, help="Replace a non-empty --out that is not a report.")
@@ -84,8 +90,11 @@ def reproduce(
     and final distance with the paper's table. Works from any folder (the world and the
     scenarios are shipped with the package).
     """
+    from vortexnav.io.atomic import check_not_input
     from vortexnav.reproduce import reproduce as run
 
+    check_not_input(out, [work], directory=True)
+    check_not_input(work, [out], directory=True)
     names = tuple(s.strip() for s in scenarios.split(",") if s.strip())
     r = run(out, work=work, scenarios=names, max_time_s=max_time, workers=workers, force=force)
     click.echo(r.to_pandas().to_string(index=False))
@@ -118,10 +127,25 @@ def reproduce(
     default=None,
     help="Dask scheduler address (tcp://HOST:8786); default: a local cluster.",
 )
-@click.option("--workers", default=None, type=int, help="Worker processes (default: cores).")
-@click.option("--limit", default=None, type=int, help="Run only the first N replays.")
+@click.option(
+    "--connect-timeout",
+    default=10.0,
+    show_default=True,
+    type=positive(max=3600.0),
+    help="Seconds to wait for the Dask scheduler at --address.",
+)
+@click.option(
+    "--workers", default=None, type=WORKERS, help="Worker processes, >= 1 (default: cores)."
+)
+@click.option("--limit", default=None, type=COUNT, help="Run only the first N (>= 1) replays.")
 def sweep(
-    spec: str, out: str, engine: str, address: str | None, workers: int | None, limit: int | None
+    spec: str,
+    out: str,
+    engine: str,
+    address: str | None,
+    connect_timeout: float,
+    workers: int | None,
+    limit: int | None,
 ) -> None:
     """Many independent replays (scenarios x seeds x parameters), resumable.
 
@@ -132,7 +156,15 @@ def sweep(
     from vortexnav.resources import resolve
     from vortexnav.sweep import run_sweep
 
-    r = run_sweep(resolve(spec), out, engine=engine, workers=workers, address=address, limit=limit)
+    r = run_sweep(
+        resolve(spec),
+        out,
+        engine=engine,
+        workers=workers,
+        address=address,
+        limit=limit,
+        connect_timeout_s=connect_timeout,
+    )
     s = summarize(r.to_pandas())
     click.echo(
         f"sweep: {s['runs']} runs, {s['succeeded']} succeeded, {s['collided']} collided, "
@@ -154,10 +186,9 @@ def data(copy_to: str | None) -> None:
     Options that take such a file (--world, --scenario, --spec) accept these names from any
     folder; a file of the same name in the current folder wins.
     """
-    import shutil
     from pathlib import Path
 
-    from vortexnav.cli.world_cmd import OutputError
+    from vortexnav.io.atomic import atomic_write_bytes
     from vortexnav.resources import list_shipped, shipped
 
     for name in list_shipped():
@@ -165,11 +196,7 @@ def data(copy_to: str | None) -> None:
             click.echo(f"{name}  ({shipped(name)})")
             continue
         dest = Path(copy_to) / name
-        try:
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(shipped(name), dest)
-        except OSError as err:
-            raise OutputError(f"{dest}: cannot write ({err.strerror})") from None
+        atomic_write_bytes(dest, shipped(name).read_bytes())  # OutputError names dest
         click.echo(f"copied {dest}")
 
 

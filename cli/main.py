@@ -1,11 +1,17 @@
-"""Entry point of the ``vortexnav`` command: a click group that turns library errors into
-``Error: ...`` and exit code 2."""
+"""Entry point of the ``vortexnav`` command: a click group that turns every error into one line.
+
+- bad input (a :class:`~vortexnav.errors.VortexnavError` from the library, or an option that
+  click refuses): ``Error: ...`` on stderr and exit code 2;
+- anything else is a bug: ``Error: internal error ...`` and exit code 1;
+- with ``-v`` the traceback is printed before the ``Error:`` line, whatever the error.
+"""
 
 from __future__ import annotations
 
 import importlib
 import logging
 import sys
+import traceback
 
 import click
 
@@ -13,14 +19,47 @@ from vortexnav import __version__
 from vortexnav.errors import VortexnavError
 
 
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
 class _Group(click.Group):
     def invoke(self, ctx: click.Context):
+        verbose = bool(ctx.params.get("verbose"))
         try:
             return super().invoke(ctx)
         except VortexnavError as err:
-            message = " ".join(str(err).split())
-            click.echo(f"Error: {message}", err=True)
+            if verbose:
+                traceback.print_exc(file=sys.stderr)
+            click.echo(f"Error: {_one_line(str(err))}", err=True)
             ctx.exit(2)
+        except (click.ClickException, click.exceptions.Exit, click.Abort):
+            if verbose and not isinstance(sys.exc_info()[1], click.exceptions.Exit):
+                traceback.print_exc(file=sys.stderr)
+            raise
+        except Exception as err:  # a bug: still one line, the traceback with -v
+            if verbose:
+                traceback.print_exc(file=sys.stderr)
+            hint = "" if verbose else "; run with -v for the traceback"
+            click.echo(
+                f"Error: internal error ({type(err).__name__}: {_one_line(str(err))}){hint}",
+                err=True,
+            )
+            ctx.exit(1)
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        """Click's main, with a usage error shown as one ``Error:`` line (exit code 2)."""
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, False, **extra)
+        except click.ClickException as err:
+            click.echo(f"Error: {_one_line(err.format_message())}", err=True)
+            sys.exit(err.exit_code if isinstance(err, click.UsageError) else 2)
+        except click.Abort:
+            click.echo("Error: aborted", err=True)
+            sys.exit(1)
+        sys.exit(rv if isinstance(rv, int) else 0)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

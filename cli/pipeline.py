@@ -7,6 +7,7 @@ import math
 import click
 
 from vortexnav import resources
+from vortexnav.cli.types import SEED, FiniteFloat, positive
 from vortexnav.nav.switching import SWITCH_RULES
 from vortexnav.params import Params, parse_overrides
 
@@ -23,8 +24,16 @@ from vortexnav.params import Params, parse_overrides
 @click.option(
     "--out", required=True, type=click.Path(dir_okay=False), help="MCAP recording to write."
 )
-@click.option("--seed", default=0, show_default=True, type=int, help="Seed recorded with the run.")
-@click.option("--v-hat", default=2.0, show_default=True, type=float, help="Teach speed [m/s].")
+@click.option(
+    "--seed", default=0, show_default=True, type=SEED, help="Seed recorded with the run (>= 0)."
+)
+@click.option(
+    "--v-hat",
+    default=2.0,
+    show_default=True,
+    type=positive(max=30.0),
+    help="Teach speed [m/s], in (0, 30]: at most the 1 m look-ahead per 30 Hz step.",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
     """Drive the taught path once in pybullet and record it to MCAP.
@@ -32,9 +41,12 @@ def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
     Records /camera/image, /camera/calibration, /camera/features, /scan, /tf and /robot/pose at
     30 Hz, plus a 'vortexnav' metadata record. Open the file in Foxglove to see it.
     """
+    from vortexnav.io.atomic import check_output_path
     from vortexnav.teach import teach as run
 
-    r = run(resources.resolve(world), out, seed=seed, v_hat=v_hat, force=force)
+    world = resources.resolve(world)
+    check_output_path(out, force, directory=False, inputs=[world])
+    r = run(world, out, seed=seed, v_hat=v_hat, force=force)
     click.echo(f"teach: {r.steps} steps, {r.length_m:.1f} m in {r.duration_s:.1f} s -> {r.path}")
 
 
@@ -44,10 +56,23 @@ def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
     "--out", required=True, type=click.Path(file_okay=False), help="Database folder to write."
 )
 @click.option(
+    "--spacing-m",
+    default=None,
+    type=positive(max=1000.0),
+    help="Odometry travelled between consecutive key images [m] (default 60/32 = 1.875 m).",
+)
+@click.option(
     "--spacing-px",
     default=None,
-    type=float,
-    help="Image error between consecutive key images [px] (default of the rule).",
+    type=positive(max=1000.0),
+    help="Image error that makes the next key image [px] (default 60 px).",
+)
+@click.option(
+    "--min-shared",
+    default=None,
+    type=FiniteFloat(min=0.0, min_open=True, max=1.0),
+    help="Fraction of features a frame must share with the last key image, in (0, 1] "
+    "(default 0.5).",
 )
 @click.option(
     "--features",
@@ -59,12 +84,23 @@ def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
 )
 @click.option("--force", is_flag=True, help="Replace an existing non-empty --out.")
 def build_db(
-    recording: str, out: str, spacing_px: float | None, features: str, force: bool
+    recording: str,
+    out: str,
+    spacing_m: float | None,
+    spacing_px: float | None,
+    min_shared: float | None,
+    features: str,
+    force: bool,
 ) -> None:
-    """Select key images from a teach recording and store their features (no simulator)."""
+    """Select key images from a teach recording and store their features (no simulator).
+
+    The next key image is the first frame --spacing-m past the last one, or --spacing-px of
+    image error from it, or sharing less than --min-shared of its features.
+    """
     from vortexnav.database import SelectionRule, build_database
 
-    rule = SelectionRule() if spacing_px is None else SelectionRule(spacing_px=spacing_px)
+    given = {"spacing_m": spacing_m, "max_e_px": spacing_px, "min_shared": min_shared}
+    rule = SelectionRule(**{k: v for k, v in given.items() if v is not None})
     db = build_database(recording, out, rule=rule, force=force, features=features)
     click.echo(f"build-db: {db.n_keys} key images ({db.frontend}) -> {db.path}")
 
@@ -95,7 +131,11 @@ def build_db(
     "--out", required=True, type=click.Path(dir_okay=False), help="MCAP recording to write."
 )
 @click.option(
-    "--seed", default=0, show_default=True, type=int, help="Seed of the run's random generator."
+    "--seed",
+    default=0,
+    show_default=True,
+    type=SEED,
+    help="Seed of the run's random generator (>= 0).",
 )
 @click.option(
     "--param",
@@ -122,7 +162,12 @@ def build_db(
     help="Opt-in: rate and acceleration limits of the base and the pan unit after law (13) "
     "(vortexnav.actuators.ActuatorLimits defaults); the applied values go to *_applied.",
 )
-@click.option("--max-time", default=None, type=float, help="Time limit [s].")
+@click.option(
+    "--max-time",
+    default=None,
+    type=positive(),
+    help="Time limit [s], at least one control period (default: 2 x the teach time + 10 s).",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def replay(
     db: str,
@@ -140,11 +185,15 @@ def replay(
     """Replay the taught visual path among a scenario's obstacles, closed loop, to MCAP (or,
     with --from-recording, open loop on a recorded drive)."""
     from vortexnav.actuators import ActuatorLimits
+    from vortexnav.io.atomic import check_output_path
     from vortexnav.replay import ReplayOptions, replay_recording
     from vortexnav.replay import replay as run
+    from vortexnav.world import referenced_world
 
     if (scenario is None) == (recording is None):
         raise click.UsageError("give exactly one of --scenario and --from-recording")
+    inputs = [db, recording] if scenario is None else [db, scenario, referenced_world(scenario)]
+    check_output_path(out, force, directory=False, inputs=inputs)
 
     p = Params().with_overrides(parse_overrides(params))
     opts = ReplayOptions(

@@ -4,33 +4,19 @@ frame rendered on the taught path."""
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import click
 
-from vortexnav.errors import ConfigError, VortexnavError
+from vortexnav.errors import ConfigError, OutputError
+from vortexnav.io.atomic import atomic_savefig, atomic_write_bytes, check_output_path
 
 
-class OutputError(VortexnavError, OSError):
-    """An output picture cannot be written."""
-
-
-def _tmp_beside(path: Path) -> Path:
-    """A temporary name in the same folder with the same suffix (written, then renamed, so no
-    half-written picture is ever left under the final name)."""
-    return path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-
-
-def _check_out(path: str) -> Path:
+def _check_out(path: str, inputs: tuple[str, ...]) -> Path:
     out = Path(path)
     if out.suffix.lower() not in (".png", ".jpg", ".jpeg", ".pdf", ".svg"):
         raise ConfigError(f"{path}: output must end in .png, .jpg, .pdf or .svg")
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise OutputError(f"{path}: cannot create its folder ({err.strerror})") from None
-    return out
+    return check_output_path(out, True, directory=False, inputs=inputs)
 
 
 @click.command("show-world")
@@ -65,13 +51,16 @@ def show_world(scenario_path: str, out: str, frame_out: str | None, at_s: float)
 
     if not math.isfinite(at_s):
         raise ConfigError(f"--at: must be finite, got {at_s}")
-    sc = load_world_or_scenario(resolve(scenario_path))
-    out_path = _check_out(out)
+    scenario_path = resolve(scenario_path)
+    sc = load_world_or_scenario(scenario_path)
+    inputs = (scenario_path, sc.world.source_path)
+    out_path = _check_out(out, inputs)
     frame_path = None
     if frame_out:
         frame_path = Path(frame_out)
         if frame_path.suffix.lower() not in (".png", ".jpg", ".jpeg"):
             raise ConfigError(f"{frame_out}: --frame must end in .png or .jpg")
+        _check_out(frame_out, (*inputs, out))
     pose = sc.world.path.pose_at(at_s) if frame_out else None
     fig, ax = plt.subplots(figsize=(9, 7), dpi=120)
     try:
@@ -84,13 +73,7 @@ def show_world(scenario_path: str, out: str, frame_out: str | None, at_s: float)
             f"(path {sc.world.path.length:.1f} m, {sc.world.n_features} features)",
         )
         fig.tight_layout()
-        tmp = _tmp_beside(out_path)
-        try:
-            fig.savefig(tmp)
-            os.replace(tmp, out_path)
-        except OSError as err:
-            tmp.unlink(missing_ok=True)
-            raise OutputError(f"{out}: cannot write ({err.strerror})") from None
+        atomic_savefig(fig, out_path)
     finally:
         plt.close(fig)
     click.echo(f"wrote {out_path}")
@@ -102,12 +85,10 @@ def show_world(scenario_path: str, out: str, frame_out: str | None, at_s: float)
         with Simulator(sc.world, sc.obstacles) as sim:
             sim.reset_on_path(at_s)
             frame = sim.render()
-        _check_out(str(frame_path))
-        tmp = _tmp_beside(frame_path)
-        if not cv2.imwrite(str(tmp), frame.rgb[:, :, ::-1]):
-            tmp.unlink(missing_ok=True)
-            raise OutputError(f"{frame_out}: cannot write the frame")
-        os.replace(tmp, frame_path)
+        ok, data = cv2.imencode(frame_path.suffix.lower(), frame.rgb[:, :, ::-1])
+        if not ok:
+            raise OutputError(f"{frame_out}: cannot encode the frame")
+        atomic_write_bytes(frame_path, data.tobytes())
         click.echo(f"wrote {frame_path} (s = {at_s:g} m, {len(frame.features)} features visible)")
 
 

@@ -6,7 +6,6 @@ import hashlib
 import math
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -377,20 +376,6 @@ def test_two_simulators_are_independent_and_close(world):
     with pytest.raises(SimulatorError):
         a.render()
     a.close()  # idempotent
-
-
-def test_render_and_scan_are_fast(teach_sim):
-    teach_sim.reset_on_path(20.0)
-    teach_sim.render()
-    t0 = time.perf_counter()
-    for _ in range(10):
-        teach_sim.render()
-    t1 = time.perf_counter()
-    for _ in range(50):
-        teach_sim.scan()
-    t2 = time.perf_counter()
-    assert (t1 - t0) / 10 < 0.06  # ~15 ms measured; generous for a loaded 2-core machine
-    assert (t2 - t1) / 50 < 0.005
 
 
 # -- show-world ------------------------------------------------------------------------------

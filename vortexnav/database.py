@@ -214,10 +214,36 @@ def read_frames(recording, *, features: bool = True) -> Iterator[Frame]:
                 f"{recording.path}: camera frame at t_ns={t_ns} has no features or pose"
             )
         f = feats[t_ns]
-        ids = np.asarray(f["ids"], dtype=np.int64)
-        uv = np.asarray(f["uv_px"], dtype=float).reshape(-1, 2)
-        XY = np.asarray(f["XY"], dtype=float).reshape(-1, 2)
+        try:
+            ids = np.asarray(f["ids"], dtype=np.int64).reshape(-1)
+            uv = np.asarray(f["uv_px"], dtype=float).reshape(-1, 2)
+            XY = np.asarray(f["XY"], dtype=float).reshape(-1, 2)
+            if not (len(ids) == len(uv) == len(XY)) or not np.all(np.isfinite(uv)):
+                raise ValueError("ids, uv_px and XY differ in length or are not finite")
+            if not (np.all(np.isfinite(XY)) and np.all(np.isfinite(poses[t_ns]))):
+                raise ValueError("XY or the pose is not finite")
+        except (KeyError, TypeError, ValueError, OverflowError) as err:
+            raise RecordingError(
+                f"{recording.path}: {FEATURES_TOPIC} at t_ns={t_ns}: malformed ({err})"
+            ) from None
         yield Frame(t_ns, ids, uv, XY, images[t_ns], poses[t_ns])
+
+
+def _check_features_seen(recording_path, frames: list[Frame]) -> None:
+    """No frame with a feature is an error; some frames without one, a warning."""
+    blind = sum(len(f.ids) == 0 for f in frames)
+    if blind == len(frames):
+        raise RecordingError(
+            f"{recording_path}: /camera/features: no frame shows any feature (every frame would "
+            "be a key image with nothing to match); check the world's features"
+        )
+    if blind:
+        log.warning(
+            "%s: %d of %d frames show no feature (each such frame becomes a key image)",
+            recording_path,
+            blind,
+            len(frames),
+        )
 
 
 def build_database(
@@ -237,8 +263,8 @@ def build_database(
         vision: image front-ends only: ``{"detector": {...}, "matcher": {...}}`` overriding
             fields of :class:`vortexnav.vision.DetectorSpec` / :class:`~vortexnav.vision.MatchSpec`.
     """
+    from vortexnav.io.atomic import atomic_output_dir, check_output_path
     from vortexnav.io.reader import Recording, file_sha256
-    from vortexnav.io.writer import atomic_output_dir
     from vortexnav.vision.features import FRONTENDS
 
     if features not in FRONTENDS:
@@ -246,12 +272,12 @@ def build_database(
     ideal = features == "ideal"
     if rule is None:
         rule = SelectionRule() if ideal else SelectionRule(min_shared=IMAGE_MIN_SHARED)
+    check_output_path(out, force, directory=True, inputs=[recording_path])
     recording = Recording.open(recording_path)
     needed = ["/camera/image", "/camera/calibration", "/robot/pose"]
     recording.require_topics(needed + ([FEATURES_TOPIC] if ideal else []))
-    meta = recording.metadata.get("vortexnav")
-    if meta is None:
-        raise RecordingError(f"{recording_path}: no 'vortexnav' metadata record")
+    meta = recording.require_stage("teach")
+    recording.check_times(["/camera/image", "/robot/pose"] + ([FEATURES_TOPIC] if ideal else []))
     calib = None
     for _, _, msg in recording.messages(["/camera/calibration"]):
         calib = msg
@@ -267,8 +293,11 @@ def build_database(
         "cy": float(calib.K[5]),
     }
     frames = list(read_frames(recording, features=ideal))
+    if len(frames) < 2:
+        raise RecordingError(f"{recording_path}: /camera/image: {len(frames)} frame(s), need >= 2")
     extra: dict = {}
     if ideal:
+        _check_features_seen(recording_path, frames)
         idx = select_keys(frames, rule)
         keys = tuple(
             KeyImage(
@@ -305,7 +334,7 @@ def build_database(
         },
     }
     content["content_sha256"] = hashlib.sha256(_canonical(content)).hexdigest()
-    with atomic_output_dir(out, force=force) as tmp:
+    with atomic_output_dir(out, force=force, inputs=[recording_path]) as tmp:
         tmp = Path(tmp)
         for k, i in zip(keys, idx, strict=True):
             (tmp / k.image_file).write_bytes(frames[i].jpeg)
@@ -390,64 +419,178 @@ def _load_image_keys(path: Path, content: dict, keys: tuple[KeyImage, ...]):
     return tuple(out)
 
 
+def _bad(file: Path, field: str, msg: str) -> DatabaseError:
+    return DatabaseError(f"{file}: {field}: {msg}")
+
+
+def _finite(file: Path, field: str, value, n: int | None = None) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise _bad(file, field, "expected numbers") from None
+    if n is not None and arr.shape != (n,):
+        raise _bad(file, field, f"expected {n} numbers, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise _bad(file, field, "values must be finite")
+    return arr
+
+
+def _int_field(file: Path, where: str, k: dict, f: str) -> int:
+    if isinstance(k[f], bool) or not isinstance(k[f], int) or k[f] < 0:
+        raise _bad(file, f"{where}.{f}", f"expected an integer >= 0, got {k[f]!r}")
+    return int(k[f])
+
+
+def _key_from_json(file: Path, n: int, k, frontend: str) -> KeyImage:
+    """Key image ``n`` of database.json, every field checked (image front-ends: the points come
+    later, from the keypoint file)."""
+    where = f"keys[{n}]"
+    if not isinstance(k, dict):
+        raise _bad(file, where, "expected an object")
+    ideal = frontend == "ideal"
+    fields = ("index", "t_ns", "pose", "image_file")
+    fields += ("ids", "uv_px", "XY") if ideal else ("n_keypoints",)
+    missing = [f for f in fields if f not in k]
+    if missing:
+        raise _bad(file, f"{where}.{missing[0]}", "missing")
+    if _int_field(file, where, k, "index") != n:
+        raise _bad(file, f"{where}.index", f"expected {n}, got {k['index']}")
+    t_ns = _int_field(file, where, k, "t_ns")
+    if not isinstance(k["image_file"], str):
+        raise _bad(file, f"{where}.image_file", "expected a file name")
+    pose = _finite(file, f"{where}.pose", k["pose"], 3)
+    if not ideal:
+        _int_field(file, where, k, "n_keypoints")
+        none = np.zeros((0, 2))
+        pose3 = (float(pose[0]), float(pose[1]), float(pose[2]))
+        return KeyImage(
+            n, t_ns, pose3, np.zeros(0, np.int64), none, none, k["image_file"], frontend
+        )
+    ids = k["ids"]
+    if not isinstance(ids, list) or not all(
+        isinstance(i, int) and not isinstance(i, bool) and 0 <= i < 2**62 for i in ids
+    ):
+        raise _bad(file, f"{where}.ids", "expected a list of integers >= 0")
+    if len(set(ids)) != len(ids):
+        raise _bad(file, f"{where}.ids", "feature ids repeat")
+    uv = _finite(file, f"{where}.uv_px", k["uv_px"])
+    XY = _finite(file, f"{where}.XY", k["XY"])
+    for name, arr in (("uv_px", uv), ("XY", XY)):
+        if arr.size != 2 * len(ids) or (arr.size and arr.ndim != 2):
+            raise _bad(file, f"{where}.{name}", f"expected {len(ids)} [x, y] pairs (one per id)")
+    return KeyImage(
+        n,
+        t_ns,
+        (float(pose[0]), float(pose[1]), float(pose[2])),
+        np.asarray(ids, dtype=np.int64),
+        uv.reshape(-1, 2),
+        XY.reshape(-1, 2),
+        k["image_file"],
+        frontend,
+    )
+
+
 def load_database(path: str | Path) -> Database:
-    """Load and verify a database folder (version, content checksum, image checksums)."""
+    """Load and verify a database folder.
+
+    Checks, each failing with a :class:`DatabaseError` naming the file and the field: the
+    version, the content checksum, every key image's checksum, at least 2 key images with
+    strictly increasing times and well-formed poses and features, the camera, the rule, and
+    (image front-ends) the keypoint file.
+    """
     path = Path(path)
     file = path / DB_FILE
     if not file.is_file():
         raise DatabaseError(f"{path}: not a vortexnav database (no {DB_FILE})")
     try:
-        content = json.loads(file.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise DatabaseError(f"{file}: unreadable ({err})") from None
-    if not isinstance(content, dict) or content.get("version") not in READ_VERSIONS:
-        got = content.get("version") if isinstance(content, dict) else None
+        content = json.loads(file.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
+        raise DatabaseError(f"{file}: unreadable ({type(err).__name__}: {err})") from None
+    if not isinstance(content, dict) or "version" not in content:
+        raise DatabaseError(f"{file}: version: missing (not a vortexnav database)")
+    version = content["version"]
+    if isinstance(version, bool) or version not in READ_VERSIONS:
         raise DatabaseError(
-            f"{file}: database version {got!r}, this vortexnav reads "
+            f"{file}: version: database version {version!r}, this vortexnav reads "
             + " and ".join(str(v) for v in READ_VERSIONS)
         )
+    stored = content.pop("content_sha256", None)
+    if not isinstance(stored, str):
+        raise _bad(file, "content_sha256", "missing")
     try:
-        stored = content.pop("content_sha256")
-        if hashlib.sha256(_canonical(content)).hexdigest() != stored:
-            raise DatabaseError(f"{file}: content checksum mismatch (file edited or damaged)")
-        for name, digest in content["images_sha256"].items():
-            img = path / name
-            if not img.is_file() or hashlib.sha256(img.read_bytes()).hexdigest() != digest:
-                raise DatabaseError(f"{img}: key image missing or damaged")
-        version = int(content["version"])
-        frontend = str(content.get("frontend", "ideal")) if version >= 2 else "ideal"
-        if frontend not in ("ideal", "orb", "sift"):
-            raise DatabaseError(f"{file}: unknown front-end {frontend!r}")
-        ideal = frontend == "ideal"
-        keys = tuple(
-            KeyImage(
-                int(k["index"]),
-                int(k["t_ns"]),
-                tuple(float(v) for v in k["pose"]),
-                np.asarray(k["ids"] if ideal else [], dtype=np.int64),
-                np.asarray(k["uv_px"] if ideal else [], dtype=float).reshape(-1, 2),
-                np.asarray(k["XY"] if ideal else [], dtype=float).reshape(-1, 2),
-                str(k["image_file"]),
-                frontend,
-            )
-            for k in content["keys"]
-        )
-        if not ideal:
+        digest = hashlib.sha256(_canonical(content)).hexdigest()
+    except (TypeError, ValueError, RecursionError) as err:
+        raise DatabaseError(f"{file}: malformed database ({type(err).__name__})") from None
+    if digest != stored:
+        raise DatabaseError(f"{file}: content checksum mismatch (file edited or damaged)")
+    for key in ("keys", "images_sha256", "camera", "rule", "source_sha256", "world_sha256"):
+        if key not in content:
+            raise _bad(file, key, "missing")
+    frontend = content.get("frontend", "ideal") if version >= 2 else "ideal"
+    if frontend not in ("ideal", "orb", "sift"):
+        raise _bad(file, "frontend", f"unknown front-end {frontend!r}")
+    raw_keys = content["keys"]
+    if not isinstance(raw_keys, list) or len(raw_keys) < 2:
+        got = len(raw_keys) if isinstance(raw_keys, list) else type(raw_keys).__name__
+        raise _bad(file, "keys", f"a database needs at least 2 key images, got {got}")
+    keys = tuple(_key_from_json(file, n, k, frontend) for n, k in enumerate(raw_keys))
+    for n in range(1, len(keys)):
+        if keys[n].t_ns <= keys[n - 1].t_ns:
+            raise _bad(file, f"keys[{n}].t_ns", "key image times must increase")
+    images = content["images_sha256"]
+    if not isinstance(images, dict) or not all(
+        isinstance(k, str) and isinstance(v, str) for k, v in images.items()
+    ):
+        raise _bad(file, "images_sha256", "expected an object of file name -> sha256")
+    for n, k in enumerate(keys):
+        if k.image_file not in images:
+            raise _bad(file, f"keys[{n}].image_file", f"{k.image_file!r} has no checksum")
+    for name, digest in images.items():
+        img = path / name
+        if Path(name).name != name or not img.is_file():
+            raise DatabaseError(f"{img}: key image missing or damaged")
+        if hashlib.sha256(img.read_bytes()).hexdigest() != digest:
+            raise DatabaseError(f"{img}: key image missing or damaged")
+    camera = content["camera"]
+    if not isinstance(camera, dict):
+        raise _bad(file, "camera", "expected an object")
+    for f in ("width", "height", "fx", "fy", "cx", "cy"):
+        v = camera.get(f)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v <= 0:
+            raise _bad(file, f"camera.{f}", f"expected a number > 0, got {v!r}")
+    rule = content["rule"]
+    if not isinstance(rule, dict) or set(rule) != {"spacing_m", "max_e_px", "min_shared"}:
+        raise _bad(file, "rule", "expected spacing_m, max_e_px and min_shared")
+    try:
+        sel = SelectionRule(**{k: float(v) for k, v in rule.items()})
+    except (TypeError, ValueError) as err:
+        raise _bad(file, "rule", str(err)) from None
+    for f in ("source_sha256", "world_sha256"):
+        if not isinstance(content[f], str):
+            raise _bad(file, f, "expected a hex digest")
+    vision = None
+    if frontend != "ideal":
+        for f in ("features_file", "features_sha256", "vision"):
+            if f not in content:
+                raise _bad(file, f, "missing (image front-end)")
+        if not isinstance(content["vision"], dict):
+            raise _bad(file, "vision", "expected an object")
+        try:
             keys = _load_image_keys(path, content, keys)
-        rule = SelectionRule(**content["rule"])
-        return Database(
-            path,
-            version,
-            str(content["source_sha256"]),
-            str(content["world_sha256"]),
-            stored,
-            dict(content["camera"]),
-            rule,
-            keys,
-            frontend,
-            dict(content["vision"]) if not ideal else None,
-        )
-    except (KeyError, TypeError, ValueError) as err:
-        if isinstance(err, DatabaseError):
-            raise
-        raise DatabaseError(f"{file}: malformed database ({err!r})") from None
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
+            if isinstance(err, DatabaseError):
+                raise
+            raise DatabaseError(f"{file}: malformed keypoint data ({err!r})") from None
+        vision = dict(content["vision"])
+    return Database(
+        path,
+        int(version),
+        content["source_sha256"],
+        content["world_sha256"],
+        stored,
+        dict(camera),
+        sel,
+        keys,
+        frontend,
+        vision,
+    )

@@ -28,3 +28,8 @@ class DatabaseError(VortexnavError, ValueError):
 
 class OutputExistsError(VortexnavError, FileExistsError):
     """An output path exists and is not empty, and overwriting was not asked for."""
+
+
+class OutputError(VortexnavError, OSError):
+    """An output cannot be written: its folder is not writable, it is one of the inputs, or the
+    temporary file cannot be created or renamed."""

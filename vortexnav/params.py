@@ -17,6 +17,9 @@ from typing import Any
 
 from vortexnav.errors import ParameterError
 
+MAX_GRID_VALUES = 10_000_000
+"""Bound on (K + 1) x the number of grid cells, the occupancy values a replay keeps (80 MB)."""
+
 
 @dataclass(frozen=True)
 class Params:
@@ -89,6 +92,13 @@ class Params:
             raise ParameterError(f"parameter K must be >= 1, got {self.K}")
         if self.beta >= math.pi / 2:
             raise ParameterError(f"parameter beta must be < pi/2, got {self.beta}")
+        cells = (self.grid_forward / self.cell_size) * (2 * self.grid_lateral / self.cell_size)
+        if cells * (self.K + 1) > MAX_GRID_VALUES:  # memory: K + 1 grids are kept
+            raise ParameterError(
+                f"parameters cell_size = {self.cell_size:g}, grid_lateral = {self.grid_lateral:g}"
+                f", grid_forward = {self.grid_forward:g}, K = {self.K} make (K + 1) x {cells:.3g}"
+                f" grid cells, more than {MAX_GRID_VALUES:.0e}"
+            )
         if self.z <= self.delta / 2:  # Theorem 1
             raise ParameterError(
                 f"parameter z = {self.z} must be > delta/2 = {self.delta / 2} (Theorem 1), "

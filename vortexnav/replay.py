@@ -97,9 +97,12 @@ class ReplayOptions:
         if not (math.isfinite(self.pixel_noise_px) and self.pixel_noise_px >= 0):
             raise ParameterError(f"pixel_noise_px must be >= 0, got {self.pixel_noise_px}")
         if self.max_time_s is not None and not (
-            math.isfinite(self.max_time_s) and self.max_time_s > 0
-        ):
-            raise ParameterError(f"max_time_s must be > 0, got {self.max_time_s}")
+            math.isfinite(self.max_time_s) and self.max_time_s >= self.params.dt
+        ):  # at least one control step
+            raise ParameterError(
+                f"max_time_s must be >= dt = {self.params.dt:.4g} s (one control step), "
+                f"got {self.max_time_s}"
+            )
         if not (math.isfinite(self.lost_timeout_s) and self.lost_timeout_s > 0):
             raise ParameterError(f"lost_timeout_s must be > 0, got {self.lost_timeout_s}")
 

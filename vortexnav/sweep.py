@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import hashlib
 import itertools
 import json
 import logging
@@ -49,7 +50,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from vortexnav.errors import ConfigError, VortexnavError
+from vortexnav.errors import ConfigError, OutputError, VortexnavError
+from vortexnav.io.atomic import atomic_write_text, check_not_input
 from vortexnav.io.reader import file_sha256
 from vortexnav.nav.switching import SWITCH_RULES
 
@@ -130,6 +132,48 @@ class RunTask:
     switch_rule: str = "raw"
     vision: str = "rendered"
     image_rate_hz: float | None = None
+    identity_sha256: str = ""  # see run_identity: everything that determines the result
+
+
+_PATH_FIELDS = ("scenario_file", "db_dir", "run_dir")  # where things are, not what they are
+
+
+def run_identity(
+    *,
+    scenario_text: str,
+    world_text: str,
+    database: str,
+    params: dict[str, Any],
+    max_time_s: float | None,
+    seed: int,
+    feature_seed: int | None,
+    avoidance: bool,
+    switch_rule: str,
+    vision: str = "rendered",
+    image_rate_hz: float | None = None,
+) -> str:
+    """SHA-256 over everything that determines a run's result: the scenario and world file
+    contents, every controller parameter (the defaults included), the time limit, the seeds,
+    the avoidance flag, the switch rule, the vision mode and image rate, the database content
+    (its checksum, or for a taught one the world it is taught in) and the package version."""
+    from vortexnav import __version__
+
+    identity = {
+        "version": __version__,
+        "scenario": scenario_text,
+        "world": world_text,
+        "database": database,
+        "params": params,
+        "max_time_s": max_time_s,
+        "seed": seed,
+        "feature_seed": feature_seed,
+        "avoidance": avoidance,
+        "switch_rule": switch_rule,
+        "vision": vision,
+        "image_rate_hz": image_rate_hz,
+    }
+    text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _fail(file: Path, where: str, msg: str) -> ConfigError:
@@ -330,8 +374,25 @@ def _random_scenarios(spec: SweepSpec) -> Iterator[tuple[str, str]]:
         yield f"random-{i:04d}", "\n".join(lines) + "\n"
 
 
+def _database_identity(spec: SweepSpec, world_text: str) -> str:
+    if spec.db is None:  # taught by the sweep: a function of the world (and the version)
+        return "taught:" + hashlib.sha256(world_text.encode()).hexdigest()
+    from vortexnav.database import load_database
+
+    try:
+        return "db:" + load_database(spec.db).content_sha256
+    except VortexnavError as err:  # every run will fail with this error, recorded per run
+        return f"unreadable: {err}"
+
+
 def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
-    """The teach tasks (one per feature seed) and the replay tasks of a sweep."""
+    """The teach tasks (one per feature seed) and the replay tasks of a sweep.
+
+    A run's id is a readable label plus the first 10 hex digits of :func:`run_identity`, so a
+    changed input gives a new run (the old one is never mistaken for it)."""
+    from vortexnav.params import Params
+
+    world_src = spec.world.read_text(encoding="utf-8")
     teach_tasks = []
     scen_texts = [(p.stem, p.read_text(encoding="utf-8"), str(p)) for p in spec.scenarios]
     scen_texts += [(n, t, str(out / "scenarios" / f"{n}.toml")) for n, t in _random_scenarios(spec)]
@@ -343,6 +404,8 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
         wdir = out / "teach" / tag
         world_file = str(spec.world) if fseed is None else str(wdir / "world.toml")
         db_dir = str(spec.db) if spec.db else str(wdir / "db")
+        world_text = world_src if fseed is None else world_text_with_seed(world_src, fseed)
+        db_ident = _database_identity(spec, world_text)
         if spec.db is None:
             teach_tasks.append(
                 TeachTask(fseed, world_file, str(wdir / "teach.mcap"), db_dir, spec.vision)
@@ -351,10 +414,24 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
             scen_texts, spec.seeds, spec.avoidance, spec.switch_rules, grid
         ):
             pv = tuple(zip(grid_keys, values, strict=True))
+            ident = run_identity(
+                scenario_text=stext,
+                world_text=world_text,
+                database=db_ident,
+                params=Params().replace(**dict(pv)).to_dict(),
+                max_time_s=spec.max_time_s,
+                seed=seed,
+                feature_seed=fseed,
+                avoidance=avoid,
+                switch_rule=rule,
+                vision=spec.vision,
+                image_rate_hz=spec.image_rate_hz,
+            )
             label = "_".join(
                 [sname, tag, f"seed{seed}", "avoid" if avoid else "noavoid"]
                 + ([] if rule == "raw" else [rule])
                 + [f"{k}{v:g}" for k, v in pv]
+                + [ident[:10]]
             )
             runs.append(
                 RunTask(
@@ -372,6 +449,7 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
                     rule,
                     spec.vision,
                     spec.image_rate_hz,
+                    ident,
                 )
             )
     return teach_tasks, runs
@@ -388,15 +466,72 @@ def _prepare_teach(task: TeachTask, world_src: str) -> dict:
         text = world_text_with_seed(world_src, task.feature_seed)
         wfile = Path(task.world_file)
         if not wfile.is_file() or wfile.read_text() != text:
-            wfile.write_text(text)
+            atomic_write_text(wfile, text)
+    text = (
+        world_src
+        if task.feature_seed is None
+        else world_text_with_seed(world_src, task.feature_seed)
+    )
     try:
-        load_database(task.db_dir)
-        return {"db_dir": task.db_dir, "status": "cached"}
+        db = load_database(task.db_dir)
+        if db.world_sha256 == hashlib.sha256(text.encode()).hexdigest():
+            return {"db_dir": task.db_dir, "status": "cached"}
+        log.warning("database %s: taught in another world; teaching again", task.db_dir)
     except VortexnavError:
         pass
     teach(task.world_file, task.teach_file, progress=False, force=True, vision=task.vision)
     build_database(task.teach_file, task.db_dir, force=True)
     return {"db_dir": task.db_dir, "status": "ok"}
+
+
+def _same_task(stored: Any, task: RunTask) -> str:
+    """ "" when the stored task is the new one (paths aside), else the first field that differs."""
+    if not isinstance(stored, dict):
+        return "no stored task"
+    new = asdict(task)
+    for key in sorted(set(new) | set(stored)):
+        if key in _PATH_FIELDS:
+            continue
+        a, b = stored.get(key), new.get(key)
+        if key == "params" and isinstance(a, list):
+            a = tuple(tuple(x) if isinstance(x, list) else x for x in a)
+        if a != b:
+            return f"stored task differs in {key}"
+    return ""
+
+
+def _canonical_metrics(metrics: Any) -> str:
+    return json.dumps(metrics, sort_keys=True)  # NaN written alike on both sides
+
+
+def cached_metrics(task: RunTask, done: Path, mcap: Path) -> tuple[dict | None, str]:
+    """(metrics, "") of a finished run that may be reused, else (None, why not).
+
+    Reused only when metrics.json and replay.mcap both exist, the stored task equals ``task``
+    (everything but paths), the recording still has its stored hash, and its metrics recompute
+    from the recording to exactly the stored ones (a hand-edited metrics.json is caught)."""
+    if not (done.is_file() and mcap.is_file()):
+        return None, "metrics.json or replay.mcap missing (an interrupted run)"
+    try:
+        stored = json.loads(done.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        return None, f"metrics.json unreadable ({type(err).__name__})"
+    if not isinstance(stored, dict) or not isinstance(stored.get("metrics"), dict):
+        return None, "metrics.json malformed"
+    why = _same_task(stored.get("task"), task)
+    if why:
+        return None, why
+    try:
+        if stored.get("recording_sha256") != file_sha256(mcap):
+            return None, "replay.mcap changed since its metrics were computed"
+        from vortexnav.evaluation import run_metrics
+
+        metrics = run_metrics(mcap, task.db_dir).to_dict()
+    except VortexnavError as err:
+        return None, f"recording unreadable ({err})"
+    if _canonical_metrics(metrics) != _canonical_metrics(stored["metrics"]):
+        return None, "metrics.json does not match its recording (edited?)"
+    return metrics, ""
 
 
 def run_task(task: RunTask, world_file: str) -> dict:
@@ -414,13 +549,11 @@ def run_task(task: RunTask, world_file: str) -> dict:
     }
     done = run_dir / "metrics.json"
     mcap = run_dir / "replay.mcap"
-    if done.is_file() and mcap.is_file():
-        try:
-            stored = json.loads(done.read_text())
-            if stored.get("recording_sha256") == file_sha256(mcap):
-                return {**row, **stored["metrics"], "status": "ok", "error": "", "cached": True}
-        except (OSError, ValueError, KeyError):
-            pass
+    if done.is_file() or mcap.is_file():
+        cached, why = cached_metrics(task, done, mcap)
+        if cached is not None:
+            return {**row, **cached, "status": "ok", "error": "", "cached": True}
+        log.warning("run %s: cached result not reused (%s); replaying it again", task.run_id, why)
     try:
         from vortexnav.evaluate.recordings import run_metrics
         from vortexnav.params import Params
@@ -441,59 +574,100 @@ def run_task(task: RunTask, world_file: str) -> dict:
         run_dir.mkdir(parents=True, exist_ok=True)
         replay(task.db_dir, scenario, mcap, options=opts, force=True, progress=False)
         metrics = run_metrics(mcap, task.db_dir).to_dict()
-        tmp = done.with_suffix(".json.partial")
-        tmp.write_text(
+        atomic_write_text(
+            done,
             json.dumps(
                 {"recording_sha256": file_sha256(mcap), "metrics": metrics, "task": asdict(task)},
                 sort_keys=True,
                 indent=1,
-            )
+            ),
         )
-        os.replace(tmp, done)
         return {**row, **metrics, "status": "ok", "error": "", "cached": False}
     except Exception as err:  # a failing run is a result, not the end of the sweep
         log.warning("run %s failed: %s", task.run_id, err)
         return {**row, "status": "failed", "error": f"{type(err).__name__}: {err}", "cached": False}
 
 
+_ADDRESS = re.compile(
+    r"^(?:(tcp|tls|inproc|ucx|ws|wss)://)?([A-Za-z0-9_.\-]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})$"
+)
+
+
+def check_address(address: str) -> str:
+    """A Dask scheduler address ``[tcp://]HOST:PORT``; ConfigError naming it otherwise."""
+    m = _ADDRESS.match(address.strip()) if isinstance(address, str) else None
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise ConfigError(
+            f"--address {address!r}: expected a Dask scheduler address tcp://HOST:PORT"
+        )
+    return address.strip()
+
+
+def check_engine_options(
+    engine: str, workers: int | None, address: str | None, connect_timeout_s: float
+) -> None:
+    """Validate the executor options (ConfigError naming the option)."""
+    if engine not in ("local", "dask"):
+        raise ConfigError(f"--engine: unknown engine {engine!r} (local or dask)")
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ConfigError(f"--workers: expected an integer >= 1, got {workers!r}")
+    if address is not None:
+        if engine != "dask":
+            raise ConfigError("--address: only with --engine dask")
+        check_address(address)
+    if not (math.isfinite(connect_timeout_s) and connect_timeout_s > 0):
+        raise ConfigError(f"--connect-timeout: expected seconds > 0, got {connect_timeout_s!r}")
+
+
 @contextlib.contextmanager
 def make_executor(
-    engine: str = "local", workers: int | None = None, address: str | None = None
+    engine: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    connect_timeout_s: float = 10.0,
 ) -> Iterator[cf.Executor]:
     """A ``concurrent.futures.Executor`` running tasks in separate processes.
 
     ``local``: a :class:`vortexnav.pool.SpawnPool` ('spawn', safe from an unguarded script)
     over ``workers`` processes (default: the machine's cores). ``dask``: Dask distributed — a
-    scheduler at ``address`` if given (e.g. ``tcp://HOST:8786``), else a LocalCluster of
-    ``workers`` single-threaded worker processes started on demand (pybullet holds the GIL:
-    never threads).
+    scheduler at ``address`` if given (e.g. ``tcp://HOST:8786``, reached within
+    ``connect_timeout_s`` or a ConfigError naming the address and the timeout), else a
+    LocalCluster of ``workers`` single-threaded worker processes started on demand (pybullet
+    holds the GIL: never threads).
     """
+    check_engine_options(engine, workers, address, connect_timeout_s)
     workers = workers or os.cpu_count() or 1
     if engine == "local":
         from vortexnav.pool import SpawnPool
 
         with SpawnPool(workers) as ex:
             yield ex
-    elif engine == "dask":
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError("engine dask needs the extra: pip install 'vortexnav[dask]'") from None
+    if address:
         try:
-            from distributed import Client, LocalCluster
-        except ImportError:
+            client = Client(check_address(address), timeout=connect_timeout_s)
+        except (OSError, TimeoutError, ValueError) as err:
             raise ConfigError(
-                "engine dask needs the extra: pip install 'vortexnav[dask]'"
+                f"--address {address}: no Dask scheduler reached within the "
+                f"{connect_timeout_s:g} s --connect-timeout ({type(err).__name__}: "
+                f"{' '.join(str(err).split())[:160]})"
             ) from None
-        if address:
-            with Client(address) as client:
-                yield client.get_executor(pure=False)
-        else:
-            with (
-                LocalCluster(
-                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
-                ) as cluster,
-                Client(cluster) as client,
-            ):
-                yield client.get_executor(pure=False)
+        with client:
+            yield client.get_executor(pure=False)
     else:
-        raise ConfigError(f"unknown engine {engine!r} (local or dask)")
+        with (
+            LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            ) as cluster,
+            Client(cluster) as client,
+        ):
+            yield client.get_executor(pure=False)
 
 
 @dataclass(frozen=True)
@@ -502,9 +676,29 @@ class SweepResult:
     rows: tuple[dict, ...]
 
     def to_pandas(self):
+        """One row per run, in run_id order, columns in :func:`result_columns` order."""
         import pandas as pd
 
-        return pd.DataFrame(list(self.rows))
+        rows = list(self.rows)
+        return pd.DataFrame(rows, columns=result_columns(rows))
+
+
+_ID_COLUMNS = ("run_id", "scenario", "feature_seed", "seed", "avoidance", "switch_rule", "vision")
+_END_COLUMNS = ("status", "error", "cached")
+
+
+def result_columns(rows: list[dict]) -> list[str]:
+    """A fixed column order, whatever order the rows' keys come in (fresh or cached runs): the
+    run's identity, its parameters (sorted), every metric in RunMetrics order, then status."""
+    from dataclasses import fields
+
+    from vortexnav.evaluate import RunMetrics
+
+    metrics = [f.name for f in fields(RunMetrics)]
+    present = {k for r in rows for k in r}
+    fixed = set(_ID_COLUMNS) | set(metrics) | set(_END_COLUMNS)
+    params = sorted(present - fixed)
+    return [*_ID_COLUMNS, *params, *metrics, *_END_COLUMNS]
 
 
 def run_sweep(
@@ -516,26 +710,34 @@ def run_sweep(
     address: str | None = None,
     limit: int | None = None,
     progress: bool | None = None,
+    connect_timeout_s: float = 10.0,
 ) -> SweepResult:
     """Run (or resume) a sweep; writes results.csv (+ .parquet when pyarrow is installed) and
     summary.md with plots under ``out``."""
+    check_engine_options(engine, workers, address, connect_timeout_s)
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
+        raise ConfigError(f"--limit: expected an integer >= 1, got {limit!r}")
     spec = load_sweep(spec_path)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_not_input(out, [spec.file, spec.world, *spec.scenarios, spec.db], directory=True)
     teach_tasks, runs = plan(spec, out)
     if limit is not None:
         runs = runs[:limit]
         needed = {r.db_dir for r in runs}  # teach only the feature draws these runs replay
         teach_tasks = [t for t in teach_tasks if t.db_dir in needed]
-    for _n, text, file in [(r.scenario_name, r.scenario_text, r.scenario_file) for r in runs]:
-        if str(out) in file:
-            Path(file).parent.mkdir(parents=True, exist_ok=True)
-            if not Path(file).is_file():
-                Path(file).write_text(text)
     world_src = spec.world.read_text(encoding="utf-8")
     show = None if progress is None else not progress
     rows: list[dict] = []
-    with make_executor(engine, workers, address) as ex:
+    with make_executor(engine, workers, address, connect_timeout_s) as ex:
+        # nothing is written before the engine is up
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise OutputError(f"output {out}: cannot create it ({err.strerror})") from None
+        for r in runs:
+            file = Path(r.scenario_file)
+            if out in file.parents and (not file.is_file() or file.read_text() != r.scenario_text):
+                atomic_write_text(file, r.scenario_text)
         futures = [ex.submit(_prepare_teach, t, world_src) for t in teach_tasks]
         for f in cf.as_completed(futures):
             f.result()

@@ -86,6 +86,8 @@ def teach(
         raise ParameterError(f"lookahead_m must be > 0, got {lookahead_m}")
     if not (math.isfinite(dt) and dt > 0):
         raise ParameterError(f"dt must be > 0, got {dt}")
+    if v_hat * dt > lookahead_m:  # the follower must not overrun its look-ahead in one step
+        raise ParameterError(f"v_hat must be <= {lookahead_m / dt:g} m/s, got {v_hat}")
     world = load_world(world_path)
     path = world.path
     max_steps = math.ceil(1.5 * path.length / (v_hat * dt)) + 1

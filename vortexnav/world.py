@@ -35,6 +35,7 @@ Unknown keys, wrong types, NaN/inf, non-positive sizes, missing files and TOML s
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -48,6 +49,25 @@ from vortexnav.errors import ConfigError
 from vortexnav.geometry import rectangle_corners
 from vortexnav.path import ClosedPath
 from vortexnav.specs import CameraSpec, RobotSpec, ScannerSpec
+
+log = logging.getLogger(__name__)
+
+# Physical and memory bounds of what a world or scenario file may ask for (a typo such as
+# samples_per_m = 1e15 must not become a PiB allocation). Lengths in metres.
+MAX_COORD_M = 1e4  # |x|, |y| of control points, features and obstacle centres
+MAX_CONTROL_POINTS = 2000  # the spline solves an (n, n) system
+MAX_SAMPLES_PER_M = 1000.0
+MAX_PATH_SAMPLES = 200_000  # control-polygon length x samples_per_m
+MAX_FEATURES = 100_000
+MAX_FEATURE_RADIUS_M = 10.0
+MAX_FEATURE_DISTANCE_M = 1000.0
+MAX_HEIGHT_M = 100.0
+MAX_OBSTACLES = 1000
+MAX_OBSTACLE_SIZE_M = 1000.0
+MAX_IMAGE_PX = 4096
+MAX_SCAN_RAYS = 100_000
+MAX_SENSOR_RANGE_M = 1e4
+MAX_ROBOT_SIZE_M = 100.0
 
 DEFAULT_OBSTACLE_COLOR = (0.55, 0.55, 0.55)
 DEFAULT_FEATURE_COLOR = (0.1, 0.75, 0.1)
@@ -202,9 +222,13 @@ class Scenario:
 
     def __post_init__(self) -> None:
         obstacles = tuple(self.obstacles)
+        seen = set()
         for ob in obstacles:
             if not isinstance(ob, Obstacle):
                 raise ConfigError(f"scenario {self.name!r}: obstacles must be Obstacle, got {ob!r}")
+            if ob.name in seen:
+                raise ConfigError(f"scenario {self.name!r}: duplicate obstacle name {ob.name!r}")
+            seen.add(ob.name)
         object.__setattr__(self, "obstacles", obstacles)
 
 
@@ -239,24 +263,44 @@ class _Reader:
         return data
 
     def number(
-        self, value: Any, where: str, *, positive: bool = False, minimum: float | None = None
+        self,
+        value: Any,
+        where: str,
+        *,
+        positive: bool = False,
+        minimum: float | None = None,
+        maximum: float | None = None,
     ) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(where, f"expected a number, got {value!r}")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an integer beyond any float
+            raise self.fail(where, f"must be finite, got {value!r}") from None
         if not math.isfinite(x):
             raise self.fail(where, f"must be finite, got {value!r}")
         if positive and x <= 0:
             raise self.fail(where, f"must be > 0, got {value!r}")
         if minimum is not None and x < minimum:
             raise self.fail(where, f"must be >= {minimum}, got {value!r}")
+        if maximum is not None and x > maximum:
+            raise self.fail(where, f"must be <= {maximum:g}, got {value!r}")
         return x
 
-    def integer(self, value: Any, where: str, *, minimum: int | None = None) -> int:
+    def integer(
+        self,
+        value: Any,
+        where: str,
+        *,
+        minimum: int | None = None,
+        maximum: int | None = None,
+    ) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(where, f"expected an integer, got {value!r}")
         if minimum is not None and value < minimum:
             raise self.fail(where, f"must be >= {minimum}, got {value!r}")
+        if maximum is not None and value > maximum:
+            raise self.fail(where, f"must be <= {maximum}, got {value!r}")
         return int(value)
 
     def string(self, value: Any, where: str) -> str:
@@ -264,23 +308,41 @@ class _Reader:
             raise self.fail(where, f"expected a string, got {value!r}")
         return value
 
-    def vector(self, value: Any, where: str, n: int, *, positive: bool = False) -> tuple:
+    def vector(
+        self,
+        value: Any,
+        where: str,
+        n: int,
+        *,
+        positive: bool = False,
+        bound: float = MAX_COORD_M,
+    ) -> tuple:
+        """``n`` finite numbers, each of magnitude <= ``bound``."""
         if not isinstance(value, list) or len(value) != n:
-            raise self.fail(where, f"expected an array of {n} numbers, got {value!r}")
-        return tuple(
-            self.number(v, f"{where}[{i}]", positive=positive) for i, v in enumerate(value)
-        )
+            raise self.fail(where, f"expected an array of {n} numbers, got {_short(value)}")
+        out = tuple(self.number(v, f"{where}[{i}]", positive=positive) for i, v in enumerate(value))
+        for i, v in enumerate(out):
+            if abs(v) > bound:
+                raise self.fail(f"{where}[{i}]", f"must be within +-{bound:g}, got {v:g}")
+        return out
 
-    def points(self, value: Any, where: str, dim: int, min_count: int = 1) -> np.ndarray:
+    def points(
+        self, value: Any, where: str, dim: int, min_count: int = 1, max_count: int = MAX_FEATURES
+    ) -> np.ndarray:
         if not isinstance(value, list) or len(value) < min_count:
             raise self.fail(where, f"expected an array of at least {min_count} [{dim} numbers]")
+        if len(value) > max_count:
+            raise self.fail(where, f"at most {max_count} points, got {len(value)}")
         return np.array([self.vector(p, f"{where}[{i}]", dim) for i, p in enumerate(value)])
 
-    def band(self, value: Any, where: str, *, minimum: float = 0.0) -> tuple[float, float]:
+    def band(
+        self, value: Any, where: str, *, minimum: float = 0.0, maximum: float = MAX_COORD_M
+    ) -> tuple[float, float]:
         lo, hi = self.vector(value, where, 2)
-        if lo < minimum or hi <= lo:
+        if lo < minimum or hi <= lo or hi > maximum:
             raise self.fail(
-                where, f"expected [low, high] with {minimum} <= low < high, got {value}"
+                where,
+                f"expected [low, high] with {minimum:g} <= low < high <= {maximum:g}, got {value}",
             )
         return lo, hi
 
@@ -289,6 +351,11 @@ class _Reader:
         if not all(0.0 <= c <= 1.0 for c in rgb):
             raise self.fail(where, f"rgb values must be in 0..1, got {value}")
         return rgb
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _read_toml(path: str | Path, label: str | None = None) -> tuple[str, dict[str, Any], str]:
@@ -343,7 +410,9 @@ def generate_features(
     bb_max = path.points.max(axis=0) + hi
     kept: list[np.ndarray] = []
     n = 0
-    for _ in range(1000):
+    for batch in range(1000):
+        if batch == 20 and n == 0:  # nothing accepted out of 20480 draws: the band is too thin
+            break
         xy = rng.uniform(bb_min, bb_max, size=(1024, 2))
         d = path.distance_to(xy)
         keep = (d >= lo) & (d <= hi)
@@ -354,8 +423,11 @@ def generate_features(
         n += len(ok)
         if n >= count:
             break
-    else:  # pragma: no cover - needs a pathological band
-        raise ConfigError(f"cannot place {count} features at {lo}..{hi} m from the path")
+    if n < count:
+        raise ConfigError(
+            f"cannot place {count} features at {lo}..{hi} m from the path"
+            + ("" if side == "any" else f" {side} the loop")
+        )
     xy = np.concatenate(kept)[:count]
     z = rng.uniform(height_m[0], height_m[1], size=count)
     return np.column_stack((xy, z))
@@ -484,6 +556,70 @@ def _parse_posters(r: _Reader, data: Any, path: ClosedPath, seed: int) -> tuple[
     )
 
 
+def _generate(r: _Reader, where: str, path: ClosedPath, rng, count, dist, height, side):
+    """:func:`generate_features`, its failure naming the file and the field."""
+    try:
+        return generate_features(path, rng, count, dist, height, side)
+    except ConfigError as err:
+        raise r.fail(f"{where}.distance_m", str(err)) from None
+
+
+def features_in_view(
+    path: ClosedPath, features: np.ndarray, camera: CameraSpec, robot: RobotSpec, step_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(s, counts): arc lengths every ``step_m`` along the path [m] and how many feature centres
+    lie in the field of view of the camera (pan 0, no occlusion) of a robot on the path there."""
+    s = np.arange(0.0, path.length, step_m)
+    x, y, th = (np.asarray(a) for a in path.pose_at(s))
+    fwd = np.stack([np.cos(th), np.sin(th)], axis=1)  # (m, 2)
+    cam = np.stack([x, y], axis=1) + robot.delta * fwd
+    rel = features[None, :, :2] - cam[:, None, :]  # (m, n, 2)
+    depth = np.einsum("mnk,mk->mn", rel, fwd)
+    lateral = rel[:, :, 0] * -fwd[:, None, 1] + rel[:, :, 1] * fwd[:, None, 0]
+    up = features[None, :, 2] - robot.camera_height
+    h_half = math.radians(camera.hfov_deg) / 2
+    v_half = math.radians(camera.vfov_deg) / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        seen = (
+            (depth > camera.near)
+            & (np.hypot(depth, lateral) < camera.far)
+            & (np.abs(lateral) < depth * math.tan(h_half))
+            & (np.abs(up) < depth * math.tan(v_half))
+        )
+    return s, seen.sum(axis=1)
+
+
+MIN_FEATURES_IN_VIEW = 3  # fewer, and the image error rests on one or two points
+
+
+def _check_visibility(r: _Reader, path: ClosedPath, feats, camera, robot) -> None:
+    """No feature in view anywhere on the path is an error; a stretch with fewer than
+    ``MIN_FEATURES_IN_VIEW`` is a warning naming where it starts."""
+    if len(feats) == 0:
+        raise r.fail("features", "the world has no feature")
+    step = max(1.0, path.length / 2000)
+    s, counts = features_in_view(path, np.asarray(feats, dtype=float), camera, robot, step)
+    if counts.max(initial=0) == 0:
+        raise r.fail(
+            "features",
+            "no feature is in the camera's field of view from any point of the path "
+            "(every frame would be a key image with nothing to match)",
+        )
+    few = counts < MIN_FEATURES_IN_VIEW
+    if few.any():
+        log.warning(
+            "%s: features: only %d feature(s) in the camera's view at s = %.1f m of the path "
+            "(%d of %d stations every %.1f m have fewer than %d)",
+            r.file,
+            int(counts[few].min()),
+            float(s[np.argmax(few)]),
+            int(few.sum()),
+            len(s),
+            step,
+            MIN_FEATURES_IN_VIEW,
+        )
+
+
 def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) -> World:
     r = _Reader(label)
     top = r.table(
@@ -495,11 +631,22 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
     name = r.string(top.get("name", Path(source_path).stem), "name")
     if "description" in top:
         r.string(top["description"], "description")
-    seed = r.integer(top.get("seed", 0), "seed", minimum=0)
+    seed = r.integer(top.get("seed", 0), "seed", minimum=0, maximum=2**63 - 1)
 
     pt = r.table(top["path"], "path", required=("control_points",), optional=("samples_per_m",))
-    ctrl = r.points(pt["control_points"], "path.control_points", 2, min_count=3)
-    spm = r.number(pt.get("samples_per_m", 20), "path.samples_per_m", positive=True)
+    ctrl = r.points(
+        pt["control_points"], "path.control_points", 2, min_count=3, max_count=MAX_CONTROL_POINTS
+    )
+    spm = r.number(
+        pt.get("samples_per_m", 20), "path.samples_per_m", positive=True, maximum=MAX_SAMPLES_PER_M
+    )
+    perimeter = float(np.linalg.norm(np.roll(ctrl, -1, axis=0) - ctrl, axis=1).sum())
+    if perimeter * spm > MAX_PATH_SAMPLES:
+        raise r.fail(
+            "path.samples_per_m",
+            f"{spm:g} samples per m over a {perimeter:.0f} m control polygon is more than "
+            f"{MAX_PATH_SAMPLES} samples",
+        )
     try:
         path = ClosedPath.from_control_points(ctrl, samples_per_m=spm)
     except (ValueError, np.linalg.LinAlgError) as err:
@@ -511,7 +658,7 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
         required=("radius",),
         optional=("color", "count", "distance_m", "height_m", "positions", "outside", "inside"),
     )
-    radius = r.number(ft["radius"], "features.radius", positive=True)
+    radius = r.number(ft["radius"], "features.radius", positive=True, maximum=MAX_FEATURE_RADIUS_M)
     fcolor = r.color(ft["color"], "features.color") if "color" in ft else DEFAULT_FEATURE_COLOR
     generator_keys = [
         k for k in ("count", "distance_m", "height_m", "outside", "inside") if k in ft
@@ -529,25 +676,33 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
                 raise r.fail(f"features.{key}", "give either count/distance_m or outside/inside")
         if "height_m" not in ft:
             raise r.fail("features.height_m", "missing")
-        height = r.band(ft["height_m"], "features.height_m")
+        height = r.band(
+            ft["height_m"], "features.height_m", minimum=-MAX_HEIGHT_M, maximum=MAX_HEIGHT_M
+        )
         rng = np.random.default_rng(seed)
         groups = []
         for side in ("outside", "inside"):  # this order: the generator is shared
             if side not in ft:
                 continue
             g = r.table(ft[side], f"features.{side}", required=("count", "distance_m"))
-            count = r.integer(g["count"], f"features.{side}.count", minimum=1)
-            dist = r.band(g["distance_m"], f"features.{side}.distance_m")
-            groups.append(generate_features(path, rng, count, dist, height, side))
+            count = r.integer(g["count"], f"features.{side}.count", minimum=1, maximum=MAX_FEATURES)
+            dist = r.band(
+                g["distance_m"], f"features.{side}.distance_m", maximum=MAX_FEATURE_DISTANCE_M
+            )
+            groups.append(_generate(r, f"features.{side}", path, rng, count, dist, height, side))
         feats = np.concatenate(groups)
     else:
         for key in ("count", "distance_m", "height_m"):
             if key not in ft:
                 raise r.fail(f"features.{key}", "missing (or give features.positions)")
-        count = r.integer(ft["count"], "features.count", minimum=1)
-        dist = r.band(ft["distance_m"], "features.distance_m")
-        height = r.band(ft["height_m"], "features.height_m")
-        feats = generate_features(path, np.random.default_rng(seed), count, dist, height)
+        count = r.integer(ft["count"], "features.count", minimum=1, maximum=MAX_FEATURES)
+        dist = r.band(ft["distance_m"], "features.distance_m", maximum=MAX_FEATURE_DISTANCE_M)
+        height = r.band(
+            ft["height_m"], "features.height_m", minimum=-MAX_HEIGHT_M, maximum=MAX_HEIGHT_M
+        )
+        feats = _generate(
+            r, "features", path, np.random.default_rng(seed), count, dist, height, "any"
+        )
 
     def spec(cls, key: str, renames: Mapping[str, str] | None = None):
         if key not in top:
@@ -565,13 +720,16 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
             if isinstance(default, bool):  # pragma: no cover - no bool fields today
                 raise r.fail(where, "unsupported")
             if isinstance(default, int):
-                kwargs[target] = r.integer(v, where, minimum=1)
+                top_int = MAX_IMAGE_PX if k in ("width", "height") else MAX_SCAN_RAYS
+                kwargs[target] = r.integer(v, where, minimum=1, maximum=top_int)
             elif isinstance(default, tuple):
-                kwargs[target] = r.vector(v, where, len(default))
-            elif k.endswith("_deg") and target != k:
-                kwargs[target] = math.radians(r.number(v, where))
+                kwargs[target] = r.vector(v, where, len(default), bound=MAX_ROBOT_SIZE_M)
+            elif k.endswith("_deg"):
+                deg = r.number(v, where, minimum=-360.0, maximum=360.0)
+                kwargs[target] = math.radians(deg) if target != k else deg
             else:
-                kwargs[target] = r.number(v, where)
+                bound = MAX_SENSOR_RANGE_M
+                kwargs[target] = r.number(v, where, minimum=-bound, maximum=bound)
         try:
             return cls(**kwargs)
         except ValueError as err:
@@ -583,6 +741,7 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
     robot = spec(RobotSpec, "robot", {"pan_limit_deg": "pan_limit"})
     if camera.far < 40:
         raise r.fail("camera.far", f"must be >= 40 m to see far features, got {camera.far}")
+    _check_visibility(r, path, feats, camera, robot)
     return World(
         path=path,
         features=feats,
@@ -650,14 +809,24 @@ def parse_scenario(text: str, source_path: str | Path, world: World | None = Non
     raw = top.get("obstacles", [])
     if not isinstance(raw, list):
         raise r.fail("obstacles", "expected an array of tables ([[obstacles]])")
+    if len(raw) > MAX_OBSTACLES:
+        raise r.fail("obstacles", f"at most {MAX_OBSTACLES} obstacles, got {len(raw)}")
     obstacles = []
+    names: dict[str, int] = {}
     for i, ob in enumerate(raw):
         where = f"obstacles[{i}]"
         tb = r.table(ob, where, required=("name", "center", "size"), optional=("yaw_deg", "color"))
         oname = r.string(tb["name"], f"{where}.name")
+        if oname in names:
+            raise r.fail(
+                f"{where}.name",
+                f"duplicate obstacle name {oname!r} (also obstacles[{names[oname]}])",
+            )
+        names[oname] = i
         center = r.vector(tb["center"], f"{where}.center", 2)
-        size = r.vector(tb["size"], f"{where}.size", 3, positive=True)
-        yaw = math.radians(r.number(tb.get("yaw_deg", 0.0), f"{where}.yaw_deg"))
+        size = r.vector(tb["size"], f"{where}.size", 3, positive=True, bound=MAX_OBSTACLE_SIZE_M)
+        yaw_deg = r.number(tb.get("yaw_deg", 0.0), f"{where}.yaw_deg", minimum=-1e4, maximum=1e4)
+        yaw = math.radians(yaw_deg)
         color = r.color(tb["color"], f"{where}.color") if "color" in tb else None
         obstacles.append(Obstacle(oname, center, size, yaw, color))
     if world is None:
@@ -676,6 +845,17 @@ def load_scenario(path: str | Path) -> Scenario:
     ConfigError."""
     text, _, label = _read_toml(path)
     return parse_scenario(text, label)
+
+
+def referenced_world(scenario_path: str | Path) -> Path | None:
+    """The world file a scenario file names (relative to it), or None when the file cannot be
+    read or names none (the loaders then say why)."""
+    try:
+        data = tomllib.loads(Path(scenario_path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    world = data.get("world")
+    return Path(scenario_path).parent / world if isinstance(world, str) else None
 
 
 def load_world_or_scenario(path: str | Path) -> Scenario:

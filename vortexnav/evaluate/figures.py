@@ -23,7 +23,6 @@ import logging
 import math
 import os
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -35,6 +34,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from vortexnav.evaluate.metrics import EvaluationError, paper_scenario
+from vortexnav.io.atomic import atomic_savefig
 from vortexnav.plots.topview import (
     FEATURE_COLOR,
     draw_features,
@@ -435,17 +435,10 @@ def plot_key_index(
 
 
 def _atomic_savefig(fig: Figure, path: Path, fmt: str, dpi: int) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        # no date / fixed ids, so the same figure gives the same bytes (reproducibility checks)
-        metadata = {"Date": None} if fmt == "svg" else {"Software": None}
-        with matplotlib.rc_context({"svg.hashsalt": "vortexnav"}):
-            fig.savefig(tmp, format=fmt, dpi=dpi, metadata=metadata)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # no date / fixed ids, so the same figure gives the same bytes (reproducibility checks)
+    metadata = {"Date": None} if fmt == "svg" else {"Software": None}
+    with matplotlib.rc_context({"svg.hashsalt": "vortexnav"}):
+        atomic_savefig(fig, path, format=fmt, dpi=dpi, metadata=metadata)
 
 
 def save_figure(

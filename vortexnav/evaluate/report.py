@@ -18,7 +18,6 @@ import json
 import logging
 import os
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, fields
 from pathlib import Path
@@ -60,15 +59,9 @@ def _check_name(name: str) -> str:
 
 def _write_atomic(path: Path, text: str) -> None:
     """Write ``text`` (UTF-8, LF) to ``path`` through a temporary file and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from vortexnav.io.atomic import atomic_write_text  # here: keeps this module's imports light
+
+    atomic_write_text(path, text)
 
 
 def _json(data: Any) -> str:

@@ -202,6 +202,51 @@ class Recording:
                 f"(it has {', '.join(self.topics) or 'none'})"
             )
 
+    def require_stage(self, *stages: str) -> dict[str, str]:
+        """The ``vortexnav`` metadata record, checked to be of one of ``stages`` ("teach",
+        "replay"); :class:`RecordingError` naming the file and the field otherwise."""
+        meta = self.metadata.get("vortexnav")
+        if meta is None:
+            raise RecordingError(
+                f"recording {self.path}: no 'vortexnav' metadata record (not made by vortexnav)"
+            )
+        stage = meta.get("stage")
+        if stage not in stages:
+            raise RecordingError(
+                f"recording {self.path}: metadata vortexnav.stage is {stage!r}, expected a "
+                f"{' or '.join(repr(s) for s in stages)} recording"
+            )
+        return meta
+
+    def check_times(self, topics: Iterable[str]) -> None:
+        """Raise :class:`RecordingError` unless, on each of ``topics``, the messages' log times
+        strictly increase in file order (in the order they were written): a recording with
+        reversed, shuffled or repeated timestamps is refused rather than read in a wrong order
+        or with frames merged."""
+        wanted = [topics] if isinstance(topics, str) else list(topics)
+        self.require_topics(wanted)
+        last: dict[str, int] = {}
+        with _wrapped(self.path, "checking message times"):
+            for topic, t in self._times_in_file_order(wanted):
+                prev = last.get(topic)
+                if prev is not None and t <= prev:
+                    how = "repeats" if t == prev else "goes back"
+                    raise RecordingError(
+                        f"recording {self.path}: {topic}: log time {how} ({t} ns after "
+                        f"{prev} ns); times must strictly increase"
+                    )
+                last[topic] = t
+
+    def _times_in_file_order(self, topics: list[str]) -> Iterator[tuple[str, int]]:
+        if self.truncated:
+            for topic, t, _ in self._iter_truncated(topics, False, None):
+                yield topic, t
+            return
+        with open(self.path, "rb") as f:
+            reader = SeekingReader(f, validate_crcs=True)
+            for _, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
+                yield channel.topic, int(message.log_time)
+
     def _iter(self, topics: list[str] | None, *, decode: bool) -> Iterator[tuple[str, int, Any]]:
         factories = [ProtobufDecoderFactory(), _JsonDecoderFactory()]
         decoders: dict[int, Any] = {}

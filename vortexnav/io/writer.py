@@ -63,6 +63,7 @@ class Recorder:
         chunk_size: bytes of messages per MCAP chunk. A writer killed before :meth:`close` loses
             at most the last, incomplete chunk (see ``Recording(..., allow_truncated=True)``).
         compression: "zstd" (default), "lz4" or "none".
+        inputs: files the recording must not replace (the run's inputs), even with ``force``.
 
     Every writing method takes ``t_ns``, the simulated time in integer nanoseconds, used as the
     message's header timestamp, log time and publish time. Times must not decrease on a topic.
@@ -75,6 +76,7 @@ class Recorder:
         force: bool = False,
         chunk_size: int = 256 * 1024,
         compression: str = "zstd",
+        inputs: Iterable[str | os.PathLike[str]] = (),
     ) -> None:
         if compression not in _COMPRESSION:
             raise ValueError(
@@ -82,8 +84,8 @@ class Recorder:
             )
         if int(chunk_size) <= 0:
             raise ValueError(f"chunk_size must be > 0, got {chunk_size}")
-        self.path = check_output_path(path, force, directory=False)
-        self._output = atomic_output(self.path, force)
+        self.path = check_output_path(path, force, directory=False, inputs=inputs)
+        self._output = atomic_output(self.path, force, inputs=inputs)
         self.tmp_path: Path = self._output.__enter__()
         self._stream: IO[bytes] | None = None
         try:

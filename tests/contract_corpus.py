@@ -1,0 +1,117 @@
+"""The generated bad-input corpus of tests/test_contract.py (issue 10).
+
+Every input is made here, from the shipped world and scenarios and the session's own teach
+recording and database: TOML texts with one field broken, MCAP files rewritten with reversed,
+repeated or missing data, databases with a valid checksum over bad content. Nothing is a
+hand-edited binary.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from mcap.reader import SeekingReader
+from mcap.writer import Writer
+
+ROOT = Path(__file__).resolve().parent.parent
+WORLD = ROOT / "datasets" / "worlds" / "paper.toml"
+SCENARIO_A = ROOT / "datasets" / "scenarios" / "A.toml"
+
+
+# ------------------------------------------------------------------ MCAP rewriting
+
+
+def rewrite_mcap(
+    src: Path,
+    dst: Path,
+    *,
+    max_t_ns: int = 1_000_000_000,
+    time: Callable[[int], int] = lambda t: t,
+    drop_topics: tuple[str, ...] = (),
+    metadata: Callable[[dict], dict] = lambda m: m,
+) -> Path:
+    """Copy the messages of ``src`` with log time <= ``max_t_ns`` to ``dst`` in their file order,
+    with log/publish times mapped by ``time``, some topics dropped and the metadata edited."""
+    with open(src, "rb") as f:
+        reader = SeekingReader(f)
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        msgs = [
+            (s, c, m)
+            for s, c, m in reader.iter_messages(log_time_order=False)
+            if m.log_time <= max_t_ns and c.topic not in drop_topics
+        ]
+    with open(dst, "wb") as out:
+        w = Writer(out)
+        w.start()
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for s, c, m in msgs:
+            if c.id not in channels:
+                sid = 0
+                if s is not None:
+                    if s.id not in schemas:
+                        schemas[s.id] = w.register_schema(s.name, s.encoding, s.data)
+                    sid = schemas[s.id]
+                channels[c.id] = w.register_channel(c.topic, c.message_encoding, sid)
+            t = time(m.log_time)
+            w.add_message(channels[c.id], t, m.data, t, m.sequence)
+        for name, values in meta.items():
+            values = metadata(values) if name == "vortexnav" else values
+            w.add_metadata(name, values)
+        w.finish()
+    return dst
+
+
+# ------------------------------------------------------------------ databases
+
+
+def write_database(src: Path, dst: Path, edit: Callable[[dict], None]) -> Path:
+    """A copy of database ``src`` with its content edited by ``edit`` and the checksum redone
+    (so the damage is in the content, not in a stale checksum)."""
+    from vortexnav.database import DB_FILE, _canonical
+
+    shutil.copytree(src, dst)
+    content = json.loads((dst / DB_FILE).read_text())
+    content.pop("content_sha256")
+    edit(content)
+    content["content_sha256"] = hashlib.sha256(_canonical(content)).hexdigest()
+    (dst / DB_FILE).write_text(json.dumps(content))
+    return dst
+
+
+# ------------------------------------------------------------------ TOML texts
+
+
+def world_text(replace: dict[str, str] | None = None, extra: str = "") -> str:
+    """The shipped world's text with some ``old -> new`` substitutions (each must apply)."""
+    text = WORLD.read_text()
+    for old, new in (replace or {}).items():
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    return text + extra
+
+
+def scenario_text(world: Path, obstacles: str, top: str = "") -> str:
+    return f'world = "{world.as_posix()}"\n{top}{obstacles}'
+
+
+def box(name: str, center="[8.0, 1.0]", size="[1.0, 0.4, 1.0]", extra: str = "") -> str:
+    return f'[[obstacles]]\nname = "{name}"\ncenter = {center}\nsize = {size}\n{extra}'
+
+
+@dataclass(frozen=True)
+class Case:
+    """One bad input: its class, the command line (built from the corpus folder), and a text
+    that the ``Error:`` line must contain (the file or the field it names)."""
+
+    klass: str
+    build: Callable[[dict], list[str]]
+    names: Callable[[dict], str]
+
+    def args(self, env: dict) -> list[str]:
+        return [str(a) for a in self.build(env)]

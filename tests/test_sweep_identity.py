@@ -1,0 +1,126 @@
+"""Sweep run identity and resume (issue 10): a run id hashes everything that determines the
+result; a cached run is reused only when its stored task is the new one and its metrics
+recompute from its recording; results come in a stable column order."""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from vortexnav.errors import ConfigError
+from vortexnav.sweep import (
+    SweepResult,
+    load_sweep,
+    make_executor,
+    plan,
+    result_columns,
+    run_task,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+WORLD = ROOT / "datasets" / "worlds" / "paper.toml"
+SCEN = ROOT / "datasets" / "scenarios"
+
+
+def _spec(tmp_path, db, body="max_time_s = 1.0\n", scen=SCEN / "A.toml", name="s.toml"):
+    f = tmp_path / name
+    f.write_text(f'world = "{WORLD}"\ndb = "{db}"\nscenarios = ["{scen}"]\n{body}')
+    return load_sweep(f)
+
+
+def _ids(spec, out):
+    return [r.run_id for r in plan(spec, out)[1]]
+
+
+def test_run_id_changes_with_every_input_that_determines_the_result(database, tmp_path):
+    out = tmp_path / "out"
+    base = _ids(_spec(tmp_path, database.path), out)
+    assert len(base) == 1 and base == _ids(_spec(tmp_path, database.path), out)  # stable
+    changed = {
+        "max_time_s": _spec(tmp_path, database.path, "max_time_s = 2.0\n"),
+        "seeds": _spec(tmp_path, database.path, "max_time_s = 1.0\nseeds = [1]\n"),
+        "params": _spec(tmp_path, database.path, "max_time_s = 1.0\n[params]\nbeta = [0.3]\n"),
+        "switch rule": _spec(
+            tmp_path, database.path, 'max_time_s = 1.0\nswitch_rules = ["matched-set"]\n'
+        ),
+    }
+    moved = tmp_path / "A-moved.toml"  # the same name, one obstacle moved by 1 cm
+    moved.write_text((SCEN / "A.toml").read_text().replace("6.748", "6.758"))
+    (tmp_path / "A").mkdir()
+    (tmp_path / "A" / "A.toml").write_text(moved.read_text())
+    changed["scenario content"] = _spec(tmp_path, database.path, scen=tmp_path / "A" / "A.toml")
+    for what, spec in changed.items():
+        assert _ids(spec, out) != base, what
+
+
+def test_run_id_covers_the_database_content(database, tmp_path):
+    import shutil
+
+    from contract_corpus import write_database
+
+    def nudge(content):
+        content["keys"][0]["pose"][0] += 0.01  # still a valid database, another content
+
+    other = write_database(database.path, tmp_path / "db2", nudge)
+    a = _ids(_spec(tmp_path, database.path), tmp_path / "o")
+    copy = tmp_path / "dbcopy"
+    shutil.copytree(database.path, copy)
+    assert (
+        _ids(_spec(tmp_path, copy), tmp_path / "o")[0].rsplit("_", 1)[1] == a[0].rsplit("_", 1)[1]
+    )
+    assert _ids(_spec(tmp_path, other), tmp_path / "o") != a
+
+
+def test_cached_run_reused_only_when_it_recomputes(database, tmp_path, caplog):
+    spec = _spec(tmp_path, database.path, "max_time_s = 0.5\n")
+    (task,) = plan(spec, tmp_path / "out")[1]
+    first = run_task(task, str(WORLD))
+    assert first["status"] == "ok" and not first["cached"], first
+    again = run_task(task, str(WORLD))
+    assert again["cached"] and {k: again[k] for k in first if k != "cached"} == {
+        k: first[k] for k in first if k != "cached"
+    }
+    # a hand-edited metrics.json is not trusted
+    done = Path(task.run_dir) / "metrics.json"
+    stored = json.loads(done.read_text())
+    stored["metrics"]["e_mean_px"] = 1.0
+    done.write_text(json.dumps(stored))
+    with caplog.at_level(logging.WARNING, logger="vortexnav.sweep"):
+        redone = run_task(task, str(WORLD))
+    assert not redone["cached"] and redone["e_mean_px"] == first["e_mean_px"]
+    assert "does not match its recording" in caplog.text
+    # a stored task that differs (here: the time limit, same folder) is not reused either
+    caplog.clear()
+    other = replace(task, max_time_s=0.4)
+    with caplog.at_level(logging.WARNING, logger="vortexnav.sweep"):
+        row = run_task(other, str(WORLD))
+    assert not row["cached"] and "stored task differs in max_time_s" in caplog.text
+
+
+def test_result_columns_are_stable_whatever_the_row_order():
+    a = {"run_id": "x", "status": "ok", "e_mean_px": 1.0, "beta": 0.3, "steps": 3}
+    b = dict(reversed(list(a.items())))
+    assert result_columns([a]) == result_columns([b])
+    cols = list(SweepResult(Path("."), (b,)).to_pandas().columns)
+    assert cols[:2] == ["run_id", "scenario"] and cols.index("beta") < cols.index("e_mean_px")
+    assert cols[-3:] == ["status", "error", "cached"]
+
+
+def test_engine_options_are_checked():
+    with pytest.raises(ConfigError, match="--workers"), make_executor("local", workers=0):
+        pass
+    with pytest.raises(ConfigError, match="--address"), make_executor("dask", address="x:y:z"):
+        pass
+
+
+def test_unreachable_dask_scheduler_names_the_timeout():
+    pytest.importorskip("distributed")
+    with (
+        pytest.raises(ConfigError, match=r"within the 0\.5 s --connect-timeout"),
+        make_executor("dask", workers=1, address="tcp://127.0.0.1:9", connect_timeout_s=0.5),
+    ):
+        pass
