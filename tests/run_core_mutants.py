@@ -16,15 +16,15 @@ MUTANTS = [
     (
         "M1",
         "vortexnav/core/switching.py",
-        "return e_px > self.last_e_px if rising",
-        "return e_px >= self.last_e_px if rising",
+        "return e_px > last_e_px if rising",
+        "return e_px >= last_e_px if rising",
         "test_switch_rule_plateau_in_e_is_not_a_rise",
     ),
     (
         "M2",
         "vortexnav/core/switching.py",
-        "self.last_e_px >= self.tau_px",
-        "self.last_e_px > self.tau_px",
+        "last_e_px >= tau_px",
+        "last_e_px > tau_px",
         "test_switch_rule_e_exactly_at_tau_is_not_below",
     ),
     (

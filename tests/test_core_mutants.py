@@ -5,12 +5,13 @@ camera on a unicycle with a pan joint is moved by a small step of each input and
 point's image abscissa X is measured by central finite differences (the way robotics-toolbox
 tests its Jacobians). The switch rule and the grid are checked at their boundaries.
 
-Mutants: each was applied to the source, the suite run and the mutant reverted (the script
-and its output are in the final report of issue 10); every one fails the test named below it.
+Mutants: ``tests/run_core_mutants.py`` applies each to a copy of the source, runs the core
+tests there and reverts it (its last output: ``reports/contract/core-mutants.txt``); every one
+fails the test named below it (and survived the suite before these tests).
 
-M1. core/switching.py, KeySwitch.reached: ``e_px > self.last_e_px`` -> ``>=``
+M1. core/switching.py, key_reached: ``e_px > last_e_px`` -> ``>=``
     killed by test_switch_rule_plateau_in_e_is_not_a_rise
-M2. core/switching.py, KeySwitch.reached: below tau ``last_e_px < tau_px`` -> ``<=``
+M2. core/switching.py, key_reached: below tau ``last_e_px < tau_px`` -> ``<=``
     (written ``last_e_px >= tau_px`` -> ``>``)
     killed by test_switch_rule_e_exactly_at_tau_is_not_below
 M3. core/matching.py, rises: ``>`` -> ``>=``
