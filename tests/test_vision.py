@@ -356,3 +356,50 @@ def test_reprojection_geometry() -> None:
     assert np.allclose(proj[:, 1], uv[:, 1])
     _, _, valid = reproject(np.array([[100.0, 5.0]]), depth, pose, pose, K, 60.0)
     assert not valid.any()
+
+
+def test_build_db_cli_with_image_features(small_teach, tmp_path) -> None:
+    from click.testing import CliRunner
+
+    from vortexnav.cli.main import cli
+
+    out = tmp_path / "db"
+    args = ["build-db", str(small_teach), "--out", str(out)]
+    res = CliRunner().invoke(cli, [*args, "--features", "sift"])
+    assert res.exit_code == 0, res.output
+    assert "(sift)" in res.output and (out / "features.bin").is_file()
+    res = CliRunner().invoke(cli, [*args, "--features", "akaze", "--force"])
+    assert res.exit_code == 2
+
+
+def test_study_report_names_the_worst_precision() -> None:
+    from vortexnav.vision.study import report_markdown
+
+    def run(sc, fe, rule, within=None, completed=True):
+        r = {
+            "scenario": sc, "frontend": fe, "rule": rule, "e_mean_px": 12.0, "delta_cm": 40.0,
+            "collisions": 0, "completed": completed,
+            "stop_reason": "completed" if completed else "features_lost",
+            "key_images_reached": 32, "steps": 1000, "realtime_factor": 1.1,
+        }  # fmt: skip
+        if within is not None:
+            r["precision"] = {"within_2px": within, "median_px": 0.5}
+        return r
+
+    result = {
+        "world": "w.toml",
+        "key_images": {"ideal": 32, "orb": 33},
+        "precision_every": 3,
+        "load_average": [0.5, None],
+        "runs": {
+            "A-ideal-raw": run("A", "ideal", "raw"),
+            "A-orb-raw": run("A", "orb", "raw", 0.97),
+            "B-orb-raw": run("B", "orb", "raw", 0.93, completed=False),
+        },
+    }
+    text = report_markdown(result)
+    assert "1 of 2 completed without collision" in text
+    assert "93.0 % in the worst run (B, raw)" in text and "97.0 % in the best" in text
+    assert "every 3rd step" in text and "load average 0.5 at the start" in text
+    assert "no (features_lost)" in text
+    assert text.count("\n| ") == 5  # header, rule, three runs
