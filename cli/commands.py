@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from vortexnav.cli import progress_mode
 from vortexnav.cli.types import COUNT, WORKERS, positive
 
 
@@ -42,7 +43,7 @@ def evaluate(
     from vortexnav.io.atomic import check_output_path
 
     check_output_path(out, force, directory=True, inputs=[*recordings, db])
-    r = run(list(recordings), db, out, force=force, claims=claims)
+    r = run(list(recordings), db, out, force=force, claims=claims, progress=progress_mode())
     click.echo(r.to_pandas().to_string(index=False))
     if r.claims:
         held = sum(1 for c in r.claims if c.held is True)
@@ -164,6 +165,7 @@ def sweep(
         address=address,
         limit=limit,
         connect_timeout_s=connect_timeout,
+        progress=progress_mode(),
     )
     s = summarize(r.to_pandas())
     click.echo(

@@ -65,15 +65,34 @@ class _Group(click.Group):
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="vortexnav")
 @click.option("-v", "--verbose", count=True, help="More log output (-v info, -vv debug).")
-def cli(verbose: int) -> None:
+@click.option(
+    "--progress/--no-progress",
+    default=None,
+    help="Force a progress bar (--progress) or plain log lines (--no-progress) for long tasks; "
+    "default: a bar on a terminal, else lines.",
+)
+@click.option(
+    "--progress-every",
+    default=10.0,
+    show_default=True,
+    type=click.FloatRange(min=0.0),
+    help="Seconds between the plain progress lines (0: none).",
+)
+@click.pass_context
+def cli(ctx: click.Context, verbose: int, progress: bool | None, progress_every: float) -> None:
     """Visual teach-and-repeat navigation with vortex-field obstacle avoidance.
 
     A reproduction of Cherubini & Chaumette's redundancy-based controller: teach a path in a
     pybullet world, build a key-image database, replay it among obstacles, evaluate.
     Run `vortexnav reproduce --out reports/paper` for the whole pipeline.
     """
+    from vortexnav.progress import ProgressMode
+
     level = logging.WARNING - 10 * min(verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    kind = "auto" if progress is None else ("bar" if progress else "lines")
+    ctx.obj = {"progress": ProgressMode(kind, progress_every)}
+    logging.getLogger("vortexnav.progress").setLevel(min(level, logging.INFO))
 
 
 # Each module below defines ``COMMANDS``, a list of click commands added to the group.

@@ -7,6 +7,7 @@ import math
 import click
 
 from vortexnav import resources
+from vortexnav.cli import progress_mode
 from vortexnav.cli.types import SEED, FiniteFloat, positive
 from vortexnav.nav.switching import SWITCH_RULES
 from vortexnav.params import Params, parse_overrides
@@ -46,7 +47,7 @@ def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
 
     world = resources.resolve(world)
     check_output_path(out, force, directory=False, inputs=[world])
-    r = run(world, out, seed=seed, v_hat=v_hat, force=force)
+    r = run(world, out, seed=seed, v_hat=v_hat, force=force, progress=progress_mode())
     click.echo(f"teach: {r.steps} steps, {r.length_m:.1f} m in {r.duration_s:.1f} s -> {r.path}")
 
 
@@ -101,7 +102,9 @@ def build_db(
 
     given = {"spacing_m": spacing_m, "max_e_px": spacing_px, "min_shared": min_shared}
     rule = SelectionRule(**{k: v for k, v in given.items() if v is not None})
-    db = build_database(recording, out, rule=rule, force=force, features=features)
+    db = build_database(
+        recording, out, rule=rule, force=force, features=features, progress=progress_mode()
+    )
     click.echo(f"build-db: {db.n_keys} key images ({db.frontend}) -> {db.path}")
 
 
@@ -205,9 +208,18 @@ def replay(
         actuators=ActuatorLimits() if actuators else None,
     )
     if recording is not None:
-        r = replay_recording(recording, db, out, options=opts, force=force)
+        r = replay_recording(
+            recording, db, out, options=opts, force=force, progress=progress_mode()
+        )
     else:
-        r = run(db, resources.resolve(scenario), out, options=opts, force=force)
+        r = run(
+            db,
+            resources.resolve(scenario),
+            out,
+            options=opts,
+            force=force,
+            progress=progress_mode(),
+        )
     e = "n/a" if math.isnan(r.e_mean_px) else f"{r.e_mean_px:.1f} px"
     click.echo(
         f"replay: {r.stop_reason}, {r.key_images_reached} key images, {r.steps} steps, "

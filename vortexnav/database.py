@@ -254,17 +254,24 @@ def build_database(
     force: bool = False,
     features: str = "ideal",
     vision: dict | None = None,
+    topics=None,
+    progress=None,
 ) -> Database:
     """Build a key-image database from a teach recording (no simulator involved).
 
     Args:
         features: the front-end: ``ideal`` (features of ``/camera/features``), ``orb`` or
-            ``sift`` (keypoints detected on ``/camera/image``; no ``/camera/features`` needed).
+            ``sift`` (keypoints detected on the camera images; no ``/camera/features`` needed).
         vision: image front-ends only: ``{"detector": {...}, "matcher": {...}}`` overriding
             fields of :class:`vortexnav.vision.DetectorSpec` / :class:`~vortexnav.vision.MatchSpec`.
+        topics: image front-ends only: a :class:`vortexnav.io.source.Topics` naming the image,
+            camera-info and pose topics of a recording made by another program (a ROS 2 bag, a
+            Foxglove-schema MCAP; no ``vortexnav`` metadata needed); None: detected.
+        progress: see :mod:`vortexnav.progress` (frames read).
     """
     from vortexnav.io.atomic import atomic_output_dir, check_output_path
     from vortexnav.io.reader import Recording, file_sha256
+    from vortexnav.progress import Progress
     from vortexnav.vision.features import FRONTENDS
 
     if features not in FRONTENDS:
@@ -292,7 +299,11 @@ def build_database(
         "cx": float(calib.K[2]),
         "cy": float(calib.K[5]),
     }
-    frames = list(read_frames(recording, features=ideal))
+    frames = []
+    with Progress(recording.message_count("/camera/image"), "build-db", "frames", progress) as bar:
+        for frame in read_frames(recording, features=ideal):
+            frames.append(frame)
+            bar.update(1)
     if len(frames) < 2:
         raise RecordingError(f"{recording_path}: /camera/image: {len(frames)} frame(s), need >= 2")
     extra: dict = {}
@@ -342,6 +353,68 @@ def build_database(
             (tmp / FEATURES_FILE).write_bytes(blob)
         (tmp / DB_FILE).write_text(json.dumps(content, sort_keys=True, indent=1) + "\n")
     return load_database(out)
+
+
+def _native_frames(recording_path, progress) -> tuple[dict, list[Frame], dict]:
+    """Camera, frames with ideal features and metadata of a vortexnav teach recording."""
+    from vortexnav.io.reader import Recording
+    from vortexnav.progress import Progress
+
+    recording = Recording.open(recording_path)
+    recording.require_topics(
+        ["/camera/image", "/camera/calibration", "/robot/pose", FEATURES_TOPIC]
+    )
+    meta = recording.metadata.get("vortexnav")
+    if meta is None:
+        raise RecordingError(f"{recording_path}: no 'vortexnav' metadata record")
+    calib = None
+    for _, _, msg in recording.messages(["/camera/calibration"]):
+        calib = msg
+        break
+    if calib is None:
+        raise RecordingError(f"{recording_path}: no /camera/calibration message")
+    camera = {
+        "width": int(calib.width),
+        "height": int(calib.height),
+        "fx": float(calib.K[0]),
+        "fy": float(calib.K[4]),
+        "cx": float(calib.K[2]),
+        "cy": float(calib.K[5]),
+    }
+    frames = []
+    with Progress(recording.message_count("/camera/image"), "build-db", "frames", progress) as bar:
+        for frame in read_frames(recording):
+            frames.append(frame)
+            bar.update(1)
+    return camera, frames, meta
+
+
+def _source_frames(recording_path, topics, progress) -> tuple[dict, list[Frame], dict]:
+    """Camera, frames (images and poses, no ideal features) and metadata of any recording
+    :mod:`vortexnav.io.source` reads: vortexnav's own, a ROS 2 bag, a Foxglove-schema MCAP."""
+    from vortexnav.io.source import open_source
+    from vortexnav.progress import Progress
+
+    source = open_source(recording_path, topics, need=("image", "info", "pose"))
+    intr = source.intrinsics()
+    if intr is None:
+        raise RecordingError(f"{recording_path}: no message on {source.topics['info']}")
+    camera = {
+        "width": intr.width,
+        "height": intr.height,
+        "fx": intr.fx,
+        "fy": intr.fy,
+        "cx": intr.cx,
+        "cy": intr.cy,
+    }
+    none = np.zeros((0, 2))
+    frames = []
+    with Progress(source.n_frames, "build-db", "frames", progress) as bar:
+        for f in source.frames():
+            frames.append(Frame(f.t_ns, np.zeros(0, np.int64), none, none, f.jpeg(), f.pose))
+            bar.update(1)
+    frames.sort(key=lambda f: f.t_ns)
+    return camera, frames, source.recording.metadata.get("vortexnav", {})
 
 
 def _image_keys(frames: list[Frame], camera: dict, rule: SelectionRule, kind: str, vision: dict):

@@ -12,11 +12,10 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from tqdm import tqdm
-
 from vortexnav import resources
 from vortexnav.errors import OutputExistsError, ParameterError
 from vortexnav.pool import SpawnPool
+from vortexnav.progress import Progress, ProgressMode, quiet
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +54,7 @@ def reproduce(
     max_time_s: float | None = None,
     workers: int | None = None,
     force: bool = False,
-    progress: bool | None = None,
+    progress: ProgressMode | bool | None = None,
 ) -> ReproduceResult:
     """Run the whole pipeline; returns the evaluation. ``out`` may hold a previous report
     (it is replaced); any other non-empty ``out`` needs ``force``.
@@ -75,15 +74,15 @@ def reproduce(
     if out.is_dir() and any(out.iterdir()) and not (force or _looks_like_report(out)):
         raise OutputExistsError(f"{out}: exists, is not empty and is not a report (use --force)")
     work.mkdir(parents=True, exist_ok=True)
-    show = None if progress is None else not progress
     total = 3 + len(scenarios)
-    with tqdm(total=total, disable=show, desc="reproduce", unit="stage") as bar:
+    inner = quiet(progress)
+    with Progress(total, "reproduce", "stages", progress) as bar:
         bar.set_postfix_str("teach")
         teach_file = work / "teach.mcap"
-        teach(world, teach_file, force=True, progress=False)
+        teach(world, teach_file, force=True, progress=inner)
         bar.update(1)
         bar.set_postfix_str("build-db")
-        db = build_database(teach_file, work / "db", force=True)
+        db = build_database(teach_file, work / "db", force=True, progress=inner)
         bar.update(1)
         bar.set_postfix_str("replay")
         outs = [work / f"{s.stem}.mcap" for s in scenarios]
@@ -97,6 +96,6 @@ def reproduce(
                 log.info("replay %s", f.result())
                 bar.update(1)
         bar.set_postfix_str("evaluate")
-        result = evaluate(outs, db.path, out, force=True)
+        result = evaluate(outs, db.path, out, force=True, progress=inner)
         bar.update(1)
     return ReproduceResult(out, work, result)

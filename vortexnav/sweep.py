@@ -48,12 +48,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from vortexnav.errors import ConfigError, OutputError, VortexnavError
 from vortexnav.io.atomic import atomic_write_text, check_not_input
 from vortexnav.io.reader import file_sha256
 from vortexnav.nav.switching import SWITCH_RULES
+from vortexnav.progress import Progress, ProgressMode
 
 log = logging.getLogger(__name__)
 
@@ -709,7 +709,7 @@ def run_sweep(
     workers: int | None = None,
     address: str | None = None,
     limit: int | None = None,
-    progress: bool | None = None,
+    progress: ProgressMode | bool | None = None,
     connect_timeout_s: float = 10.0,
 ) -> SweepResult:
     """Run (or resume) a sweep; writes results.csv (+ .parquet when pyarrow is installed) and
@@ -726,7 +726,6 @@ def run_sweep(
         needed = {r.db_dir for r in runs}  # teach only the feature draws these runs replay
         teach_tasks = [t for t in teach_tasks if t.db_dir in needed]
     world_src = spec.world.read_text(encoding="utf-8")
-    show = None if progress is None else not progress
     rows: list[dict] = []
     with make_executor(engine, workers, address, connect_timeout_s) as ex:
         # nothing is written before the engine is up
@@ -739,13 +738,15 @@ def run_sweep(
             if out in file.parents and (not file.is_file() or file.read_text() != r.scenario_text):
                 atomic_write_text(file, r.scenario_text)
         futures = [ex.submit(_prepare_teach, t, world_src) for t in teach_tasks]
-        for f in cf.as_completed(futures):
-            f.result()
+        with Progress(len(futures), f"sweep {spec.name} teach", "world", progress) as bar:
+            for f in cf.as_completed(futures):
+                f.result()
+                bar.update(1)
         world_of = {t.db_dir: t.world_file for t in teach_tasks}
         if spec.db is not None:
             world_of[str(spec.db)] = str(spec.world)
         futures = [ex.submit(run_task, r, world_of[r.db_dir]) for r in runs]
-        with tqdm(total=len(futures), disable=show, desc=f"sweep {spec.name}", unit="run") as bar:
+        with Progress(len(futures), f"sweep {spec.name}", "run", progress) as bar:
             for f in cf.as_completed(futures):
                 rows.append(f.result())
                 bar.update(1)

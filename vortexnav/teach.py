@@ -13,13 +13,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from vortexnav import __version__
 from vortexnav.clock import rate_hz, step_time_ns
 from vortexnav.errors import ParameterError
 from vortexnav.nav.types import Command
 from vortexnav.params import Params
+from vortexnav.progress import Progress, ProgressMode
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +57,7 @@ def teach(
     lookahead_m: float = 1.0,
     dt: float = DEFAULT_DT,
     force: bool = False,
-    progress: bool | None = None,
+    progress: ProgressMode | bool | None = None,
     vision: str = "rendered",
 ) -> TeachResult:
     """Drive the closed taught path of a world once and record it to ``out`` (MCAP).
@@ -70,7 +70,7 @@ def teach(
         dt: sensor and control period [s] (30 Hz by default); step k is at
             :func:`vortexnav.clock.step_time_ns` (k, dt).
         force: overwrite an existing ``out``.
-        progress: show a progress bar (None: only on a terminal).
+        progress: see :mod:`vortexnav.progress` (None: a bar on a terminal, else log lines).
         vision: ``"rendered"`` (the default) or ``"analytic"`` (features from geometry, images
             rendered at ``DEFAULT_IMAGE_RATE_HZ`` and held in between: for the sweeps that
             re-teach per feature draw; see :class:`vortexnav.nav.platform.SimPlatform`).
@@ -112,12 +112,7 @@ def teach(
     with (
         SimPlatform(world, pose=path.pose_at(0.0), vision=vision) as platform,
         Recorder(out, force=force) as rec,
-        tqdm(
-            total=expected,
-            disable=None if progress is None else not progress,
-            desc="teach",
-            unit="step",
-        ) as bar,
+        Progress(expected, "teach", "step", progress) as bar,
     ):
         logger = RunLogger([rec], dt=dt, feature_decimals=TEACH_FEATURE_DECIMALS)
         for step in range(max_steps):

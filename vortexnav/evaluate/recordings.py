@@ -272,24 +272,30 @@ def evaluate(
     band: Band | None = None,
     force: bool = False,
     claims: str | Path | None = None,
+    progress=None,
 ) -> EvaluationResult:
     """Evaluate replay recordings against database ``db_path`` into the folder ``out``:
     ``<run>/metrics.json``, ``metrics.json``, ``metrics.csv``, figures (PNG + SVG), report.md,
     and ``claims.json``/``claims.csv``: every run named after a paper scenario checked against
     the Section V claims table ``claims`` (default: the shipped ``datasets/claims/section5.toml``).
+    ``progress``: see :mod:`vortexnav.progress` (recordings read, then the figures).
     """
     from vortexnav.io.writer import atomic_output_dir
+    from vortexnav.progress import Progress
 
     if not recordings:
         raise RecordingError("evaluate: no recording given")
     db = load_database(db_path)
     runs: dict[str, LoadedRun] = {}
+    bar = Progress(len(recordings) + 1, "evaluate", "steps", progress)
     for path in recordings:
+        bar.set_postfix_str(Path(path).name)
         run = load_run(path, db)
         name = run.name if run.name not in runs else Path(path).stem
         if name in runs:
             raise RecordingError(f"{path}: two recordings are named {name!r}")
         runs[name] = run
+        bar.update(1)
     metrics = {name: metrics_of(run, db) for name, run in runs.items()}
     claims_path = Path(claims) if claims is not None else default_claims_path()
     table = load_claims(claims_path) if claims_path is not None else None
@@ -306,7 +312,8 @@ def evaluate(
     }
     first = next(iter(runs.values()))
     world = first.scenario.world
-    with atomic_output_dir(out, force=force) as tmp:
+    bar.set_postfix_str("figures")
+    with bar, atomic_output_dir(out, force=force) as tmp:
         figures = standard_figures(
             tmp,
             {n: r.control for n, r in runs.items()},
@@ -337,6 +344,7 @@ def evaluate(
             preamble=preamble,
             claims=checked,
         )
+        bar.update(1)
     out = Path(out)
     log.info("evaluation of %d runs written to %s", len(runs), out)
     return EvaluationResult(out, metrics, out / "report.md", tuple(checked))

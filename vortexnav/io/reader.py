@@ -27,6 +27,7 @@ from mcap.decoder import DecoderFactory as McapDecoderFactory
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
+from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from vortexnav.errors import RecordingError
 
@@ -248,7 +249,7 @@ class Recording:
                 yield channel.topic, int(message.log_time)
 
     def _iter(self, topics: list[str] | None, *, decode: bool) -> Iterator[tuple[str, int, Any]]:
-        factories = [ProtobufDecoderFactory(), _JsonDecoderFactory()]
+        factories = [ProtobufDecoderFactory(), Ros2DecoderFactory(), _JsonDecoderFactory()]
         decoders: dict[int, Any] = {}
 
         def decode_one(schema: Schema | None, channel: Any, data: bytes) -> Any:
@@ -299,7 +300,8 @@ class Recording:
     ) -> Iterator[tuple[str, int, Any]]:
         """Yield (topic, log_time_ns, message) in log-time order (file order if truncated).
 
-        Messages are protobuf objects for protobuf channels and dicts for JSON ones; with
+        Messages are protobuf objects for protobuf channels, dicts for JSON ones and dynamic
+        objects (attributes as in the .msg definition) for ROS 2 CDR ones; with
         ``decode=False``, the raw bytes. ``topics`` None means all; a requested topic the file
         lacks raises :class:`RecordingError` (at the call, before iterating).
         """

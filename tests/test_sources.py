@@ -1,0 +1,122 @@
+"""Foreign recordings in: ROS 2 bags and Foxglove-schema MCAPs as frame sources (issue 13)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from ros2_bag import write_foxglove_mcap, write_ros2_bag
+
+from vortexnav.errors import RecordingError
+from vortexnav.io.source import Topics, open_source
+
+
+@pytest.fixture(scope="module")
+def native_frames(teach_mcap):
+    src = open_source(teach_mcap)
+    assert src.kind == "foxglove" and src.native
+    return list(src.frames())
+
+
+def _same(a, b, *, images_equal: bool = True, scan_tol: float = 0.0):
+    assert len(a) == len(b) > 100
+    for fa, fb in zip(a, b, strict=True):
+        assert fa.t_ns - a[0].t_ns == fb.t_ns - b[0].t_ns
+        assert fa.intrinsics == fb.intrinsics
+        assert fa.pose_dt_ns == fb.pose_dt_ns == 0
+        np.testing.assert_allclose(fa.pose, fb.pose, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(fa.scan.ranges, fb.scan.ranges, rtol=scan_tol, atol=0)
+        np.testing.assert_allclose(fa.scan.angles, fb.scan.angles, atol=1e-6)
+        if images_equal:
+            assert fa.jpeg() == fb.jpeg()
+    np.testing.assert_array_equal(a[5].rgb(), b[5].rgb())
+
+
+def test_ros2_bag_compressed_gives_the_native_frames(native_frames, teach_mcap, tmp_path):
+    bag = write_ros2_bag(teach_mcap, tmp_path / "teach_ros2.mcap")
+    src = open_source(bag)
+    assert src.kind == "ros2" and not src.native
+    assert src.topics == {
+        "image": "/camera/color/image_raw",
+        "info": "/camera/color/camera_info",
+        "scan": "/scan",
+        "pose": "/odom",
+    }
+    assert src.n_frames == len(native_frames)
+    _same(native_frames, list(src.frames()), scan_tol=1e-7)  # LaserScan ranges are float32
+
+
+def test_ros2_bag_raw_images_and_pose_stamped(native_frames, teach_mcap, tmp_path):
+    bag = write_ros2_bag(
+        teach_mcap,
+        tmp_path / "raw.mcap",
+        raw_images=True,
+        pose_type="geometry_msgs/msg/PoseStamped",
+        pose_topic="/robot_pose",
+    )
+    src = open_source(bag)
+    assert src.types["image"] == "sensor_msgs/msg/Image"
+    assert src.types["pose"] == "geometry_msgs/msg/PoseStamped"
+    frames = list(src.frames())
+    assert frames[0].encoding == "rgb8"
+    assert (frames[0].width, frames[0].height) == (320, 240)
+    _same(native_frames, frames, images_equal=False, scan_tol=1e-7)
+
+
+def test_foxglove_schema_recording_of_another_program(native_frames, teach_mcap, tmp_path):
+    other = write_foxglove_mcap(teach_mcap, tmp_path / "other.mcap")
+    src = open_source(other)
+    assert src.kind == "foxglove" and not src.native
+    assert src.types["image"] == "foxglove.RawImage"
+    _same(native_frames, list(src.frames()), images_equal=False)
+
+
+def test_ambiguous_and_missing_topics_name_the_candidates(teach_mcap, tmp_path):
+    bag = write_ros2_bag(teach_mcap, tmp_path / "two.mcap", extra_image_topic="/camera/ir/image")
+    with pytest.raises(RecordingError) as err:
+        open_source(bag)
+    msg = str(err.value)
+    assert "--image-topic" in msg
+    assert "/camera/color/image_raw (sensor_msgs/msg/CompressedImage)" in msg
+    assert "/camera/ir/image (sensor_msgs/msg/CompressedImage)" in msg
+    src = open_source(bag, Topics(image="/camera/ir/image"))
+    assert src.topics["image"] == "/camera/ir/image"
+    with pytest.raises(RecordingError, match=r"--image-topic /nope: no such topic"):
+        open_source(bag, Topics(image="/nope"))
+    with pytest.raises(RecordingError, match=r"--pose-topic /scan is a sensor_msgs/msg/LaserScan"):
+        open_source(bag, Topics(image="/camera/ir/image", pose="/scan"))
+    with pytest.raises(RecordingError, match=r"no info topic .*--info-topic.*topics in the file"):
+        _no_info(tmp_path)
+
+
+def _no_info(tmp_path):
+    """A bag with an image topic only: the info topic is missing."""
+    from mcap_ros2.writer import Writer
+    from ros2_bag import msgdef
+
+    out = tmp_path / "noinfo.mcap"
+    with open(out, "wb") as f, Writer(f) as w:
+        s = w.register_msgdef(
+            "sensor_msgs/msg/CompressedImage", msgdef("sensor_msgs/msg/CompressedImage")
+        )
+        hdr = {"stamp": {"sec": 0, "nanosec": 5}, "frame_id": "c"}
+        w.write_message("/img", s, {"header": hdr, "format": "jpeg", "data": b""}, log_time=5)
+    open_source(out)
+
+
+def test_a_replay_recording_prefers_vortexnav_topics(teach_mcap, tmp_path):
+    """A replay adds /key_image (also a CompressedImage): a vortexnav file needs no option."""
+    from vortexnav.io.writer import Recorder
+
+    rec_path = tmp_path / "r.mcap"
+    with Recorder(rec_path) as rec:
+        rgb = np.zeros((240, 320, 3), np.uint8)
+        rec.image(0, rgb)
+        rec.key_image(0, rgb)
+        rec.calibration(0, width=320, height=240, fx=100.0, fy=100.0, cx=160.0, cy=120.0)
+        rec.pose(0, 1.0, 2.0, 0.5)
+        rec.metadata("vortexnav", {"stage": "replay"})
+    src = open_source(rec_path, need=("image", "info", "pose"))
+    assert src.topics["image"] == "/camera/image"
+    (frame,) = src.frames()
+    assert frame.pose == pytest.approx((1.0, 2.0, 0.5))
+    assert frame.scan is None
