@@ -171,6 +171,19 @@ def build_db(
     type=positive(),
     help="Time limit [s], at least one control period (default: 2 x the teach time + 10 s).",
 )
+@click.option(
+    "--live",
+    is_flag=True,
+    help="Also stream every topic to the Foxglove app (WebSocket, ws://localhost:PORT) while "
+    "the replay runs; needs pip install 'vortexnav[live]'.",
+)
+@click.option(
+    "--port",
+    default=8765,
+    show_default=True,
+    type=click.IntRange(0, 65535),
+    help="Port of the --live server (0: any free port).",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def replay(
     db: str,
@@ -183,6 +196,8 @@ def replay(
     switch_rule: str,
     actuators: bool,
     max_time: float | None,
+    live: bool,
+    port: int,
     force: bool,
 ) -> None:
     """Replay the taught visual path among a scenario's obstacles, closed loop, to MCAP (or,
@@ -195,6 +210,8 @@ def replay(
 
     if (scenario is None) == (recording is None):
         raise click.UsageError("give exactly one of --scenario and --from-recording")
+    if scenario is not None:
+        scenario = str(resources.resolve(scenario))
     inputs = [db, recording] if scenario is None else [db, scenario, referenced_world(scenario)]
     check_output_path(out, force, directory=False, inputs=inputs)
 
@@ -207,19 +224,36 @@ def replay(
         switch_rule=switch_rule,
         actuators=ActuatorLimits() if actuators else None,
     )
-    if recording is not None:
-        r = replay_recording(
-            recording, db, out, options=opts, force=force, progress=progress_mode()
-        )
-    else:
-        r = run(
-            db,
-            resources.resolve(scenario),
-            out,
-            options=opts,
-            force=force,
-            progress=progress_mode(),
-        )
+    sinks = ()
+    if live:
+        from vortexnav.io.live import LiveSink
+
+        sinks = (LiveSink(port),)
+        click.echo(f"live view: open {sinks[0].url} in the Foxglove app", err=True)
+    try:
+        if recording is not None:
+            r = replay_recording(
+                recording,
+                db,
+                out,
+                options=opts,
+                force=force,
+                progress=progress_mode(),
+                sinks=sinks,
+            )
+        else:
+            r = run(
+                db,
+                resources.resolve(scenario),
+                out,
+                options=opts,
+                force=force,
+                progress=progress_mode(),
+                sinks=sinks,
+            )
+    finally:
+        for sink in sinks:
+            sink.close()
     e = "n/a" if math.isnan(r.e_mean_px) else f"{r.e_mean_px:.1f} px"
     click.echo(
         f"replay: {r.stop_reason}, {r.key_images_reached} key images, {r.steps} steps, "

@@ -17,12 +17,11 @@ from __future__ import annotations
 import json
 import logging
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from vortexnav import __version__
 from vortexnav.actuators import ActuatedPlatform, ActuatorLimits
@@ -37,6 +36,7 @@ from vortexnav.nav.platform import VISION_MODES, Platform, SimPlatform, StageClo
 from vortexnav.nav.switching import SWITCH_RULES, make_switch_rule
 from vortexnav.nav.types import NavOutput, Observation
 from vortexnav.params import Params
+from vortexnav.progress import Progress, ProgressMode
 
 log = logging.getLogger(__name__)
 
@@ -268,7 +268,8 @@ def replay(
     *,
     options: ReplayOptions | None = None,
     force: bool = False,
-    progress: bool | None = None,
+    progress: ProgressMode | bool | None = None,
+    sinks: Sequence = (),
 ) -> ReplayResult:
     """Replay the database's visual path in a scenario and record it to ``out`` (MCAP).
 
@@ -277,6 +278,9 @@ def replay(
         scenario: a :class:`vortexnav.world.Scenario` or the path of a scenario TOML file.
         out: recording to write (temporary name, renamed when complete).
         options: see :class:`ReplayOptions`.
+        progress: see :mod:`vortexnav.progress` (key images reached).
+        sinks: also stream every recorded message there (e.g. a
+            :class:`vortexnav.io.live.LiveSink`).
     """
     from vortexnav.database import load_database
     from vortexnav.io.writer import Recorder
@@ -298,7 +302,6 @@ def replay(
     stop = StopRule(max(1, round(options.lost_timeout_s / p.dt)), options.stop_on_collision)
     meta = run_metadata(options, scn, db, db_path)
     clock = StageClock()
-    show = None if progress is None else not progress
     with (
         SimPlatform(
             scn.world,
@@ -310,8 +313,8 @@ def replay(
             vision=options.vision,
             image_rate_hz=options.image_rate_hz,
         ) as sim_platform,
-        Recorder(out, force=force) as rec,
-        tqdm(total=db.n_keys, disable=show, desc=f"replay {scn.name}", unit="key") as bar,
+        Recorder(out, force=force, sinks=sinks) as rec,
+        Progress(db.n_keys, f"replay {scn.name}", "key", progress) as bar,
     ):
         platform = sim_platform
         if options.actuators is not None:  # opt-in: limits between law (13) and the robot
@@ -371,7 +374,8 @@ def replay_recording(
     *,
     options: ReplayOptions | None = None,
     force: bool = False,
-    progress: bool | None = None,
+    progress: ProgressMode | bool | None = None,
+    sinks: Sequence = (),
 ) -> ReplayResult:
     """Run the navigator open loop on a recorded drive and record, at every frame, what it
     would have commanded (``/control``, ``/grid``, ``/vortex``, ``/key_image``) beside the
@@ -414,10 +418,9 @@ def replay_recording(
         if key in source:
             meta[key] = source[key]
     clock = StageClock()
-    show = None if progress is None else not progress
     with (
-        Recorder(out, force=force) as rec,
-        tqdm(total=db.n_keys, disable=show, desc="open loop", unit="key") as bar,
+        Recorder(out, force=force, sinks=sinks) as rec,
+        Progress(db.n_keys, "open loop", "key", progress) as bar,
     ):
         spec = navigator.avoidance.spec
         logger = RunLogger([rec], dt=p.dt, db=db, grid_geometry=(spec.cell_size, spec.lateral))

@@ -64,6 +64,8 @@ class Recorder:
             at most the last, incomplete chunk (see ``Recording(..., allow_truncated=True)``).
         compression: "zstd" (default), "lz4" or "none".
         inputs: files the recording must not replace (the run's inputs), even with ``force``.
+        sinks: objects that get every channel and message as written (serialized bytes, same
+            schemas), e.g. :class:`vortexnav.io.live.LiveSink`; they are not closed here.
 
     Every writing method takes ``t_ns``, the simulated time in integer nanoseconds, used as the
     message's header timestamp, log time and publish time. Times must not decrease on a topic.
@@ -77,6 +79,7 @@ class Recorder:
         chunk_size: int = 256 * 1024,
         compression: str = "zstd",
         inputs: Iterable[str | os.PathLike[str]] = (),
+        sinks: Sequence[Any] = (),
     ) -> None:
         if compression not in _COMPRESSION:
             raise ValueError(
@@ -103,6 +106,9 @@ class Recorder:
         self._last_t: dict[str, int] = {}
         self._json_schema: dict[str, dict[str, Any]] = {}
         self._closed = False
+        self._sinks = tuple(sinks)
+        self._topic_of: dict[int, str] = {}
+        self._schema_records: dict[int, tuple[str, str, bytes]] = {}
 
     # ------------------------------------------------------------------ life cycle
 
@@ -180,6 +186,20 @@ class Recorder:
         channel_id = register()
         self._channels[topic] = (channel_id, schema_name)
         self._sequence[channel_id] = 0
+        self._topic_of[channel_id] = topic
+        return channel_id
+
+    def _register_schema(self, *, name: str, encoding: str, data: bytes) -> int:
+        schema_id = self._writer.register_schema(name=name, encoding=encoding, data=data)
+        self._schema_records[schema_id] = (name, encoding, data)
+        return schema_id
+
+    def _register_channel(self, *, topic: str, message_encoding: str, schema_id: int) -> int:
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding=message_encoding, schema_id=schema_id
+        )
+        for sink in self._sinks:
+            sink.add_channel(topic, *self._schema_records[schema_id], message_encoding)
         return channel_id
 
     def _add(self, channel_id: int, t: int, data: bytes) -> None:
@@ -188,6 +208,8 @@ class Recorder:
         self._writer.add_message(
             channel_id=channel_id, log_time=t, data=data, publish_time=t, sequence=seq
         )
+        for sink in self._sinks:
+            sink.log(self._topic_of[channel_id], t, data)
 
     def write_proto(self, t_ns: int, topic: str, message: Any) -> None:
         """Write any protobuf message (e.g. another Foxglove schema) on ``topic`` at ``t_ns``."""
@@ -199,11 +221,11 @@ class Recorder:
             schema_id = self._schemas.get(name)
             if schema_id is None:
                 fds = build_file_descriptor_set(type(message))
-                schema_id = self._writer.register_schema(
+                schema_id = self._register_schema(
                     name=name, encoding="protobuf", data=fds.SerializeToString(deterministic=True)
                 )
                 self._schemas[name] = schema_id
-            return self._writer.register_channel(
+            return self._register_channel(
                 topic=topic, message_encoding="protobuf", schema_id=schema_id
             )
 
@@ -386,14 +408,12 @@ class Recorder:
         name = schema["title"]
 
         def register() -> int:
-            schema_id = self._writer.register_schema(
+            schema_id = self._register_schema(
                 name=name,
                 encoding="jsonschema",
                 data=json.dumps(schema, separators=(",", ":")).encode(),
             )
-            return self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=schema_id
-            )
+            return self._register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
 
         channel_id = self._channel(topic, name, register)
         self._json_schema[topic] = schema
