@@ -51,6 +51,29 @@ def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
     click.echo(f"teach: {r.steps} steps, {r.length_m:.1f} m in {r.duration_s:.1f} s -> {r.path}")
 
 
+def topic_options(fn):
+    """--image-topic, --info-topic, --scan-topic, --pose-topic (recordings of other programs)."""
+    from vortexnav.io.source import ROLES
+
+    for role in reversed(tuple(ROLES)):
+        fn = click.option(
+            f"--{role}-topic",
+            f"{role}_topic",
+            default=None,
+            metavar="TOPIC",
+            help=f"The {role} topic ({', '.join(ROLES[role])}); default: the only one.",
+        )(fn)
+    return fn
+
+
+def _topics(names: dict):
+    """A Topics from the --*-topic options, None when none is given."""
+    from vortexnav.io.source import Topics
+
+    chosen = {k.removesuffix("_topic"): v for k, v in names.items() if v is not None}
+    return Topics(**chosen) if chosen else None
+
+
 @click.command("build-db")
 @click.argument("recording", type=click.Path(dir_okay=False))
 @click.option(
@@ -81,8 +104,10 @@ def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
     default="ideal",
     show_default=True,
     help="Front-end: ideal matching of /camera/features (the paper's), or ORB / SIFT keypoints "
-    "detected on /camera/image (then /camera/features is not needed).",
+    "detected on the camera images (then /camera/features is not needed; the only choice for "
+    "a recording made by another program, e.g. a ROS 2 bag).",
 )
+@topic_options
 @click.option("--force", is_flag=True, help="Replace an existing non-empty --out.")
 def build_db(
     recording: str,
@@ -92,18 +117,37 @@ def build_db(
     min_shared: float | None,
     features: str,
     force: bool,
+    **topic_names: str | None,
 ) -> None:
     """Select key images from a teach recording and store their features (no simulator).
 
     The next key image is the first frame --spacing-m past the last one, or --spacing-px of
-    image error from it, or sharing less than --min-shared of its features.
+    image error from it, or sharing less than --min-shared of its features (defaults: those of
+    the front-end).
+
+    The recording may be vortexnav's own, a ROS 2 bag (rosbag2 MCAP storage: sensor_msgs
+    Image or CompressedImage, CameraInfo, nav_msgs Odometry or geometry_msgs PoseStamped) or
+    a Foxglove-schema MCAP of another program; topics are detected when there is one of each
+    type, else named with the --*-topic options. Example for a real bag:
+
+    \b
+        vortexnav build-db bag/bag_0.mcap --features orb --image-topic /camera/image_raw
+        --out runs/robot-db
     """
     from vortexnav.database import SelectionRule, build_database
 
     given = {"spacing_m": spacing_m, "max_e_px": spacing_px, "min_shared": min_shared}
-    rule = SelectionRule(**{k: v for k, v in given.items() if v is not None})
+    given = {k: v for k, v in given.items() if v is not None}
+    rule = SelectionRule(**given) if given else None  # None: the default of the front-end
+    topics = _topics(topic_names)
     db = build_database(
-        recording, out, rule=rule, force=force, features=features, progress=progress_mode()
+        recording,
+        out,
+        rule=rule,
+        force=force,
+        features=features,
+        topics=topics,
+        progress=progress_mode(),
     )
     click.echo(f"build-db: {db.n_keys} key images ({db.frontend}) -> {db.path}")
 

@@ -120,3 +120,40 @@ def test_a_replay_recording_prefers_vortexnav_topics(teach_mcap, tmp_path):
     (frame,) = src.frames()
     assert frame.pose == pytest.approx((1.0, 2.0, 0.5))
     assert frame.scan is None
+
+
+def test_build_db_on_a_ros2_bag_gives_the_native_key_poses(teach_mcap, tmp_path):
+    from click.testing import CliRunner
+
+    from vortexnav.cli.main import cli
+    from vortexnav.database import build_database, load_database
+
+    native = build_database(teach_mcap, tmp_path / "native", features="orb", progress=False)
+    bag = write_ros2_bag(teach_mcap, tmp_path / "bag.mcap")
+    r = CliRunner().invoke(
+        cli, ["build-db", str(bag), "--features", "orb", "--out", str(tmp_path / "ros2")]
+    )
+    assert r.exit_code == 0, r.output
+    ros2 = load_database(tmp_path / "ros2")
+    assert ros2.n_keys == native.n_keys > 10
+    np.testing.assert_allclose(ros2.key_poses, native.key_poses, rtol=0, atol=1e-12)
+    offset = ros2.keys[0].t_ns - native.keys[0].t_ns
+    assert offset == 1_700_000_000_000_000_000
+    assert [k.t_ns - offset for k in ros2.keys] == [k.t_ns for k in native.keys]
+    for a, b in zip(ros2.keys, native.keys, strict=True):
+        np.testing.assert_array_equal(a.uv_px, b.uv_px)
+
+
+def test_build_db_errors_on_foreign_recordings(teach_mcap, tmp_path):
+    from click.testing import CliRunner
+
+    from vortexnav.cli.main import cli
+
+    bag = write_ros2_bag(teach_mcap, tmp_path / "two.mcap", extra_image_topic="/camera/ir/image")
+    run = CliRunner().invoke
+    r = run(cli, ["build-db", str(bag), "--features", "orb", "--out", str(tmp_path / "a")])
+    assert r.exit_code == 2
+    line = r.output.strip().splitlines()[-1]
+    assert line.startswith("Error: ") and "--image-topic" in line and "/camera/ir/image" in line
+    r = run(cli, ["build-db", str(bag), "--out", str(tmp_path / "b")])
+    assert r.exit_code == 2 and "--features orb or sift" in r.output

@@ -280,30 +280,42 @@ def build_database(
     if rule is None:
         rule = SelectionRule() if ideal else SelectionRule(min_shared=IMAGE_MIN_SHARED)
     check_output_path(out, force, directory=True, inputs=[recording_path])
-    recording = Recording.open(recording_path)
-    needed = ["/camera/image", "/camera/calibration", "/robot/pose"]
-    recording.require_topics(needed + ([FEATURES_TOPIC] if ideal else []))
-    meta = recording.require_stage("teach")
-    recording.check_times(["/camera/image", "/robot/pose"] + ([FEATURES_TOPIC] if ideal else []))
-    calib = None
-    for _, _, msg in recording.messages(["/camera/calibration"]):
-        calib = msg
-        break
-    if calib is None:
-        raise RecordingError(f"{recording_path}: no /camera/calibration message")
-    camera = {
-        "width": int(calib.width),
-        "height": int(calib.height),
-        "fx": float(calib.K[0]),
-        "fy": float(calib.K[4]),
-        "cx": float(calib.K[2]),
-        "cy": float(calib.K[5]),
-    }
-    frames = []
-    with Progress(recording.message_count("/camera/image"), "build-db", "frames", progress) as bar:
-        for frame in read_frames(recording, features=ideal):
-            frames.append(frame)
-            bar.update(1)
+    if not ideal:
+        camera, frames, meta = _source_frames(recording_path, topics, progress)
+    else:
+        if topics is not None:
+            raise DatabaseError("topics: only with image features (features orb or sift)")
+        recording = Recording.open(recording_path)
+        if "vortexnav" not in recording.metadata:
+            raise RecordingError(
+                f"{recording_path}: not a vortexnav teach recording (no 'vortexnav' metadata "
+                "record), so it has no ideal features: use image features (--features orb or "
+                "sift)"
+            )
+        needed = ["/camera/image", "/camera/calibration", "/robot/pose", FEATURES_TOPIC]
+        recording.require_topics(needed)
+        meta = recording.require_stage("teach")
+        recording.check_times(["/camera/image", "/robot/pose", FEATURES_TOPIC])
+        calib = None
+        for _, _, msg in recording.messages(["/camera/calibration"]):
+            calib = msg
+            break
+        if calib is None:
+            raise RecordingError(f"{recording_path}: no /camera/calibration message")
+        camera = {
+            "width": int(calib.width),
+            "height": int(calib.height),
+            "fx": float(calib.K[0]),
+            "fy": float(calib.K[4]),
+            "cx": float(calib.K[2]),
+            "cy": float(calib.K[5]),
+        }
+        frames = []
+        n = recording.message_count("/camera/image")
+        with Progress(n, "build-db", "frames", progress) as bar:
+            for frame in read_frames(recording, features=True):
+                frames.append(frame)
+                bar.update(1)
     if len(frames) < 2:
         raise RecordingError(f"{recording_path}: /camera/image: {len(frames)} frame(s), need >= 2")
     extra: dict = {}
@@ -355,40 +367,6 @@ def build_database(
     return load_database(out)
 
 
-def _native_frames(recording_path, progress) -> tuple[dict, list[Frame], dict]:
-    """Camera, frames with ideal features and metadata of a vortexnav teach recording."""
-    from vortexnav.io.reader import Recording
-    from vortexnav.progress import Progress
-
-    recording = Recording.open(recording_path)
-    recording.require_topics(
-        ["/camera/image", "/camera/calibration", "/robot/pose", FEATURES_TOPIC]
-    )
-    meta = recording.metadata.get("vortexnav")
-    if meta is None:
-        raise RecordingError(f"{recording_path}: no 'vortexnav' metadata record")
-    calib = None
-    for _, _, msg in recording.messages(["/camera/calibration"]):
-        calib = msg
-        break
-    if calib is None:
-        raise RecordingError(f"{recording_path}: no /camera/calibration message")
-    camera = {
-        "width": int(calib.width),
-        "height": int(calib.height),
-        "fx": float(calib.K[0]),
-        "fy": float(calib.K[4]),
-        "cx": float(calib.K[2]),
-        "cy": float(calib.K[5]),
-    }
-    frames = []
-    with Progress(recording.message_count("/camera/image"), "build-db", "frames", progress) as bar:
-        for frame in read_frames(recording):
-            frames.append(frame)
-            bar.update(1)
-    return camera, frames, meta
-
-
 def _source_frames(recording_path, topics, progress) -> tuple[dict, list[Frame], dict]:
     """Camera, frames (images and poses, no ideal features) and metadata of any recording
     :mod:`vortexnav.io.source` reads: vortexnav's own, a ROS 2 bag, a Foxglove-schema MCAP."""
@@ -396,6 +374,10 @@ def _source_frames(recording_path, topics, progress) -> tuple[dict, list[Frame],
     from vortexnav.progress import Progress
 
     source = open_source(recording_path, topics, need=("image", "info", "pose"))
+    meta = source.recording.metadata.get("vortexnav", {})
+    if source.native:  # vortexnav's own recording: checked as the ideal path checks it
+        meta = source.recording.require_stage("teach")
+        source.recording.check_times([source.topics["image"], source.topics["pose"]])
     intr = source.intrinsics()
     if intr is None:
         raise RecordingError(f"{recording_path}: no message on {source.topics['info']}")
@@ -414,7 +396,7 @@ def _source_frames(recording_path, topics, progress) -> tuple[dict, list[Frame],
             frames.append(Frame(f.t_ns, np.zeros(0, np.int64), none, none, f.jpeg(), f.pose))
             bar.update(1)
     frames.sort(key=lambda f: f.t_ns)
-    return camera, frames, source.recording.metadata.get("vortexnav", {})
+    return camera, frames, meta
 
 
 def _image_keys(frames: list[Frame], camera: dict, rule: SelectionRule, kind: str, vision: dict):
