@@ -44,6 +44,23 @@ def _client(url: str, stop: threading.Event, counts: dict) -> None:
                 counts["bytes"] = counts.get("bytes", 0) + len(frame)
 
 
+class _Timed:
+    """The sink, with the time spent in its calls (in the replay's thread) added up."""
+
+    def __init__(self, sink) -> None:
+        self.sink, self.seconds = sink, 0.0
+
+    def add_channel(self, *args) -> None:
+        t0 = time.perf_counter()
+        self.sink.add_channel(*args)
+        self.seconds += time.perf_counter() - t0
+
+    def log(self, *args) -> None:
+        t0 = time.perf_counter()
+        self.sink.log(*args)
+        self.seconds += time.perf_counter() - t0
+
+
 def _run(db, scenario, out, max_time, live: bool) -> dict:
     from vortexnav.io.live import LiveSink
     from vortexnav.replay import ReplayOptions, replay
@@ -60,9 +77,11 @@ def _run(db, scenario, out, max_time, live: bool) -> dict:
             th = threading.Thread(target=_client, args=(sink.url, stop, counts), daemon=True)
             th.start()
             time.sleep(0.5)
+            timed = _Timed(sink)
             t0 = time.perf_counter()
-            r = replay(db, scenario, out, options=opts, force=True, progress=False, sinks=(sink,))
+            r = replay(db, scenario, out, options=opts, force=True, progress=False, sinks=(timed,))
             wall = time.perf_counter() - t0
+            counts["sink_s"] = timed.seconds
             time.sleep(0.5)
             stop.set()
             th.join(5)
@@ -71,6 +90,7 @@ def _run(db, scenario, out, max_time, live: bool) -> dict:
         "rtf": r.steps / 30.0 / wall,
         "logging_ms": 1000 * r.timings_s.get("logging", 0.0) / r.steps,
         "step_ms": 1000 * wall / r.steps,
+        "sink_ms": 1000 * counts.get("sink_s", 0.0) / r.steps,
         "received": counts.get("messages", 0),
         "received_mb": counts.get("bytes", 0) / 1e6,
     }
@@ -102,7 +122,8 @@ def main() -> None:
                 f"{'live' if live else 'file'}: real-time factor {row['rtf']:.2f}x, "
                 f"{row['step_ms']:.2f} ms/step, logging {row['logging_ms']:.3f} ms/step"
                 + (
-                    f", client got {row['received']} messages ({row['received_mb']:.1f} MB)"
+                    f", sink {row['sink_ms']:.3f} ms/step, client got {row['received']} "
+                    f"messages ({row['received_mb']:.1f} MB)"
                     if live
                     else ""
                 )
@@ -110,7 +131,7 @@ def main() -> None:
     med = {
         live: {
             k: statistics.median(r[k] for r in rows if r["live"] == live)
-            for k in ("rtf", "logging_ms", "step_ms")
+            for k in ("rtf", "logging_ms", "step_ms", "sink_ms")
         }
         for live in (False, True)
     }
@@ -118,7 +139,9 @@ def main() -> None:
     print(
         f"median real-time factor: {med[False]['rtf']:.2f}x without, {med[True]['rtf']:.2f}x "
         f"with --live ({100 * cost:+.1f} % lower); logging {med[False]['logging_ms']:.3f} -> "
-        f"{med[True]['logging_ms']:.3f} ms/step (target: at most 10 % lower)"
+        f"{med[True]['logging_ms']:.3f} ms/step; the sink's calls {med[True]['sink_ms']:.3f} "
+        f"ms/step = {100 * med[True]['sink_ms'] / med[False]['step_ms']:.1f} % of a step "
+        "(target: at most 10 % lower)"
     )
 
 

@@ -51,8 +51,21 @@ _DEFS = {
         "geometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n"
     ),
     "geometry_msgs/msg/PoseStamped": "std_msgs/Header header\ngeometry_msgs/Pose pose\n",
+    "geometry_msgs/Transform": "Vector3 translation\nQuaternion rotation\n",
+    "geometry_msgs/TransformStamped": (
+        "std_msgs/Header header\nstring child_frame_id\nTransform transform\n"
+    ),
+    "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
 }
 _DEPS = {
+    "tf2_msgs/msg/TFMessage": [
+        "geometry_msgs/TransformStamped",
+        "std_msgs/Header",
+        "builtin_interfaces/Time",
+        "geometry_msgs/Transform",
+        "geometry_msgs/Vector3",
+        "geometry_msgs/Quaternion",
+    ],
     "sensor_msgs/msg/Image": ["std_msgs/Header", "builtin_interfaces/Time"],
     "sensor_msgs/msg/CompressedImage": ["std_msgs/Header", "builtin_interfaces/Time"],
     "sensor_msgs/msg/CameraInfo": [
@@ -126,7 +139,8 @@ def write_ros2_bag(
     from mcap_ros2.writer import Writer
 
     rec = Recording.open(native)
-    topics = ["/camera/image", "/camera/calibration", "/scan", "/robot/pose"]
+    topics = ["/camera/image", "/camera/calibration", "/scan", "/robot/pose", "/tf"]
+    static_sent = False
     out = Path(out)
     with open(out, "wb") as f, Writer(f) as w:
         img_type = "sensor_msgs/msg/Image" if raw_images else "sensor_msgs/msg/CompressedImage"
@@ -137,6 +151,7 @@ def write_ros2_bag(
                 "sensor_msgs/msg/CameraInfo",
                 "sensor_msgs/msg/LaserScan",
                 pose_type,
+                "tf2_msgs/msg/TFMessage",
             }
         }
         for topic, t_sim, msg in rec.messages(topics):
@@ -201,6 +216,30 @@ def write_ros2_bag(
                     "intensities": [],
                 }
                 w.write_message(scan_topic, schemas["sensor_msgs/msg/LaserScan"], m, log_time=log_t)
+            elif topic == "/tf":  # the scanner mount once on /tf_static, the rest on /tf
+                static, moving = [], []
+                for tf in msg.transforms:
+                    tv, q = tf.translation, tf.rotation
+                    ts = {
+                        "header": _header(t, tf.parent_frame_id),
+                        "child_frame_id": tf.child_frame_id,
+                        "transform": {
+                            "translation": {"x": tv.x, "y": tv.y, "z": tv.z},
+                            "rotation": {"x": q.x, "y": q.y, "z": q.z, "w": q.w},
+                        },
+                    }
+                    (static if tf.child_frame_id == "scanner" else moving).append(ts)
+                if static and not static_sent:
+                    w.write_message(
+                        "/tf_static",
+                        schemas["tf2_msgs/msg/TFMessage"],
+                        {"transforms": static},
+                        log_time=log_t,
+                    )
+                    static_sent = True
+                w.write_message(
+                    "/tf", schemas["tf2_msgs/msg/TFMessage"], {"transforms": moving}, log_time=log_t
+                )
             else:
                 p, q = msg.pose.position, msg.pose.orientation
                 theta = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y**2 + q.z**2))

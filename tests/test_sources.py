@@ -42,7 +42,14 @@ def test_ros2_bag_compressed_gives_the_native_frames(native_frames, teach_mcap, 
         "pose": "/odom",
     }
     assert src.n_frames == len(native_frames)
-    _same(native_frames, list(src.frames()), scan_tol=1e-7)  # LaserScan ranges are float32
+    assert set(src.tf_topics) == {"/tf", "/tf_static"}
+    frames = list(src.frames())
+    _same(native_frames, frames, scan_tol=1e-7)  # LaserScan ranges are float32
+    for fa, fb in ((native_frames[0], frames[0]), (native_frames[-1], frames[-1])):
+        for edge in (("base_link", "scanner"), ("base_link", "camera_pan"), ("world", "base_link")):
+            (xa, qa), (xb, qb) = fa.transform(*edge), fb.transform(*edge)
+            np.testing.assert_array_equal(xa, xb)
+            np.testing.assert_array_equal(qa, qb)
 
 
 def test_ros2_bag_raw_images_and_pose_stamped(native_frames, teach_mcap, tmp_path):

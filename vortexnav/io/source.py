@@ -16,6 +16,10 @@ Topics per role, by message type (ROS 2 or Foxglove schema):
 - pose (``--pose-topic``): ``nav_msgs/msg/Odometry``, ``geometry_msgs/msg/PoseStamped``,
   ``foxglove.PoseInFrame``.
 
+Transforms: every ``tf2_msgs/msg/TFMessage`` or ``foxglove.FrameTransforms`` topic (``/tf``
+and ``/tf_static`` together) is read; a frame carries, per (parent, child) edge, the latest
+transform at or before it (e.g. the scanner mount, the camera pan).
+
 A role's topic is the one named by its option; without it, the only topic of a fitting type
 (in a vortexnav recording, vortexnav's own topic when several fit). A missing or ambiguous
 topic is a :class:`~vortexnav.errors.RecordingError` that lists the candidates. No metadata
@@ -53,6 +57,8 @@ ROLES: dict[str, tuple[str, ...]] = {
     "pose": ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped", "foxglove.PoseInFrame"),
 }
 OPTIONS = {r: f"--{r}-topic" for r in ROLES}
+#: transform topics: every one of these types is read (``/tf`` and ``/tf_static`` together)
+TF_TYPES = ("tf2_msgs/msg/TFMessage", "foxglove.FrameTransforms")
 #: vortexnav's own topics, preferred in its own recordings when a role has several candidates
 NATIVE_TOPICS = {
     "image": "/camera/image",
@@ -128,6 +134,14 @@ class SourceFrame:
     scan_dt_ns: int | None = None
     pose_dt_ns: int | None = None
     source: str = field(default="", repr=False)
+    transforms: tuple = field(default=(), repr=False)
+
+    def transform(self, parent: str, child: str):
+        """(translation (3,), quaternion xyzw (4,)) of ``child`` in ``parent``, or None."""
+        for p, c, xyz, q in self.transforms:
+            if (p, c) == (parent, child):
+                return xyz, q
+        return None
 
     def rgb(self) -> np.ndarray:
         """(H, W, 3) uint8 RGB."""
@@ -253,6 +267,23 @@ def _image(kind: str, msg: Any) -> tuple[bytes, str, int, int, int]:
 # ---------------------------------------------------------------- the source
 
 
+def _transforms(kind: str, msg: Any) -> list[tuple[int, str, str, np.ndarray, np.ndarray]]:
+    """(t_ns, parent, child, translation (3,), quaternion xyzw (4,)) of each transform."""
+    out = []
+    for tf in msg.transforms:
+        if kind == "tf2_msgs/msg/TFMessage":
+            t = _stamp_ns(tf)
+            parent, child = str(tf.header.frame_id), str(tf.child_frame_id)
+            tv, q = tf.transform.translation, tf.transform.rotation
+        else:
+            ts = tf.timestamp
+            t = int(ts.seconds) * 1_000_000_000 + int(ts.nanos)
+            parent, child = str(tf.parent_frame_id), str(tf.child_frame_id)
+            tv, q = tf.translation, tf.rotation
+        out.append((t, parent, child, np.array([tv.x, tv.y, tv.z]), np.array([q.x, q.y, q.z, q.w])))
+    return out
+
+
 def _nearest(times: list[int], t: int) -> int:
     i = bisect.bisect_left(times, t)
     if i == 0:
@@ -293,6 +324,8 @@ class RecordingSource:
             self.topics[role] = topic
             if topic is not None:
                 self.types[role] = types[topic]
+        self.tf_topics = tuple(t for t, s in types.items() if s in TF_TYPES)
+        self._tf_type = {t: types[t] for t in self.tf_topics}
         encodings = {self.recording.topics.get(t) for t in self.topics.values() if t}
         self.kind = "ros2" if any("/msg/" in _type_name(e or "") for e in encodings) else "foxglove"
         self._side: dict[str, tuple[list[int], list[Any]]] | None = None
@@ -361,6 +394,15 @@ class RecordingSource:
                         ) from None
                 items.sort(key=lambda x: x[0])
                 side[role] = ([t for t, _ in items], [v for _, v in items])
+            edges: dict[tuple[str, str], list] = {}
+            for topic in self.tf_topics:
+                for _, log_ns, msg in self.recording.messages([topic]):
+                    for t, parent, child, xyz, q in _transforms(self._tf_type[topic], msg):
+                        edges.setdefault((parent, child), []).append((t or log_ns, xyz, q))
+            side["tf"] = {
+                edge: ([t for t, _, _ in v], [(xyz, q) for _, xyz, q in v])
+                for edge, v in ((e, sorted(v, key=lambda x: x[0])) for e, v in edges.items())
+            }
             self._side = side
         return self._side
 
@@ -394,6 +436,11 @@ class RecordingSource:
                 times, values = side["pose"]
                 i = _nearest(times, t)
                 pose, pose_dt = values[i], times[i] - t
+            tfs = []
+            for (parent, child), (times, values) in side["tf"].items():
+                i = bisect.bisect_right(times, t) - 1  # latest at or before the frame
+                if i >= 0:
+                    tfs.append((parent, child, *values[i]))
             yield SourceFrame(
                 index,
                 t,
@@ -408,6 +455,7 @@ class RecordingSource:
                 scan_dt,
                 pose_dt,
                 source=str(self.path),
+                transforms=tuple(tfs),
             )
 
 
