@@ -170,9 +170,9 @@ def build_db(
     "--from-recording",
     "recording",
     type=click.Path(dir_okay=False),
-    help="Instead of simulating, run the navigator open loop on this recorded drive (MCAP with "
-    "/camera/image, /camera/calibration, /camera/features, /scan, /robot/pose) and log what it "
-    "would have commanded at every frame.",
+    help="Instead of simulating, run the navigator open loop on this recorded drive and log what "
+    "it would have commanded at every frame: a vortexnav recording, or a ROS 2 bag / Foxglove "
+    "MCAP of another program (then with a database of image features; topics as for build-db).",
 )
 @click.option(
     "--out", required=True, type=click.Path(dir_okay=False), help="MCAP recording to write."
@@ -215,6 +215,7 @@ def build_db(
     type=positive(),
     help="Time limit [s], at least one control period (default: 2 x the teach time + 10 s).",
 )
+@topic_options
 @click.option(
     "--live",
     is_flag=True,
@@ -243,6 +244,7 @@ def replay(
     live: bool,
     port: int,
     force: bool,
+    **topic_names: str | None,
 ) -> None:
     """Replay the taught visual path among a scenario's obstacles, closed loop, to MCAP (or,
     with --from-recording, open loop on a recorded drive)."""
@@ -284,6 +286,7 @@ def replay(
                 force=force,
                 progress=progress_mode(),
                 sinks=sinks,
+                topics=_topics(topic_names),
             )
         else:
             r = run(

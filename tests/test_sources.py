@@ -164,3 +164,97 @@ def test_build_db_errors_on_foreign_recordings(teach_mcap, tmp_path):
     assert line.startswith("Error: ") and "--image-topic" in line and "/camera/ir/image" in line
     r = run(cli, ["build-db", str(bag), "--out", str(tmp_path / "b")])
     assert r.exit_code == 2 and "--features orb or sift" in r.output
+
+
+class _ImageFrontEnd:
+    """Test-side image front-end over vision's ImageMatcher (the same on both recordings)."""
+
+    name = "orb"
+
+    def __init__(self, db) -> None:
+        from vortexnav.vision.features import DetectorSpec
+        from vortexnav.vision.frontend import ImageMatcher, Intrinsics
+
+        self.intr = Intrinsics.from_dict(db.camera)
+        self.matcher = ImageMatcher(self.intr, DetectorSpec(kind="orb"))
+
+    def match(self, obs, key):
+        from vortexnav.nav.types import Matches
+        from vortexnav.vision.features import Keypoints
+
+        kp = Keypoints(np.asarray(key.uv_px, np.float32), key.descriptors)
+        pairs = self.matcher.match_image(obs.image, kp).pairs
+        order = np.argsort(pairs.key_index, kind="stable")
+        uv, key_uv = pairs.uv_px[order], pairs.key_uv_px[order]
+        return Matches(
+            ids=pairs.key_index[order],
+            uv_px=uv,
+            key_uv_px=key_uv,
+            XY=self.intr.normalized(uv),
+            key_XY=self.intr.normalized(key_uv),
+        )
+
+
+@pytest.fixture(scope="module")
+def repeat(database, tmp_path_factory):
+    """A short closed-loop replay of A (the native "repeat" recording) and its ROS 2 bag."""
+    from vortexnav.replay import ReplayOptions, replay
+    from vortexnav.resources import scenario
+
+    base = tmp_path_factory.mktemp("repeat")
+    opts = ReplayOptions(max_time_s=4.0)
+    native = replay(database.path, scenario("A"), base / "A.mcap", options=opts, progress=False)
+    return native.path, write_ros2_bag(native.path, base / "A_ros2.mcap")
+
+
+def test_source_platform_observes_what_the_native_platform_does(repeat):
+    from vortexnav.nav.recording import RecordingPlatform
+    from vortexnav.nav.source_platform import SourcePlatform, open_platform
+
+    native_path, bag = repeat
+    native, ros2 = RecordingPlatform(native_path), open_platform(bag)
+    assert isinstance(ros2, SourcePlatform)
+    assert ros2.times_ns == native.times_ns and len(native.times_ns) == 120
+    for t in native.times_ns:
+        a, b = native.observe(t), ros2.observe(t)
+        assert b.features is None and b.camera == a.camera
+        np.testing.assert_allclose(b.pose, a.pose, rtol=0, atol=1e-12)
+        assert b.phi == pytest.approx(a.phi, abs=1e-12)
+        np.testing.assert_array_equal(b.image, a.image)
+        np.testing.assert_allclose(b.scan.points_robot, a.scan.points_robot, atol=2e-6)
+    assert any(native.observe(t).phi != 0 for t in native.times_ns)  # the pan moved
+
+
+def test_replay_from_a_ros2_bag_gives_the_navigators_commands(
+    repeat, teach_mcap, tmp_path, monkeypatch
+):
+    """Open loop on the ROS 2 bag of a repeat = open loop on the native recording, frame by
+    frame (same image front-end on both; the bag's float32 scan ranges move points < 2 um)."""
+    import vortexnav.replay as rp
+    from vortexnav.database import build_database
+    from vortexnav.errors import DatabaseError
+    from vortexnav.io.reader import Recording
+    from vortexnav.nav.navigator import Navigator
+
+    native_path, bag = repeat
+    with pytest.raises(DatabaseError, match="--features orb or sift"):
+        ideal_db = Recording.open(native_path).metadata["vortexnav"]["db_path"]
+        rp.replay_recording(bag, ideal_db, tmp_path / "x.mcap", progress=False)
+    db = build_database(teach_mcap, tmp_path / "orb", features="orb", progress=False)
+
+    def navigator(db, options):
+        p = options.params
+        avoidance = rp.VortexAvoidance.from_params(p)
+        return Navigator(db, p, _ImageFrontEnd(db), avoidance, rp.make_switch_rule("raw", p.tau_px))
+
+    monkeypatch.setattr(rp, "make_navigator", navigator)
+    a = rp.replay_recording(native_path, db.path, tmp_path / "native.mcap", progress=False)
+    b = rp.replay_recording(bag, db.path, tmp_path / "ros2.mcap", progress=False)
+    ca = Recording.open(a.path).control_frame()
+    cb = Recording.open(b.path).control_frame()
+    assert len(ca) == len(cb) == 120  # a command at every frame
+    assert list(cb.t_ns) == list(ca.t_ns)
+    for key in ("key_index", "n_matched", "e_px", "X", "X_hat", "v", "omega", "phi_dot"):
+        np.testing.assert_allclose(cb[key], ca[key], rtol=0, atol=1e-9, err_msg=key)
+    np.testing.assert_allclose(cb["H"], ca["H"], atol=1e-6)
+    assert (ca.n_matched > 0).all()

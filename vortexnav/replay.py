@@ -376,6 +376,7 @@ def replay_recording(
     force: bool = False,
     progress: ProgressMode | bool | None = None,
     sinks: Sequence = (),
+    topics=None,
 ) -> ReplayResult:
     """Run the navigator open loop on a recorded drive and record, at every frame, what it
     would have commanded (``/control``, ``/grid``, ``/vortex``, ``/key_image``) beside the
@@ -388,17 +389,28 @@ def replay_recording(
     on the last frame or before). ``options.max_time_s``, ``lost_timeout_s`` and
     ``stop_on_collision`` do not apply; a recording has no contact sensor (``collision`` is
     false, ``min_clearance`` the cap).
+
+    The recording may also be a ROS 2 bag or a Foxglove-schema MCAP of another program
+    (:class:`~vortexnav.nav.source_platform.SourcePlatform`; ``topics``: a
+    :class:`vortexnav.io.source.Topics`, None: detected); it then needs a database of image
+    features. ``sinks``: also stream every recorded message there.
     """
     from vortexnav.database import load_database
+    from vortexnav.errors import DatabaseError
     from vortexnav.io.reader import file_sha256
     from vortexnav.io.writer import Recorder
-    from vortexnav.nav.recording import RecordingPlatform
+    from vortexnav.nav.source_platform import SourcePlatform, open_platform
 
     options = options or ReplayOptions()
     p = options.params
     db = load_database(db_path)
-    platform = RecordingPlatform(recording)
+    platform = open_platform(recording, topics)
     navigator = make_navigator(db, options)
+    if isinstance(platform, SourcePlatform) and navigator.frontend.name == "ideal":
+        raise DatabaseError(
+            f"{recording}: a recording of another program has no ideal features; replay it "
+            f"with a database of image features (build-db --features orb or sift), not {db_path}"
+        )
     meta = {
         "stage": "open-loop",
         "version": __version__,
@@ -408,6 +420,7 @@ def replay_recording(
         "switch_rule": options.switch_rule,
         "source_recording": str(recording),
         "source_recording_sha256": file_sha256(recording),
+        "source_t0_ns": str(getattr(platform, "t0_ns", 0)),
         "db_path": str(db_path),
         "db_sha256": db.content_sha256,
         "db_source_sha256": db.source_sha256,

@@ -1,0 +1,132 @@
+"""A drive recorded by another program (a ROS 2 bag, a Foxglove-schema MCAP) as a platform.
+
+:class:`SourcePlatform` plays back the frames of a :class:`vortexnav.io.source.RecordingSource`
+open loop, as :class:`~vortexnav.nav.recording.RecordingPlatform` does for vortexnav's own
+recordings: each camera frame is an observation with the image, the intrinsics, the scan and
+the pose joined to it; nothing is applied. Such recordings have no ideal features
+(``Observation.features`` is None): the navigator needs an image front-end (a database built
+with ``--features orb`` or ``sift``).
+
+Times are the frames' stamps less the first one (the run starts at 0 ns, as a vortexnav
+recording does; :attr:`SourcePlatform.t0_ns` is the offset). The camera pan is the yaw of the
+``base_link -> camera_pan`` transform when the recording has it (else 0: a fixed camera); the
+scanner sits ``x`` ahead of R by the ``base_link -> <scan frame>`` transform (else at R, with a
+warning). Readings outside the scan's [range_min, range_max] are no hit.
+"""
+
+from __future__ import annotations
+
+import bisect
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+
+from vortexnav.errors import RecordingError
+from vortexnav.nav.recording import scan_points_robot
+from vortexnav.nav.types import Applied, Command, Intrinsics, Observation, Pose2D, ScanData
+
+log = logging.getLogger(__name__)
+
+ROBOT_FRAME = "base_link"
+PAN_FRAME = "camera_pan"
+
+
+def _yaw(q: np.ndarray) -> float:
+    x, y, z, w = (float(v) for v in q)
+    if x == 0 and y == 0:
+        return 2.0 * math.atan2(z, w)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class SourcePlatform:
+    """Plays back a recording of another program (open loop); see the module docstring.
+
+    Args:
+        path: the MCAP file.
+        topics: a :class:`vortexnav.io.source.Topics` (None: detected).
+        decode_images: decode each frame into ``Observation.image``.
+    """
+
+    def __init__(self, path: str | Path, topics=None, *, decode_images: bool = True) -> None:
+        from vortexnav.io.source import open_source
+
+        self.path = Path(path)
+        self.decode_images = decode_images
+        self.source = open_source(path, topics, need=("image", "info", "scan", "pose"))
+        self.metadata = self.source.recording.metadata
+        self._frames = list(self.source.frames())
+        if not self._frames:
+            raise RecordingError(f"recording {self.path} has no camera frame")
+        self._frames.sort(key=lambda f: f.t_ns)
+        self.t0_ns = self._frames[0].t_ns
+        self.times_ns: tuple[int, ...] = tuple(f.t_ns - self.t0_ns for f in self._frames)
+        scan_frame = self._frames[0].scan.frame_id
+        if self._frames[0].transform(ROBOT_FRAME, scan_frame) is None:
+            log.warning(
+                "%s: no %s -> %s transform: the scanner is taken to be at R",
+                self.path,
+                ROBOT_FRAME,
+                scan_frame,
+            )
+        self._now: Observation | None = None
+
+    def __enter__(self) -> SourcePlatform:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def observe(self, t_ns: int) -> Observation:
+        i = bisect.bisect_right(self.times_ns, t_ns) - 1
+        if i < 0:
+            raise RecordingError(f"{self.path}: no camera frame at or before t = {t_ns} ns")
+        f = self._frames[i]
+        phi = 0.0
+        pan = f.transform(ROBOT_FRAME, PAN_FRAME)
+        if pan is not None:
+            phi = _yaw(pan[1])
+        s = f.scan
+        mount = f.transform(ROBOT_FRAME, s.frame_id)
+        mount_forward = float(mount[0][0]) if mount is not None else 0.0
+        ranges = np.asarray(s.ranges, dtype=float)
+        ranges = np.where(
+            np.isfinite(ranges) & (ranges >= s.range_min) & (ranges <= s.range_max), ranges, np.inf
+        )
+        angles = s.angles
+        c = f.intrinsics
+        self._now = Observation(
+            t_ns=t_ns,
+            pose=Pose2D(*f.pose),
+            phi=phi,
+            scan=ScanData(angles, ranges, scan_points_robot(angles, ranges, mount_forward)),
+            features=None,
+            image=f.rgb() if self.decode_images else None,
+            camera=Intrinsics(c.width, c.height, c.fx, c.fy, c.cx, c.cy),
+            contact=None,
+            transforms=list(f.transforms) or None,
+            image_jpeg=f.jpeg(),
+        )
+        return self._now
+
+    def act(self, command: Command, dt: float) -> Applied:
+        """Nothing moves: the command is returned as if applied (open loop)."""
+        phi = self._now.phi if self._now is not None else 0.0
+        return Applied(command.v, command.omega, command.phi_dot, phi)
+
+
+def open_platform(path: str | Path, topics=None, *, decode_images: bool = True):
+    """The platform that plays ``path`` back: :class:`RecordingPlatform` for a vortexnav
+    recording with its own topics (and no ``topics`` given), else :class:`SourcePlatform`."""
+    from vortexnav.io.reader import Recording
+    from vortexnav.nav.recording import REQUIRED_TOPICS, RecordingPlatform
+
+    rec = Recording.open(path)
+    if (
+        topics is None
+        and "vortexnav" in rec.metadata
+        and all(t in rec.topics for t in REQUIRED_TOPICS)
+    ):
+        return RecordingPlatform(path, decode_images=decode_images)
+    return SourcePlatform(path, topics, decode_images=decode_images)
