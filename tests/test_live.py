@@ -1,9 +1,10 @@
 """The live view: a replay streams its topics to a Foxglove WebSocket client (issue 13).
 
 The client is ``live_client.py`` in its own process (the ``websockets`` package, loopback only,
-every wait bounded); it speaks the Foxglove WebSocket protocol (``foxglove.sdk.v1``, or ``.websocket.v1``): reads the
-server's ``advertise`` of channels, subscribes to ``/control``, and decodes the binary
-``messageData`` frames (opcode 1, subscription id u32, log time u64, payload).
+every wait bounded); it speaks the Foxglove WebSocket protocol (``foxglove.sdk.v1``, or
+``.websocket.v1``): reads the server's ``advertise`` of channels, subscribes to ``/control``,
+and decodes the binary ``messageData`` frames (opcode 1, subscription id u32, log time u64,
+payload).
 """
 
 from __future__ import annotations

@@ -166,35 +166,6 @@ def test_build_db_errors_on_foreign_recordings(teach_mcap, tmp_path):
     assert r.exit_code == 2 and "--features orb or sift" in r.output
 
 
-class _ImageFrontEnd:
-    """Test-side image front-end over vision's ImageMatcher (the same on both recordings)."""
-
-    name = "orb"
-
-    def __init__(self, db) -> None:
-        from vortexnav.vision.features import DetectorSpec
-        from vortexnav.vision.frontend import ImageMatcher, Intrinsics
-
-        self.intr = Intrinsics.from_dict(db.camera)
-        self.matcher = ImageMatcher(self.intr, DetectorSpec(kind="orb"))
-
-    def match(self, obs, key):
-        from vortexnav.nav.types import Matches
-        from vortexnav.vision.features import Keypoints
-
-        kp = Keypoints(np.asarray(key.uv_px, np.float32), key.descriptors)
-        pairs = self.matcher.match_image(obs.image, kp).pairs
-        order = np.argsort(pairs.key_index, kind="stable")
-        uv, key_uv = pairs.uv_px[order], pairs.key_uv_px[order]
-        return Matches(
-            ids=pairs.key_index[order],
-            uv_px=uv,
-            key_uv_px=key_uv,
-            XY=self.intr.normalized(uv),
-            key_XY=self.intr.normalized(key_uv),
-        )
-
-
 @pytest.fixture(scope="module")
 def repeat(database, tmp_path_factory):
     """A short closed-loop replay of A (the native "repeat" recording) and its ROS 2 bag."""
@@ -225,29 +196,20 @@ def test_source_platform_observes_what_the_native_platform_does(repeat):
     assert any(native.observe(t).phi != 0 for t in native.times_ns)  # the pan moved
 
 
-def test_replay_from_a_ros2_bag_gives_the_navigators_commands(
-    repeat, teach_mcap, tmp_path, monkeypatch
-):
+def test_replay_from_a_ros2_bag_gives_the_navigators_commands(repeat, teach_mcap, tmp_path):
     """Open loop on the ROS 2 bag of a repeat = open loop on the native recording, frame by
-    frame (same image front-end on both; the bag's float32 scan ranges move points < 2 um)."""
+    frame (the image front-end the database names; the bag's float32 scan ranges move points
+    by < 2 um)."""
     import vortexnav.replay as rp
     from vortexnav.database import build_database
     from vortexnav.errors import DatabaseError
     from vortexnav.io.reader import Recording
-    from vortexnav.nav.navigator import Navigator
 
     native_path, bag = repeat
     with pytest.raises(DatabaseError, match="--features orb or sift"):
         ideal_db = Recording.open(native_path).metadata["vortexnav"]["db_path"]
         rp.replay_recording(bag, ideal_db, tmp_path / "x.mcap", progress=False)
     db = build_database(teach_mcap, tmp_path / "orb", features="orb", progress=False)
-
-    def navigator(db, options):
-        p = options.params
-        avoidance = rp.VortexAvoidance.from_params(p)
-        return Navigator(db, p, _ImageFrontEnd(db), avoidance, rp.make_switch_rule("raw", p.tau_px))
-
-    monkeypatch.setattr(rp, "make_navigator", navigator)
     a = rp.replay_recording(native_path, db.path, tmp_path / "native.mcap", progress=False)
     b = rp.replay_recording(bag, db.path, tmp_path / "ros2.mcap", progress=False)
     ca = Recording.open(a.path).control_frame()
@@ -258,3 +220,4 @@ def test_replay_from_a_ros2_bag_gives_the_navigators_commands(
         np.testing.assert_allclose(cb[key], ca[key], rtol=0, atol=1e-9, err_msg=key)
     np.testing.assert_allclose(cb["H"], ca["H"], atol=1e-6)
     assert (ca.n_matched > 0).all()
+    assert set(cb.frontend) == {"orb"}
