@@ -100,3 +100,17 @@ def test_port_in_use_is_an_error():
 
     with LiveSink(0) as first, pytest.raises(ConfigError, match="cannot listen"):
         LiveSink(first.port)
+
+
+def test_cli_replay_live(database, tmp_path):
+    from click.testing import CliRunner
+
+    from vortexnav.cli.main import cli
+
+    out = tmp_path / "r.mcap"
+    args = ["replay", "--db", str(database.path), "--scenario", "datasets/scenarios/A.toml"]
+    args += ["--out", str(out), "--max-time", "0.5", "--live", "--port", "0"]
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 0, r.output
+    assert "live view: open ws://127.0.0.1:" in r.output
+    assert out.is_file()
