@@ -590,3 +590,24 @@ def test_the_real_entry_point_prints_one_error_line(env):
     assert proc.returncode == 2, proc.stderr
     assert len(err) == 1 and err[0].startswith("Error: ") and "goes back" in err[0], err
     assert list(e["out"].iterdir()) == []
+
+
+def test_library_calls_refuse_an_output_that_is_an_input(env):
+    """The same output rule without the CLI: teach, replay and build_database refuse to write
+    over one of their inputs, even with force."""
+    from vortexnav.database import build_database
+    from vortexnav.errors import OutputError
+    from vortexnav.replay import replay
+    from vortexnav.teach import teach
+
+    e, _ = env
+    before = _snapshot(e["root"])
+    with pytest.raises(OutputError, match="also an input"):
+        teach(e["world"], e["world"], force=True, progress=False)
+    with pytest.raises(OutputError, match="also an input"):
+        replay(e["db"], e["scen"], e["scen"], force=True, progress=False)
+    with pytest.raises(OutputError, match="also an input"):
+        replay(e["db"], e["scen"], e["world"], force=True, progress=False)
+    with pytest.raises(OutputError, match="contains the input"):
+        build_database(e["teach_copy"], e["root"], force=True)
+    assert _snapshot(e["root"]) == before

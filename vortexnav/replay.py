@@ -313,7 +313,12 @@ def replay(
             vision=options.vision,
             image_rate_hz=options.image_rate_hz,
         ) as sim_platform,
-        Recorder(out, force=force, sinks=sinks) as rec,
+        Recorder(
+            out,
+            force=force,
+            sinks=sinks,
+            inputs=(db_path, scn.source_path, scn.world.source_path),
+        ) as rec,
         Progress(db.n_keys, f"replay {scn.name}", "key", progress) as bar,
     ):
         platform = sim_platform
@@ -432,7 +437,7 @@ def replay_recording(
             meta[key] = source[key]
     clock = StageClock()
     with (
-        Recorder(out, force=force, sinks=sinks) as rec,
+        Recorder(out, force=force, sinks=sinks, inputs=(db_path, recording)) as rec,
         Progress(db.n_keys, "open loop", "key", progress) as bar,
     ):
         spec = navigator.avoidance.spec

@@ -111,7 +111,7 @@ def teach(
     steps = 0
     with (
         SimPlatform(world, pose=path.pose_at(0.0), vision=vision) as platform,
-        Recorder(out, force=force) as rec,
+        Recorder(out, force=force, inputs=(world_path,)) as rec,
         Progress(expected, "teach", "step", progress) as bar,
     ):
         logger = RunLogger([rec], dt=dt, feature_decimals=TEACH_FEATURE_DECIMALS)

@@ -78,7 +78,7 @@ def check_not_input(
     output (which replacing would delete), contains one. ``force`` does not lift this."""
     out = _resolved(path)
     for item in inputs:
-        if item is None:
+        if item is None or str(item) == "":  # e.g. a scenario built in Python has no file
             continue
         src = _resolved(item)
         if src == out:
