@@ -43,6 +43,16 @@ def test_options_validate_the_mode():
     with pytest.raises(ParameterError, match="image_rate_hz"):
         ReplayOptions(vision="analytic", image_rate_hz=math.nan)
 
+def test_analytic_mode_refuses_an_image_feature_database():
+    from types import SimpleNamespace
+
+    from vortexnav.replay import make_navigator
+
+    db = SimpleNamespace(frontend="orb", path=Path("db-orb"))
+    with pytest.raises(ParameterError, match=r"analytic.*--features orb"):
+        make_navigator(db, ReplayOptions(vision="analytic"))
+
+
 
 def test_platform_renders_images_at_the_asked_rate():
     scn = load_scenario(SCEN / "A.toml")

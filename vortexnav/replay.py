@@ -216,6 +216,11 @@ def make_navigator(db, options: ReplayOptions) -> Navigator:
     p = options.params
     avoidance = (VortexAvoidance if options.avoidance else NoAvoidance).from_params(p)
     rule = make_switch_rule(options.switch_rule, p.tau_px)
+    if db.frontend != "ideal" and options.vision == "analytic":
+        raise ParameterError(
+            f"vision 'analytic' gives ideal features only, but the database {db.path} was "
+            f"built with --features {db.frontend}: replay it with vision 'rendered'"
+        )
     frontend = IdentityFrontEnd() if db.frontend == "ideal" else ImageFrontEnd(db)
     return Navigator(db, p, frontend, avoidance, rule)
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import logging
 import os
 from collections import Counter
 from collections.abc import Iterable, Iterator
@@ -30,6 +31,8 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from vortexnav.errors import RecordingError
+
+log = logging.getLogger(__name__)
 
 __all__ = ["MCAP_MAGIC", "Recording", "decode_jpeg", "file_sha256"]
 
@@ -91,9 +94,10 @@ class Recording:
         summary, problem = self._summary()
         if summary is None:
             if not allow_truncated:
+                log.debug("recording %s: no summary section: %s", self.path, problem)
                 raise RecordingError(
                     f"recording {self.path} is truncated or damaged (no readable summary "
-                    f"section{': ' + problem if problem else ''}; was its writer killed?)"
+                    "section; was its writer killed?)"
                 )
             self.truncated = True
             self._scan_truncated()
