@@ -43,6 +43,7 @@ def test_options_validate_the_mode():
     with pytest.raises(ParameterError, match="image_rate_hz"):
         ReplayOptions(vision="analytic", image_rate_hz=math.nan)
 
+
 def test_analytic_mode_refuses_an_image_feature_database():
     from types import SimpleNamespace
 
@@ -51,7 +52,6 @@ def test_analytic_mode_refuses_an_image_feature_database():
     db = SimpleNamespace(frontend="orb", path=Path("db-orb"))
     with pytest.raises(ParameterError, match=r"analytic.*--features orb"):
         make_navigator(db, ReplayOptions(vision="analytic"))
-
 
 
 def test_platform_renders_images_at_the_asked_rate():
