@@ -210,6 +210,13 @@ def build_db(
     "(vortexnav.actuators.ActuatorLimits defaults); the applied values go to *_applied.",
 )
 @click.option(
+    "--safety-stop",
+    is_flag=True,
+    help="Opt-in variant: v_hat ramps down to 0 when no heading is free or the way ahead is "
+    "short (the paper's 'set v_hat = 0'), back up when it clears; stops as 'blocked' when it "
+    "stays stopped (vortexnav.nav.safety).",
+)
+@click.option(
     "--max-time",
     default=None,
     type=positive(),
@@ -240,6 +247,7 @@ def replay(
     no_avoidance: bool,
     switch_rule: str,
     actuators: bool,
+    safety_stop: bool,
     max_time: float | None,
     live: bool,
     port: int,
@@ -269,6 +277,7 @@ def replay(
         max_time_s=max_time,
         switch_rule=switch_rule,
         actuators=ActuatorLimits() if actuators else None,
+        safety_stop=safety_stop,
     )
     sinks = ()
     if live:

@@ -9,7 +9,9 @@ reached.
 
 Stop reasons (``stop_reason`` in the metadata): ``completed`` (last key image reached),
 ``features_lost`` (no feature matched for longer than ``lost_timeout_s``), ``time_limit``, and
-``collision`` only when ``stop_on_collision`` is set (a collision is otherwise just logged).
+``collision`` only when ``stop_on_collision`` is set (a collision is otherwise just logged), and
+``blocked`` with the opt-in safety stop (:mod:`vortexnav.nav.safety`) when v_hat has stayed 0 for
+its ``blocked_s``.
 """
 
 from __future__ import annotations
@@ -63,6 +65,9 @@ class ReplayOptions:
         actuators: opt-in rate and acceleration limits of the base and the pan unit, applied
             after law (13) (:class:`vortexnav.actuators.ActuatorLimits`); None (the paper's
             kinematic robot, the default) applies every command at once.
+        safety_stop: the opt-in safety stop (:mod:`vortexnav.nav.safety`): v_hat ramps down to 0
+            when no heading is free or the way ahead is short, and the run stops as ``blocked``
+            when it stays stopped. Off (the paper) by default.
     """
 
     params: Params = field(default_factory=Params)
@@ -76,6 +81,7 @@ class ReplayOptions:
     vision: str = "rendered"
     image_rate_hz: float | None = None
     actuators: ActuatorLimits | None = None
+    safety_stop: bool = False
 
     def __post_init__(self) -> None:
         if self.vision not in VISION_MODES:
@@ -141,6 +147,8 @@ class StopRule:
             return "features_lost"
         if self.stop_on_collision and obs.contact is not None and obs.contact.collision:
             return "collision"
+        if out.extra.get("blocked"):
+            return "blocked"
         return None
 
 
@@ -209,10 +217,11 @@ def drive(
     return stats
 
 
-def make_navigator(db, options: ReplayOptions) -> Navigator:
+def make_navigator(db, options: ReplayOptions, world=None) -> Navigator:
     """The navigator a replay with ``options`` runs: the database's front-end (ideal matching,
     or image features for a database built with ``--features orb|sift``), the vortex field (or
-    none) and the named switching rule."""
+    none), the named switching rule and, if asked, the safety stop sized for ``world``'s robot
+    and scanner (the paper world's when None)."""
     p = options.params
     avoidance = (VortexAvoidance if options.avoidance else NoAvoidance).from_params(p)
     rule = make_switch_rule(options.switch_rule, p.tau_px)
@@ -222,7 +231,13 @@ def make_navigator(db, options: ReplayOptions) -> Navigator:
             f"built with --features {db.frontend}: replay it with vision 'rendered'"
         )
     frontend = IdentityFrontEnd() if db.frontend == "ideal" else ImageFrontEnd(db)
-    return Navigator(db, p, frontend, avoidance, rule)
+    safety = None
+    if options.safety_stop:
+        from vortexnav.nav.safety import SafetySpec, SafetyStop
+
+        spec = SafetySpec() if world is None else SafetySpec.for_robot(world.robot, world.scanner)
+        safety = SafetyStop(spec)
+    return Navigator(db, p, frontend, avoidance, rule, safety)
 
 
 def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
@@ -235,6 +250,7 @@ def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
         "seed": str(options.seed),
         "avoidance": str(options.avoidance).lower(),
         "switch_rule": options.switch_rule,
+        **({"safety_stop": "true"} if options.safety_stop else {}),
         "pixel_noise_px": repr(options.pixel_noise_px),
         **_vision_metadata(options),
         "scenario_name": scn.name,
@@ -300,7 +316,7 @@ def replay(
             f"{scn.source_path}: its world differs from the one the database {db_path} was "
             "taught in (world hash mismatch)"
         )
-    navigator = make_navigator(db, options)
+    navigator = make_navigator(db, options, scn.world)
     teach_s = db.keys[-1].t_ns / 1e9
     max_time = options.max_time_s if options.max_time_s is not None else 2 * teach_s + 10
     times = (step_time_ns(k, p.dt) for k in range(int(max_time / p.dt)))

@@ -31,6 +31,8 @@ class Navigator:
         frontend: matching; the paper's ideal matching by default.
         avoidance: the paper's vortex field by default.
         switch_rule: the paper's rule by default.
+        safety: the opt-in safety stop (:class:`vortexnav.nav.safety.SafetyStop`), which scales
+            v_hat in law (13) down to 0 when the way is not free; None (the paper) by default.
     """
 
     def __init__(
@@ -40,6 +42,7 @@ class Navigator:
         frontend: FrontEnd | None = None,
         avoidance: Avoidance | None = None,
         switch_rule: SwitchRule | None = None,
+        safety=None,
     ) -> None:
         self.keys = tuple(db.keys)
         if not self.keys:
@@ -48,9 +51,11 @@ class Navigator:
         self.frontend = frontend if frontend is not None else IdentityFrontEnd()
         self.avoidance = avoidance if avoidance is not None else VortexAvoidance.from_params(params)
         self.switch_rule = switch_rule if switch_rule is not None else RawRule(params.tau_px)
+        self.safety = safety
         self.key_index = 0
         self.done = False
         self.v_integral = 0.0
+        self._v_hat = params.v_hat  # the v_hat of the last step's law (safety stop: scaled)
 
     @property
     def n_keys(self) -> int:
@@ -69,7 +74,16 @@ class Navigator:
 
         decision = self.switch_rule.update(SwitchStep(matches, error, has_next, error_next))
         av = self.avoidance.update(obs.scan.points_robot)
-        cmd = closed_form_law(error.X, error.X_hat, obs.phi, av.alpha, self.v_integral, p, H=av.H)
+        law_params, extra = p, dict(matches.info)
+        if self.safety is not None:
+            extra.update(self.safety.update(obs.scan.points_robot, p.dt))
+            law_params = p.replace(v_hat=self.safety.scale * p.v_hat)
+        self._v_hat = law_params.v_hat
+        cmd = closed_form_law(
+            error.X, error.X_hat, obs.phi, av.alpha, self.v_integral, law_params, H=av.H
+        )
+        if self.safety is not None and not self.safety.turn_ok:
+            cmd = cmd._replace(omega=0.0)  # stopped with an obstacle in the turning circle
         v_integral = self.v_integral
         if not self.done and (decision.reached or decision.fallback):
             how = "reached" if decision.reached else "skipped (fallback)"
@@ -92,12 +106,12 @@ class Navigator:
             error=error,
             avoidance=av,
             phi=obs.phi,
-            v_hat=p.v_hat,
+            v_hat=law_params.v_hat,
             v_integral=v_integral,
-            extra=dict(matches.info),
+            extra=extra,
         )
 
     def applied(self, v: float, dt: float) -> None:
         """Integrate the linear velocity the platform applied over ``dt`` [s] into the
         integral of (v_hat - v) dt of law (13)."""
-        self.v_integral += (self.params.v_hat - v) * dt
+        self.v_integral += (self._v_hat - v) * dt
