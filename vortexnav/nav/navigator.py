@@ -72,7 +72,13 @@ class Navigator:
         def error_next():
             return self.frontend.match(obs, self.keys[index + 1]).error()
 
-        decision = self.switch_rule.update(SwitchStep(matches, error, has_next, error_next))
+        def error_at(offset: int):
+            k = index + offset
+            return self.frontend.match(obs, self.keys[k]).error() if 0 <= k < self.n_keys else None
+
+        decision = self.switch_rule.update(
+            SwitchStep(matches, error, has_next, error_next, error_at, p.dt)
+        )
         av = self.avoidance.update(obs.scan.points_robot)
         law_params, extra = p, dict(matches.info)
         if self.safety is not None:
@@ -85,7 +91,12 @@ class Navigator:
         if self.safety is not None and not self.safety.turn_ok:
             cmd = cmd._replace(omega=0.0)  # stopped with an obstacle in the turning circle
         v_integral = self.v_integral
-        if not self.done and (decision.reached or decision.fallback):
+        if not self.done and decision.fallback and decision.jump is not None:
+            self.key_index = index + decision.jump
+            log.info("key %d: relocalised to %d at t = %d ns", index, self.key_index, obs.t_ns)
+            self.switch_rule.reset()
+            switched = True
+        elif not self.done and (decision.reached or decision.fallback):
             how = "reached" if decision.reached else "skipped (fallback)"
             log.info("key image %d %s at t = %d ns, e = %.2f px", index, how, obs.t_ns, error.e_px)
             if has_next:

@@ -20,6 +20,13 @@ from vortexnav.core.switching import key_reached
 from vortexnav.nav.types import Matches
 
 FALLBACK_STEPS = 5  # steps in a row the next key image must look closer (fallback variant)
+# relocalise variant (RelocaliseRule)
+RELOC_STUCK_S = 1.0  # e above tau this long in a row -> relocalise
+RELOC_FALLING = 0.5  # n_matched below this fraction of its peak on the key image -> relocalise
+RELOC_WINDOW = (-1, 3)  # the key images tried: i - 1 ... i + 3
+RELOC_MARGIN = 0.8  # a neighbour must have e below this fraction of the current e ...
+RELOC_STEPS = 3  # ... and be the same best neighbour this many steps in a row (hysteresis)
+RELOC_MIN_MATCHED = 8  # a neighbour with fewer matched points is not a candidate
 
 
 @dataclass(frozen=True)
@@ -31,20 +38,27 @@ class SwitchStep:
         has_next: the current key image is not the last one.
         error_next: computes the error with respect to the next key image (only when
             ``has_next``; call it only if the rule needs it: it runs the front-end again).
+        error_at: the error with respect to the key image ``offset`` away from the current one
+            (None outside the database); runs the front-end again, like ``error_next``.
+        dt: the control period [s].
     """
 
     matches: Matches
     error: ImageError
     has_next: bool
     error_next: Callable[[], ImageError]
+    error_at: Callable[[int], ImageError | None] | None = None
+    dt: float = 1.0 / 30.0
 
 
 class Decision(NamedTuple):
     """reached: the key image is reached by the rule's test; fallback: the rule's fallback
-    condition holds (skip to the next key image even if not reached)."""
+    condition holds (skip to the next key image even if not reached); jump: with fallback, go
+    to the key image this many away instead of the next one (relocalisation; may be <= 0)."""
 
     reached: bool
     fallback: bool = False
+    jump: int | None = None
 
 
 @runtime_checkable
@@ -166,9 +180,79 @@ class MedianRule(RawRule):
         return Decision(reached)
 
 
+class RelocaliseRule(RawRule):
+    """Opt-in variant: key-image relocalisation, which generalises ``fallback``.
+
+    The paper's rule, plus: when e has stayed above tau for ``stuck_s`` seconds, or the number
+    of matched points has fallen below ``falling`` times its peak on the current key image (the
+    features are about to be lost), match the neighbouring key images i + ``window[0]`` ...
+    i + ``window[1]`` and jump to the one with the smallest e, if it has at least
+    ``min_matched`` points, an e below ``margin`` times the current e, and stays the best for
+    ``steps`` steps in a row (hysteresis). As in the localisation against neighbouring key
+    frames of VT&R (Furgale & Barfoot, J. Field Robotics 2010), Bearnav (Krajnik et al., 2017)
+    and the visual memory of Royer et al. (IJCV 2007) / Courbon et al. (2009).
+    """
+
+    name = "relocalise"
+    summary = (
+        f"the paper's, plus a jump to the best of key images i{RELOC_WINDOW[0]:+d}..i"
+        f"{RELOC_WINDOW[1]:+d} when e > tau for {RELOC_STUCK_S:g} s or n_matched halves"
+    )
+
+    def __init__(
+        self,
+        tau_px: float,
+        *,
+        stuck_s: float = RELOC_STUCK_S,
+        falling: float = RELOC_FALLING,
+        window: tuple[int, int] = RELOC_WINDOW,
+        margin: float = RELOC_MARGIN,
+        steps: int = RELOC_STEPS,
+        min_matched: int = RELOC_MIN_MATCHED,
+    ) -> None:
+        super().__init__(tau_px)
+        self.stuck_s, self.falling, self.window = stuck_s, falling, window
+        self.margin, self.steps, self.min_matched = margin, steps, min_matched
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        self._above_s = 0.0
+        self._peak = 0
+        self._best: int | None = None
+        self._best_count = 0
+
+    def _lost_way(self, error: ImageError, dt: float) -> bool:
+        self._above_s = self._above_s + dt if error.e_px > self.tau_px else 0.0
+        self._peak = max(self._peak, error.n_matched)
+        falling = error.n_matched < self.falling * self._peak
+        return self._above_s >= self.stuck_s - 1e-9 or falling  # 1e-9: sums of dt
+
+    def update(self, step: SwitchStep) -> Decision:
+        error = step.error
+        reached = self._reached(error)
+        if reached or step.error_at is None or not self._lost_way(error, step.dt):
+            self._best, self._best_count = None, 0
+            return Decision(reached)
+        best, best_e = None, self.margin * error.e_px if error.n_matched else float("inf")
+        for k in range(self.window[0], self.window[1] + 1):
+            if k == 0:
+                continue
+            e = step.error_at(k)
+            if e is not None and e.n_matched >= self.min_matched and e.e_px < best_e:
+                best, best_e = k, e.e_px
+        if best is not None and best == self._best:
+            self._best_count += 1
+        else:
+            self._best, self._best_count = best, int(best is not None)
+        if best is not None and self._best_count >= self.steps:
+            return Decision(False, True, best)
+        return Decision(False)
+
+
 #: every switching rule by name; "raw" (the paper's) first
 SWITCH_RULES: dict[str, type[RawRule]] = {
-    rule.name: rule for rule in (RawRule, MatchedSetRule, FallbackRule, MedianRule)
+    rule.name: rule for rule in (RawRule, MatchedSetRule, FallbackRule, MedianRule, RelocaliseRule)
 }
 
 
