@@ -148,14 +148,14 @@ def test_fallback_rule_skips_after_five_closer_steps():
     rule.reset()
     assert not rule.update(step).fallback
     last = SwitchStep(None, cur, False, lambda: pytest.fail("no next key to match"))
-    assert rule.update(last) == (False, False)
+    assert rule.update(last) == (False, False, None)
 
 
 def test_one_registry_of_switch_rules():
-    assert list(SWITCH_RULES) == ["raw", "matched-set", "fallback", "median"]
+    assert list(SWITCH_RULES) == ["raw", "matched-set", "fallback", "median", "relocalise"]
     for name, cls in SWITCH_RULES.items():
         assert make_switch_rule(name, 10.0).name == name and cls.summary
-    with pytest.raises(ValueError, match="raw, matched-set, fallback, median"):
+    with pytest.raises(ValueError, match="raw, matched-set, fallback, median, relocalise"):
         make_switch_rule("sometimes", 10.0)
 
 
