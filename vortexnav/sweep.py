@@ -10,6 +10,7 @@ A sweep file (TOML)::
     seeds = [0]                               # replay seeds (default [0])
     avoidance = [true]                        # optional; [true, false] adds the baseline
     switch_rules = ["raw"]                    # optional; vortexnav.nav.SWITCH_RULES: variants
+    safety_stop = [false]                     # optional; [false, true] adds the safety stop
     max_time_s = 90.0                         # optional time limit of each replay
     vision = "analytic"                       # optional: "rendered" (default) or "analytic"
     image_rate_hz = 0.0                       # optional, analytic only: replay images per s
@@ -67,6 +68,7 @@ _TOP_KEYS = {
     "seeds",
     "avoidance",
     "switch_rules",
+    "safety_stop",
     "max_time_s",
     "vision",
     "image_rate_hz",
@@ -103,6 +105,7 @@ class SweepSpec:
     switch_rules: tuple[str, ...] = ("raw",)
     vision: str = "rendered"
     image_rate_hz: float | None = None
+    safety_stop: tuple[bool, ...] = (False,)
 
 
 @dataclass(frozen=True)
@@ -133,6 +136,7 @@ class RunTask:
     vision: str = "rendered"
     image_rate_hz: float | None = None
     identity_sha256: str = ""  # see run_identity: everything that determines the result
+    safety_stop: bool = False
 
 
 _PATH_FIELDS = ("scenario_file", "db_dir", "run_dir")  # where things are, not what they are
@@ -151,11 +155,13 @@ def run_identity(
     switch_rule: str,
     vision: str = "rendered",
     image_rate_hz: float | None = None,
+    safety_stop: bool = False,
 ) -> str:
     """SHA-256 over everything that determines a run's result: the scenario and world file
     contents, every controller parameter (the defaults included), the time limit, the seeds,
-    the avoidance flag, the switch rule, the vision mode and image rate, the database content
-    (its checksum, or for a taught one the world it is taught in) and the package version."""
+    the avoidance flag, the switch rule, the safety stop (when on), the vision mode and image
+    rate, the database content (its checksum, or for a taught one the world it is taught in) and
+    the package version."""
     from vortexnav import __version__
 
     identity = {
@@ -173,6 +179,8 @@ def run_identity(
         "image_rate_hz": image_rate_hz,
     }
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    if safety_stop:  # only when on: the identities of the other runs stay as they were
+        identity["safety_stop"] = True
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -238,6 +246,9 @@ def load_sweep(path: str | Path) -> SweepSpec:
     avoid = data.get("avoidance", [True])
     if not isinstance(avoid, list) or not avoid or not all(isinstance(a, bool) for a in avoid):
         raise _fail(file, "avoidance", "expected a list of booleans")
+    safety = data.get("safety_stop", [False])
+    if not isinstance(safety, list) or not safety or not all(isinstance(a, bool) for a in safety):
+        raise _fail(file, "safety_stop", "expected a list of booleans")
     max_time = data.get("max_time_s")
     if max_time is not None and not (
         isinstance(max_time, int | float) and math.isfinite(max_time) and max_time > 0
@@ -310,6 +321,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         tuple(rules),
         vision,
         image_rate,
+        tuple(safety),
     )
 
 
@@ -410,8 +422,8 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
             teach_tasks.append(
                 TeachTask(fseed, world_file, str(wdir / "teach.mcap"), db_dir, spec.vision)
             )
-        for (sname, stext, sfile), seed, avoid, rule, values in itertools.product(
-            scen_texts, spec.seeds, spec.avoidance, spec.switch_rules, grid
+        for (sname, stext, sfile), seed, avoid, rule, safe, values in itertools.product(
+            scen_texts, spec.seeds, spec.avoidance, spec.switch_rules, spec.safety_stop, grid
         ):
             pv = tuple(zip(grid_keys, values, strict=True))
             ident = run_identity(
@@ -426,10 +438,12 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
                 switch_rule=rule,
                 vision=spec.vision,
                 image_rate_hz=spec.image_rate_hz,
+                safety_stop=safe,
             )
             label = "_".join(
                 [sname, tag, f"seed{seed}", "avoid" if avoid else "noavoid"]
                 + ([] if rule == "raw" else [rule])
+                + (["safety-stop"] if safe else [])
                 + [f"{k}{v:g}" for k, v in pv]
                 + [ident[:10]]
             )
@@ -450,6 +464,7 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
                     spec.vision,
                     spec.image_rate_hz,
                     ident,
+                    safe,
                 )
             )
     return teach_tasks, runs
@@ -544,6 +559,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
         "seed": task.seed,
         "avoidance": task.avoidance,
         "switch_rule": task.switch_rule,
+        "safety_stop": task.safety_stop,
         "vision": task.vision,
         **dict(task.params),
     }
@@ -570,6 +586,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
             switch_rule=task.switch_rule,
             vision=task.vision,
             image_rate_hz=task.image_rate_hz if task.vision == "analytic" else None,
+            safety_stop=task.safety_stop,
         )
         run_dir.mkdir(parents=True, exist_ok=True)
         replay(task.db_dir, scenario, mcap, options=opts, force=True, progress=False)

@@ -1,0 +1,59 @@
+"""The variants comparison: Wilson intervals (reference values) and the per-method table."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+import pytest
+
+from vortexnav.variants_report import markdown, method_name, summarize, wilson
+
+
+def test_wilson_reference_values():
+    # 0 of 10: the upper bound 0.2775 (Wilson 1927; e.g. Brown, Cai & DasGupta 2001, Table)
+    assert wilson(0, 10) == (0.0, pytest.approx(0.2775, abs=1e-4))
+    # 78 of 100: 0.6893-0.8500, from the closed form with z = 1.96
+    lo, hi = wilson(78, 100)
+    assert lo == pytest.approx(0.6893, abs=1e-4) and hi == pytest.approx(0.8500, abs=1e-4)
+    assert wilson(10, 10)[1] == 1.0 and wilson(10, 10)[0] == pytest.approx(0.7225, abs=1e-4)
+    assert all(math.isnan(v) for v in wilson(0, 0))
+
+
+def test_wilson_contains_the_proportion_and_is_symmetric():
+    for n in (1, 7, 50, 1000):
+        for k in range(0, n + 1, max(1, n // 7)):
+            lo, hi = wilson(k, n)
+            assert lo <= k / n <= hi
+            lo2, hi2 = wilson(n - k, n)
+            assert lo2 == pytest.approx(1 - hi) and hi2 == pytest.approx(1 - lo)
+
+
+def test_summary_counts_success_as_completed_without_collision():
+    rows = []
+    for rule, safe, completed, coll in [
+        ("raw", False, True, 0),
+        ("raw", False, True, 3),
+        ("raw", False, False, 0),
+        ("relocalise", True, True, 0),
+        ("relocalise", True, True, 0),
+    ]:
+        rows.append(
+            {
+                "switch_rule": rule,
+                "safety_stop": safe,
+                "completed": completed,
+                "collisions": coll,
+                "status": "ok",
+                "e_mean_px": 12.0,
+                "delta_cm": 30.0,
+                "path_dev_mean_m": 0.2,
+            }
+        )
+    t = summarize(pd.DataFrame(rows)).set_index("method")
+    assert list(t.index) == ["paper", "relocalise+safety-stop"]
+    assert t.loc["paper", "success"] == 1 and t.loc["paper", "runs"] == 3
+    assert t.loc["paper", "collision_rate"] == pytest.approx(1 / 3)
+    assert t.loc["relocalise+safety-stop", "success_rate"] == 1.0
+    assert method_name("raw", True) == "raw+safety-stop"
+    assert "| paper | 3 | 1 (33 %)" in markdown({"x": summarize(pd.DataFrame(rows))})
