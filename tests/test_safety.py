@@ -167,3 +167,21 @@ def test_safety_stop_on_the_gate_collides_with_nothing(database, tmp_path):
         progress=False,
     )
     assert r.collisions == 0 and r.stop_reason == "blocked" and r.min_clearance_m > 0.1
+
+
+def test_sweep_safety_stop_axis_names_and_identifies_each_run(tmp_path):
+    """The shipped A-D variants sweep plans 4 methods per scenario, each with its own run id
+    and identity; the paper's runs keep the identity they have without the axis."""
+    import dataclasses
+
+    from vortexnav import resources
+    from vortexnav.sweep import load_sweep, plan
+
+    spec = load_sweep(resources.resolve("sweeps/variants-abcd.toml"))
+    _, runs = plan(spec, tmp_path)
+    assert len(runs) == 16 and len({r.identity_sha256 for r in runs}) == 16
+    assert sum(r.safety_stop for r in runs) == 8
+    paper = dataclasses.replace(spec, switch_rules=("raw",), safety_stop=(False,))
+    _, base = plan(paper, tmp_path)
+    same = {r.run_id: r.identity_sha256 for r in runs}
+    assert all(same[r.run_id] == r.identity_sha256 for r in base)

@@ -178,9 +178,9 @@ def run_identity(
         "vision": vision,
         "image_rate_hz": image_rate_hz,
     }
-    text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
     if safety_stop:  # only when on: the identities of the other runs stay as they were
         identity["safety_stop"] = True
+    text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
