@@ -124,3 +124,24 @@ def test_candidates_need_enough_matches_and_a_margin():
             dec = rule.update(SwitchStep(None, cur, True, lambda: cur, lambda k, o=other: o, 0.1))
             assert dec.jump is None  # too few matches (5 < 8); or 25 > 0.8 * 30
     assert isinstance(RelocaliseRule(10.0), RawRule)
+
+
+def test_a_key_passed_above_tau_moves_on_to_the_next():
+    """Seed 101 of the D study, measured: e on key 9 bottoms at 10.2 px (tau = 10) and rises
+    while every neighbour is worse. The rule then moves on once e has risen to 1.5 x its
+    minimum (that minimum below 2 tau), after the hysteresis; not if the minimum was >= 2 tau."""
+    from vortexnav.core.matching import ImageError
+    from vortexnav.nav.switching import SwitchStep
+
+    far = ImageError(0.0, 0.0, 80.0, 40)
+    for scale, expect in ((1.0, True), (2.0, False)):
+        rule = RelocaliseRule(10.0, stuck_s=0.0)
+        jumps = []
+        for e in [15.0, 12.0, 11.0, 12.0, 14.0, 17.0, 17.5, 18.0, 18.5, 19.0]:
+            cur = ImageError(0.0, 0.0, scale * e, 40)
+            dec = rule.update(SwitchStep(None, cur, True, lambda: far, lambda k: far, 1 / 30))
+            jumps.append(dec.jump)
+        if expect:
+            assert jumps[:7] == [None] * 7 and jumps[7] == 1  # 17 >= 16.5 at step 5, 3 steps
+        else:
+            assert jumps == [None] * 10

@@ -27,6 +27,7 @@ RELOC_WINDOW = (-1, 3)  # the key images tried: i - 1 ... i + 3
 RELOC_MARGIN = 0.8  # a neighbour must have e below this fraction of the current e ...
 RELOC_STEPS = 3  # ... and be the same best neighbour this many steps in a row (hysteresis)
 RELOC_MIN_MATCHED = 8  # a neighbour with fewer matched points is not a candidate
+RELOC_PASSED = 1.5  # e risen to this times its minimum (that minimum below 2 tau): key passed
 
 
 @dataclass(frozen=True)
@@ -188,9 +189,13 @@ class RelocaliseRule(RawRule):
     features are about to be lost), match the neighbouring key images i + ``window[0]`` ...
     i + ``window[1]`` and jump to the one with the smallest e, if it has at least
     ``min_matched`` points, an e below ``margin`` times the current e, and stays the best for
-    ``steps`` steps in a row (hysteresis). As in the localisation against neighbouring key
-    frames of VT&R (Furgale & Barfoot, J. Field Robotics 2010), Bearnav (Krajnik et al., 2017)
-    and the visual memory of Royer et al. (IJCV 2007) / Courbon et al. (2009).
+    ``steps`` steps in a row (hysteresis). When no neighbour is better but e has risen to
+    ``passed`` times the smallest e seen on the current key image, and that smallest e was
+    below 2 tau, the key image was passed without e ever falling below tau: the rule then
+    moves on to the next one (with the same hysteresis). As in the localisation against
+    neighbouring key frames of VT&R (Furgale & Barfoot, J. Field Robotics 2010), Bearnav
+    (Krajnik et al., 2017) and the visual memory of Royer et al. (IJCV 2007) / Courbon et al.
+    (2009).
     """
 
     name = "relocalise"
@@ -209,22 +214,27 @@ class RelocaliseRule(RawRule):
         margin: float = RELOC_MARGIN,
         steps: int = RELOC_STEPS,
         min_matched: int = RELOC_MIN_MATCHED,
+        passed: float = RELOC_PASSED,
     ) -> None:
         super().__init__(tau_px)
         self.stuck_s, self.falling, self.window = stuck_s, falling, window
         self.margin, self.steps, self.min_matched = margin, steps, min_matched
+        self.passed = passed
         self.reset()
 
     def reset(self) -> None:
         super().reset()
         self._above_s = 0.0
         self._peak = 0
+        self._e_min = float("inf")
         self._best: int | None = None
         self._best_count = 0
 
     def _lost_way(self, error: ImageError, dt: float) -> bool:
         self._above_s = self._above_s + dt if error.e_px > self.tau_px else 0.0
         self._peak = max(self._peak, error.n_matched)
+        if error.n_matched:
+            self._e_min = min(self._e_min, error.e_px)
         falling = error.n_matched < self.falling * self._peak
         return self._above_s >= self.stuck_s - 1e-9 or falling  # 1e-9: sums of dt
 
@@ -241,6 +251,9 @@ class RelocaliseRule(RawRule):
             e = step.error_at(k)
             if e is not None and e.n_matched >= self.min_matched and e.e_px < best_e:
                 best, best_e = k, e.e_px
+        if best is None and step.has_next and error.n_matched:
+            if self._e_min < 2 * self.tau_px and error.e_px >= self.passed * self._e_min:
+                best = 1  # passed: on to the next key image
         if best is not None and best == self._best:
             self._best_count += 1
         else:
