@@ -35,8 +35,16 @@ from vortexnav.params import Params, parse_overrides
     type=positive(max=30.0),
     help="Teach speed [m/s], in (0, 30]: at most the 1 m look-ahead per 30 Hz step.",
 )
+@click.option(
+    "--vision",
+    type=click.Choice(["rendered", "analytic"]),
+    default="rendered",
+    show_default=True,
+    help="How features are seen: rendered (the paper's pipeline) or analytic (ideal features "
+    "from geometry, for Monte-Carlo sweeps; never the default).",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
-def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
+def teach(world: str, out: str, seed: int, v_hat: float, vision: str, force: bool) -> None:
     """Drive the taught path once in pybullet and record it to MCAP.
 
     Records /camera/image, /camera/calibration, /camera/features, /scan, /tf and /robot/pose at
@@ -47,7 +55,9 @@ def teach(world: str, out: str, seed: int, v_hat: float, force: bool) -> None:
 
     world = resources.resolve(world)
     check_output_path(out, force, directory=False, inputs=[world])
-    r = run(world, out, seed=seed, v_hat=v_hat, force=force, progress=progress_mode())
+    r = run(
+        world, out, seed=seed, v_hat=v_hat, force=force, progress=progress_mode(), vision=vision
+    )
     click.echo(f"teach: {r.steps} steps, {r.length_m:.1f} m in {r.duration_s:.1f} s -> {r.path}")
 
 
@@ -236,6 +246,21 @@ def build_db(
     type=click.IntRange(0, 65535),
     help="Port of the --live server (0: any free port).",
 )
+@click.option(
+    "--vision",
+    type=click.Choice(["rendered", "analytic"]),
+    default="rendered",
+    show_default=True,
+    help="How features are seen: rendered (the paper's pipeline) or analytic (ideal features "
+    "from geometry, for Monte-Carlo sweeps; never the default).",
+)
+@click.option(
+    "--image-rate",
+    default=None,
+    type=float,
+    help="With --vision analytic: camera images rendered per second for the recording "
+    "(0: none; default 2).",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def replay(
     db: str,
@@ -251,6 +276,8 @@ def replay(
     max_time: float | None,
     live: bool,
     port: int,
+    vision: str,
+    image_rate: float | None,
     force: bool,
     **topic_names: str | None,
 ) -> None:
@@ -276,6 +303,8 @@ def replay(
         seed=seed,
         max_time_s=max_time,
         switch_rule=switch_rule,
+        vision=vision,
+        image_rate_hz=image_rate,
         actuators=ActuatorLimits() if actuators else None,
         safety_stop=safety_stop,
     )

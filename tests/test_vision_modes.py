@@ -134,3 +134,21 @@ def test_analytic_agrees_with_rendered_on_the_rendered_trajectory(database, tmp_
     assert np.median(de) < E_P50_TOL_PX
     assert np.percentile(de, 95) < E_P95_TOL_PX
     assert np.percentile(dX, 95) < X_P95_TOL
+
+
+def test_cli_vision_options(database, tmp_path):
+    from click.testing import CliRunner
+
+    from vortexnav.cli.main import cli
+
+    base = ["replay", "--db", str(database.path), "--scenario", str(SCEN / "A.toml")]
+    out = tmp_path / "a.mcap"
+    r = CliRunner().invoke(
+        cli,
+        [*base, "--out", str(out), "--vision", "analytic", "--image-rate", "0", "--max-time", "1"],
+    )
+    assert r.exit_code == 0, r.output
+    with Recording(out) as rec:
+        assert rec.metadata["vortexnav"]["vision"] == "analytic"
+    r = CliRunner().invoke(cli, [*base, "--out", str(tmp_path / "b.mcap"), "--image-rate", "2"])
+    assert r.exit_code == 2 and r.output.startswith("Error:") and "image_rate_hz" in r.output
