@@ -29,8 +29,9 @@ WORLD = ROOT / "datasets" / "worlds" / "paper.toml"
 SCEN = ROOT / "datasets" / "scenarios"
 
 
-def _pipeline(work: Path, vision: str) -> dict:
+def _pipeline(work: Path, vision: str, reuse: bool = False) -> dict:
     from vortexnav.database import build_database
+    from vortexnav.evaluation import run_metrics
     from vortexnav.replay import ReplayOptions, replay
     from vortexnav.teach import teach
 
@@ -44,7 +45,13 @@ def _pipeline(work: Path, vision: str) -> dict:
     )
     out = {}
     for name in "ABCD":
-        r = replay(d / "db", SCEN / f"{name}.toml", d / f"{name}.mcap", options=opts, force=True)
+        mcap = d / f"{name}.mcap"
+        if reuse and mcap.is_file():  # a recording of an earlier run of this script
+            m = run_metrics(mcap, d / "db").to_dict()
+            keys = ("completed", "collisions", "e_mean_px", "delta_cm", "steps")
+            out[name] = {k: m[k] for k in keys} | {"key_images_reached": m["key_images_reached"]}
+            continue
+        r = replay(d / "db", SCEN / f"{name}.toml", mcap, options=opts, force=True)
         out[name] = {
             "completed": r.completed,
             "collisions": r.collisions,
@@ -112,7 +119,13 @@ def _sweep(work: Path, runs: int) -> dict:
         spec.write_text(text)
         t0 = time.perf_counter()
         r = run_sweep(spec, work / f"sweep-{vision}", workers=2, limit=runs, progress=False)
-        rows[vision] = {"wall_s": time.perf_counter() - t0, "rows": list(r.rows)}
+        # resumed sweeps (cached runs) count only the new work: say so
+        rows_cached = sum(bool(row.get("cached")) for row in r.rows)
+        rows[vision] = {
+            "wall_s": time.perf_counter() - t0,
+            "cached_runs": rows_cached,
+            "rows": list(r.rows),
+        }
     pairs = []
     by_id = {row["run_id"]: row for row in rows["analytic"]["rows"]}
     for ra in rows["rendered"]["rows"]:
@@ -130,6 +143,7 @@ def _sweep(work: Path, runs: int) -> dict:
     return {
         "runs": runs,
         "wall_s": {k: v["wall_s"] for k, v in rows.items()},
+        "cached_runs": {k: v["cached_runs"] for k, v in rows.items()},
         "pairs": pairs,
     }
 
@@ -178,7 +192,8 @@ def _md(res: dict) -> str:
             f"outcome in {same_k}; |Δē| median {np.median(de):.2f} px, max {max(de):.2f} px, "
             f"within 0.5 px in {sum(d <= 0.5 for d in de)}. Wall time: rendered "
             f"{sw['wall_s']['rendered']:.0f} s, analytic {sw['wall_s']['analytic']:.0f} s "
-            "(2 workers, teaching included)."
+            f"(2 workers, teaching included; runs resumed from an earlier pass: "
+            f"{sw['cached_runs']})."
         )
         L += [
             "",
@@ -200,11 +215,14 @@ def main() -> None:
     parser.add_argument("--work", default=None)
     parser.add_argument("--out", default=str(ROOT / "reports"))
     parser.add_argument("--sweep-runs", type=int, default=20, help="0: skip the sweep part")
+    parser.add_argument(
+        "--reuse", action="store_true", help="reuse the A-D recordings already in --work"
+    )
     args = parser.parse_args()
     work = Path(args.work or tempfile.mkdtemp(prefix="vortexnav-validate-"))
     res = {"date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
-    res["rendered"] = _pipeline(work, "rendered")
-    res["analytic"] = _pipeline(work, "analytic")
+    res["rendered"] = _pipeline(work, "rendered", args.reuse)
+    res["analytic"] = _pipeline(work, "analytic", args.reuse)
     res["open_loop"] = _open_loop(work)
     if args.sweep_runs:
         res["sweep"] = _sweep(work, args.sweep_runs)
