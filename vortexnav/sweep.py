@@ -298,7 +298,12 @@ def load_sweep(path: str | Path) -> SweepSpec:
             raise _fail(file, "db", "a database fixes the features: drop feature_seeds")
         db = (base / data["db"]).resolve()
     rules = data.get("switch_rules", ["raw"])
-    if not isinstance(rules, list) or not rules or not set(rules) <= set(SWITCH_RULES):
+    if (
+        not isinstance(rules, list)
+        or not rules
+        or not all(isinstance(r, str) for r in rules)
+        or not set(rules) <= set(SWITCH_RULES)
+    ):
         raise _fail(
             file, "switch_rules", f"expected a list of {', '.join(SWITCH_RULES)}, got {rules!r}"
         )
