@@ -13,6 +13,7 @@ import json
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -25,6 +26,25 @@ from vortexnav.io.live import LiveSink
 CLIENT = Path(__file__).with_name("live_client.py")
 WAIT_S = 60.0
 WANT = 10  # /control messages the client must receive (of 300 streamed)
+
+
+class _Gate:
+    """The sink, holding the replay at its first /control message until the client (another
+    process, maybe slow to get a core) has subscribed: then no wait depends on the machine's
+    load."""
+
+    def __init__(self, sink, subscribed: threading.Event) -> None:
+        self.sink, self.subscribed, self.open = sink, subscribed, False
+
+    def add_channel(self, *args) -> None:
+        self.sink.add_channel(*args)
+
+    def log(self, topic, t_ns, data) -> None:
+        if topic == "/control" and not self.open:
+            assert self.subscribed.wait(WAIT_S), "the client did not subscribe to /control"
+            time.sleep(0.5)  # the server handles the subscription
+            self.open = True
+        self.sink.log(topic, t_ns, data)
 
 
 def test_live_replay_streams_control(database, tmp_path):
@@ -41,13 +61,15 @@ def test_live_replay_streams_control(database, tmp_path):
         )
         try:
             lines: list[str] = []
-            ready = threading.Event()
+            ready, subscribed = threading.Event(), threading.Event()
 
             def read() -> None:
                 for line in client.stdout:
                     lines.append(line.rstrip("\n"))
                     if line.startswith("ready"):
                         ready.set()
+                    elif line.startswith("subscribed /control"):
+                        subscribed.set()
 
             reader = threading.Thread(target=read, daemon=True)
             reader.start()
@@ -59,7 +81,7 @@ def test_live_replay_streams_control(database, tmp_path):
                 tmp_path / "A.mcap",
                 options=opts,
                 progress=False,
-                sinks=(sink,),
+                sinks=(_Gate(sink, subscribed),),
             )
             client.wait(WAIT_S)
             reader.join(5)
@@ -71,7 +93,7 @@ def test_live_replay_streams_control(database, tmp_path):
     control = []
     for line in lines:
         kind, rest = line.split(" ", 1) if " " in line else (line, "")
-        if kind == "advertise":
+        if kind == "advertise" and rest.count(" ") == 2:
             topic, schema, encoding = rest.split(" ")
             topics[topic] = (schema, encoding)
         elif kind == "message":
