@@ -586,7 +586,7 @@ def test_the_real_entry_point_prints_one_error_line(env):
         text=True,
         timeout=120,
     )
-    err = [ln for ln in proc.stderr.splitlines() if not ln.startswith("pybullet build time")]
+    err = proc.stderr.splitlines()
     assert proc.returncode == 2, proc.stderr
     assert len(err) == 1 and err[0].startswith("Error: ") and "goes back" in err[0], err
     assert list(e["out"].iterdir()) == []
@@ -611,3 +611,16 @@ def test_library_calls_refuse_an_output_that_is_an_input(env):
     with pytest.raises(OutputError, match="contains the input"):
         build_database(e["teach_copy"], e["root"], force=True)
     assert _snapshot(e["root"]) == before
+
+
+def test_loading_the_simulator_prints_nothing():
+    """pybullet's C extension prints a build-time banner on stderr when imported: the simulator
+    silences it, so a CLI error stays the only line on stderr."""
+    proc = subprocess.run(
+        [sys.executable, "-c", "import vortexnav.sim.simulator"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == "" and proc.stdout == ""

@@ -45,11 +45,12 @@ from typing import NamedTuple
 
 import cv2
 import numpy as np
-import pybullet as p
 
 from vortexnav.errors import ParameterError, VortexnavError
+from vortexnav.sim._pybullet import import_pybullet
 from vortexnav.world import Obstacle, World
 
+p = import_pybullet()
 log = logging.getLogger(__name__)
 OBSTACLE_GROUP = 1
 ROBOT_GROUP = 2
