@@ -37,6 +37,7 @@ def test_summary_counts_success_as_completed_without_collision():
         ("raw", False, False, 0),
         ("relocalise", True, True, 0),
         ("relocalise", True, True, 0),
+        ("relocalise", True, True, 0),  # completed 39 m from home (below): not a success
     ]:
         rows.append(
             {
@@ -46,7 +47,7 @@ def test_summary_counts_success_as_completed_without_collision():
                 "collisions": coll,
                 "status": "ok",
                 "e_mean_px": 12.0,
-                "delta_cm": 30.0,
+                "delta_cm": 3900.0 if len(rows) == 5 else 30.0,
                 "path_dev_mean_m": 0.2,
             }
         )
@@ -54,6 +55,7 @@ def test_summary_counts_success_as_completed_without_collision():
     assert list(t.index) == ["paper", "relocalise+safety-stop"]
     assert t.loc["paper", "success"] == 1 and t.loc["paper", "runs"] == 3
     assert t.loc["paper", "collision_rate"] == pytest.approx(1 / 3)
-    assert t.loc["relocalise+safety-stop", "success_rate"] == 1.0
+    assert t.loc["relocalise+safety-stop", "success"] == 2
+    assert t.loc["relocalise+safety-stop", "completed_far"] == 1
     assert method_name("raw", True) == "raw+safety-stop"
     assert "| paper | 3 | 1 (33 %)" in markdown({"x": summarize(pd.DataFrame(rows))})

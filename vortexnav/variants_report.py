@@ -3,8 +3,9 @@
 A *method* is a switching rule (:data:`vortexnav.nav.switching.SWITCH_RULES`) with or without
 the safety stop (:mod:`vortexnav.nav.safety`): ``paper`` is the raw rule without it, the others
 are named ``RULE`` and ``RULE+safety-stop``. Per method and study: runs, success (completed
-with no collision step) with its 95 % Wilson interval, collision rate (runs with a collision
-step), and the medians of ē, Δ and the mean path deviation.
+with no collision step and the final pose within ``HOME_CM`` of the last key pose: a rule that
+skips key images could otherwise "complete" far from home) with its 95 % Wilson interval,
+collision rate (runs with a collision step), and the medians of ē, Δ and the mean path deviation.
 
 References of the variants: key-image relocalisation as in VT&R (Furgale & Barfoot, "Visual
 teach and repeat for long-range rover autonomy", J. Field Robotics 2010), Bearnav (Krajník et
@@ -21,6 +22,7 @@ from collections.abc import Mapping, Sequence
 import pandas as pd
 
 Z95 = 1.959963984540054  # the 97.5 % quantile of the standard normal
+HOME_CM = 200.0  # a completed run ends within this of the last key pose to count as a success
 
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -53,7 +55,7 @@ def methods_of(results: pd.DataFrame) -> pd.Series:
     )
 
 
-def summarize(results: pd.DataFrame) -> pd.DataFrame:
+def summarize(results: pd.DataFrame, home_cm: float = HOME_CM) -> pd.DataFrame:
     """One row per method: runs, successes, success rate and its Wilson interval, collision
     rate, median ē [px], Δ [cm] and mean path deviation [m]; failed (errored) runs count as
     unsuccessful."""
@@ -62,7 +64,9 @@ def summarize(results: pd.DataFrame) -> pd.DataFrame:
     ok = df["status"].eq("ok")
     completed = df["completed"].astype(str).str.lower().eq("true") & ok
     collided = pd.to_numeric(df["collisions"], errors="coerce").fillna(0) > 0
-    df["success"] = completed & ~collided
+    home = pd.to_numeric(df["delta_cm"], errors="coerce") <= home_cm
+    df["success"] = completed & ~collided & home
+    df["completed_far"] = completed & ~home
     df["collided"] = collided & ok
     rows = []
     for method, g in df.groupby("method", sort=False):
@@ -77,6 +81,7 @@ def summarize(results: pd.DataFrame) -> pd.DataFrame:
                 "wilson_lo": lo,
                 "wilson_hi": hi,
                 "collision_rate": float(g["collided"].mean()),
+                "completed_far": int(g["completed_far"].sum()),
                 "e_median_px": float(pd.to_numeric(g["e_mean_px"], errors="coerce").median()),
                 "delta_median_cm": float(pd.to_numeric(g["delta_cm"], errors="coerce").median()),
                 "path_dev_median_m": float(
@@ -95,15 +100,16 @@ def markdown(studies: Mapping[str, pd.DataFrame]) -> str:
         out += [
             f"### {name}",
             "",
-            "| method | runs | success | 95 % Wilson | collision rate | ē median (px) "
-            "| Δ median (cm) | path dev. median (m) |",
-            "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |",
+            "| method | runs | success | 95 % Wilson | collision rate | completed far "
+            "| ē median (px) | Δ median (cm) | path dev. median (m) |",
+            "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: |",
         ]
         for r in table.itertuples():
             out.append(
                 f"| {r.method} | {r.runs} | {r.success} ({100 * r.success_rate:.0f} %) "
                 f"| {100 * r.wilson_lo:.0f}–{100 * r.wilson_hi:.0f} % "
-                f"| {100 * r.collision_rate:.0f} % | {r.e_median_px:.1f} | {r.delta_median_cm:.0f} "
+                f"| {100 * r.collision_rate:.0f} % | {r.completed_far} "
+                f"| {r.e_median_px:.1f} | {r.delta_median_cm:.0f} "
                 f"| {r.path_dev_median_m:.2f} |"
             )
         out.append("")
