@@ -33,21 +33,6 @@ class Platform(Protocol):
         """Sense at time ``t_ns`` [ns from the run's start]."""
         ...
 
-    def _analytic_image(self, t_ns: int) -> tuple[np.ndarray | None, bytes | None]:
-        """Analytic mode: a rendered frame at the first step of each image period (held as
-        JPEG bytes until the next one), none at all at rate 0."""
-        if not self.image_rate_hz:
-            return None, None
-        slot = t_ns * self.image_rate_hz // 1_000_000_000
-        if slot != self._image_slot or self._jpeg is None:
-            from vortexnav.io.messages import compressed_image
-
-            self._image_slot = slot
-            rgb, _ = self.sim.capture()
-            self._jpeg = compressed_image(t_ns, rgb).data
-            return rgb, self._jpeg
-        return None, self._jpeg
-
     def act(self, command: Command, dt: float) -> Applied:
         """Apply (v, omega, phi_dot) for ``dt`` [s]; returns what was applied."""
         ...
