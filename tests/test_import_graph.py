@@ -16,10 +16,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SOURCES = {"vortexnav": ROOT / "vortexnav", "vortexnav.cli": ROOT / "cli"}
 CORE_ALLOWED_THIRD_PARTY = {"numpy"}
-#: Modules left out of the package-level check: experiment scripts that live inside the vision
-#: package but drive the whole pipeline (teach, replay), which itself uses the vision front-end.
-#: Moving them out of ``vision/`` (e.g. to a ``studies/`` package) empties this set.
-PIPELINE_SCRIPTS = {"vortexnav.vision.study", "vortexnav.vision.precision"}
 
 
 def _modules() -> dict[str, Path]:
@@ -147,8 +143,7 @@ def package_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:
 def test_no_import_cycle():
     graph, _ = import_graph()
     assert cycles(graph) == [], "modules import each other"
-    libraries = {m: t for m, t in graph.items() if m not in PIPELINE_SCRIPTS}
-    assert cycles(package_graph(libraries)) == [], "packages import each other"
+    assert cycles(package_graph(graph)) == [], "packages import each other"
 
 
 def test_the_package_check_sees_through_modules():

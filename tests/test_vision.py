@@ -337,7 +337,7 @@ def test_median_switch_rule_ignores_a_one_step_rise() -> None:
 def test_reprojection_geometry() -> None:
     """Same pose: every point maps to itself; camera moved by b along its x axis in front of a
     wall at depth Z: points shift by -fx b / Z; sky (far) points are not valid."""
-    from vortexnav.vision.precision import reproject
+    from vortexnav.studies.precision import reproject
 
     K = np.array([[134.3, 0.0, 159.5], [0.0, 134.3, 119.5], [0.0, 0.0, 1.0]])
     depth = np.full((240, 320), 5.0)
@@ -373,7 +373,7 @@ def test_build_db_cli_with_image_features(small_teach, tmp_path) -> None:
 
 
 def test_study_report_names_the_worst_precision() -> None:
-    from vortexnav.vision.study import report_markdown
+    from vortexnav.studies.textured import report_markdown
 
     def run(sc, fe, rule, within=None, completed=True):
         r = {

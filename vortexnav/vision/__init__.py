@@ -1,6 +1,6 @@
 """Real vision: OpenCV keypoints (ORB, SIFT), matching with a geometric check, and the binary
-keypoint store of version-2 databases. No pybullet here; only ``precision`` (ground-truth
-reprojection, simulation only) uses the simulator."""
+keypoint store of version-2 databases. No pybullet here (the ground-truth precision of matches
+lives in :mod:`vortexnav.studies.precision`)."""
 
 from vortexnav.vision.features import (
     FRONTENDS,

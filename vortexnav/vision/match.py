@@ -18,7 +18,7 @@
    ``refine_px`` patch around its keypoint, starting from the matched keypoint; a pair whose
    tracking fails or moves more than ``refine_max_px`` is dropped. ORB keypoints sit on the
    integer grid of their pyramid level (up to 1.2^7 = 3.6 px apart at the top level): against
-   the ground truth (:mod:`vortexnav.vision.precision`, 20 textured-world views up to 1.9 m and
+   the ground truth (:mod:`vortexnav.studies.precision`, 20 textured-world views up to 1.9 m and
    1.5 m off a key image) 85 % of the raw inliers were within 2 px of the true point, median
    0.89 px; refined (9 x 9 patch, at most 2 px), 96.3 %, median 0.44 px, keeping 84 % of
    the pairs (at most 3 px: 95.7 %, 94 % kept), for 1-2 ms a frame.

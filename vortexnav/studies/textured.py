@@ -3,10 +3,10 @@ side, plus the match precision of every image run (simulation only).
 
 teach the textured world -> build-db ideal and orb -> replay A-D with each front-end and each
 switching rule of ``RULES`` -> metrics (ē, Δ, collisions, completed) and, for the image runs,
-the ground-truth precision of the inliers (:mod:`vortexnav.vision.precision`) and the real-time
+the ground-truth precision of the inliers (:mod:`vortexnav.studies.precision`) and the real-time
 factor of the replay -> ``report.md`` and ``metrics.json`` in ``out``.
 
-    python -m vortexnav.vision.study --out reports/textured --work runs/textured
+    python -m vortexnav.studies.textured --out reports/textured --work runs/textured
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def _replay_one(db: str, scenario: str, out: str, rule: str) -> dict:
 
 
 def _precision_one(out: str, db: str, every: int) -> dict:
-    from vortexnav.vision.precision import match_precision
+    from vortexnav.studies.precision import match_precision
 
     return match_precision(out, db, every=every).to_dict()
 
@@ -192,7 +192,7 @@ def report_markdown(result: dict) -> str:
         f"Precision: {nth} step of each image run is rendered again at its logged "
         "pose, matched again (the same pairs: the step's e is checked against the logged one) "
         "and each inlier's key-image point is reprojected with the rendered depth and the known "
-        "poses (`vortexnav.vision.precision`). Real-time factor: simulated time over wall-clock "
+        "poses (`vortexnav.studies.precision`). Real-time factor: simulated time over wall-clock "
         "time of the whole replay (render, matching, logging), two replays at a time, on a "
         "shared 2-core machine"
         + (
@@ -229,6 +229,6 @@ def main() -> None:  # pragma: no cover - the study's entry point
 
 if __name__ == "__main__":  # pragma: no cover
     # run the importable module's main, so pool workers find its functions by name
-    from vortexnav.vision import study
+    from vortexnav.studies import textured
 
-    study.main()
+    textured.main()
