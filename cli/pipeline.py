@@ -9,8 +9,18 @@ import click
 from vortexnav import resources
 from vortexnav.cli import progress_mode
 from vortexnav.cli.types import SEED, FiniteFloat, positive
+from vortexnav.nav.platform import VISION_MODES
 from vortexnav.nav.switching import SWITCH_RULES
 from vortexnav.params import Params, parse_overrides
+
+VISION_OPTION = click.option(
+    "--vision",
+    type=click.Choice(VISION_MODES),
+    default="rendered",
+    show_default=True,
+    help="How features are seen: rendered (the paper's pipeline) or analytic (ideal features "
+    "from geometry, for Monte-Carlo sweeps; never the default).",
+)
 
 
 @click.command()
@@ -35,14 +45,7 @@ from vortexnav.params import Params, parse_overrides
     type=positive(max=30.0),
     help="Teach speed [m/s], in (0, 30]: at most the 1 m look-ahead per 30 Hz step.",
 )
-@click.option(
-    "--vision",
-    type=click.Choice(["rendered", "analytic"]),
-    default="rendered",
-    show_default=True,
-    help="How features are seen: rendered (the paper's pipeline) or analytic (ideal features "
-    "from geometry, for Monte-Carlo sweeps; never the default).",
-)
+@VISION_OPTION
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def teach(world: str, out: str, seed: int, v_hat: float, vision: str, force: bool) -> None:
     """Drive the taught path once in pybullet and record it to MCAP.
@@ -246,14 +249,7 @@ def build_db(
     type=click.IntRange(0, 65535),
     help="Port of the --live server (0: any free port).",
 )
-@click.option(
-    "--vision",
-    type=click.Choice(["rendered", "analytic"]),
-    default="rendered",
-    show_default=True,
-    help="How features are seen: rendered (the paper's pipeline) or analytic (ideal features "
-    "from geometry, for Monte-Carlo sweeps; never the default).",
-)
+@VISION_OPTION
 @click.option(
     "--image-rate",
     default=None,
