@@ -509,24 +509,30 @@ class Simulator:
         rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
         return rgb, np.asarray(seg, dtype=np.int64).reshape(-1)
 
-    def _render(self, pos: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """getCameraImage from the optical centre: rgba (H, W, 4) uint8, seg (H, W) int32."""
+    def _camera_image(self, pos: np.ndarray, rot: np.ndarray, **options) -> tuple:
+        """``getCameraImage`` with the tiny renderer from the optical centre ``pos`` (3,) [m]
+        looking along ``rot[:, 0]`` with ``rot[:, 2]`` up (camera2world (3, 3)); ``options``
+        are passed on (light direction, flags). Returns pybullet's 5-tuple."""
         cid = self._cid
         cam = self.world.camera
-        fwd, up = rot[:, 0], rot[:, 2]
         view = p.computeViewMatrix(
-            pos.tolist(), (pos + fwd).tolist(), up.tolist(), physicsClientId=cid
+            pos.tolist(), (pos + rot[:, 0]).tolist(), rot[:, 2].tolist(), physicsClientId=cid
         )
-        _, _, rgba, _, seg = p.getCameraImage(
+        return p.getCameraImage(
             cam.width,
             cam.height,
             viewMatrix=view,
             projectionMatrix=self._proj,
             renderer=p.ER_TINY_RENDERER,
             shadow=0,
-            lightDirection=[0.3, 0.5, 1.0],
             physicsClientId=cid,
+            **options,
         )
+
+    def _render(self, pos: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """getCameraImage from the optical centre: rgba (H, W, 4) uint8, seg (H, W) int32."""
+        cam = self.world.camera
+        _, _, rgba, _, seg = self._camera_image(pos, rot, lightDirection=[0.3, 0.5, 1.0])
         rgba = np.ascontiguousarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
         return rgba, np.asarray(seg).reshape(cam.height, cam.width)
 
@@ -616,19 +622,7 @@ class Simulator:
         cam = self.world.camera
         pos, quat = self._camera_link()
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
-        view = p.computeViewMatrix(
-            pos.tolist(), (pos + rot[:, 0]).tolist(), rot[:, 2].tolist(), physicsClientId=cid
-        )
-        _, _, _, depth, _ = p.getCameraImage(
-            cam.width,
-            cam.height,
-            viewMatrix=view,
-            projectionMatrix=self._proj,
-            renderer=p.ER_TINY_RENDERER,
-            shadow=0,
-            flags=p.ER_NO_SEGMENTATION_MASK,
-            physicsClientId=cid,
-        )
+        _, _, _, depth, _ = self._camera_image(pos, rot, flags=p.ER_NO_SEGMENTATION_MASK)
         d = np.asarray(depth, dtype=np.float64).reshape(cam.height, cam.width)
         z = cam.far * cam.near / (cam.far - (cam.far - cam.near) * d)
         # the composited ground is not in the depth buffer: the ground plane z = 0 seen by the
