@@ -402,3 +402,19 @@ def test_show_world_writes_pictures(tmp_path):
     assert purple.sum() > 100
     res = CliRunner().invoke(show_world, ["--scenario", str(tmp_path / "no.toml")])
     assert isinstance(res.exception, ConfigError) and "no.toml" in str(res.exception)
+
+
+def test_depth_image_of_a_box_ahead_and_of_the_ground():
+    """depth_image: the optical-axis distance [m] to a box face 2 m ahead of the camera at the
+    image centre, and the ground plane's h fy / (v - cy) on the bottom row beside the box."""
+    w = straight_world([])
+    cam = w.camera
+    box = Obstacle("box", (0.7 + 2.0 + 0.25, 0.0), (0.5, 1.0, 1.0))  # face 2 m ahead of C
+    with Simulator(w, [box]) as sim:
+        sim.reset(0.0, 0.0, 0.0)
+        depth = sim.depth_image()
+        assert depth.shape == (cam.height, cam.width)
+        assert depth[cam.height // 2, cam.width // 2] == pytest.approx(2.0, abs=0.02)
+        v = cam.height - 1
+        h = 0.8  # camera height of the shipped robot
+        assert depth[v, 2] == pytest.approx(h * cam.fy / (v - cam.cy), rel=0.02)
