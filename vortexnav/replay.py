@@ -291,6 +291,7 @@ def replay(
     force: bool = False,
     progress: ProgressMode | bool | None = None,
     sinks: Sequence = (),
+    background: bool | None = None,
 ) -> ReplayResult:
     """Replay the database's visual path in a scenario and record it to ``out`` (MCAP).
 
@@ -302,9 +303,12 @@ def replay(
         progress: see :mod:`vortexnav.progress` (key images reached).
         sinks: also stream every recorded message there (e.g. a
             :class:`vortexnav.io.live.LiveSink`).
+        background: write the recording from a child process, off the step
+            (:mod:`vortexnav.io.background`; the same bytes); None: when it is available and
+            there are no ``sinks`` (not in pool workers).
     """
     from vortexnav.database import load_database
-    from vortexnav.io.writer import Recorder
+    from vortexnav.io.background import open_recorder
     from vortexnav.world import load_scenario
 
     options = options or ReplayOptions()
@@ -334,8 +338,9 @@ def replay(
             vision=options.vision,
             image_rate_hz=options.image_rate_hz,
         ) as sim_platform,
-        Recorder(
+        open_recorder(
             out,
+            background=background,
             force=force,
             sinks=sinks,
             inputs=(db_path, scn.source_path, scn.world.source_path),

@@ -23,6 +23,7 @@ tests: the same content written twice gives byte-identical files).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from collections.abc import Iterable, Mapping, Sequence
@@ -45,6 +46,14 @@ _COMPRESSION = {
     "lz4": CompressionType.LZ4,
     "none": CompressionType.NONE,
 }
+
+
+def check_writer_options(chunk_size: int, compression: str) -> None:
+    """Raise ``ValueError`` for an unknown ``compression`` or a ``chunk_size`` <= 0."""
+    if compression not in _COMPRESSION:
+        raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}, got {compression!r}")
+    if int(chunk_size) <= 0:
+        raise ValueError(f"chunk_size must be > 0, got {chunk_size}")
 
 
 def _library() -> str:
@@ -81,20 +90,29 @@ class Recorder:
         inputs: Iterable[str | os.PathLike[str]] = (),
         sinks: Sequence[Any] = (),
     ) -> None:
-        if compression not in _COMPRESSION:
-            raise ValueError(
-                f"compression must be one of {sorted(_COMPRESSION)}, got {compression!r}"
-            )
-        if int(chunk_size) <= 0:
-            raise ValueError(f"chunk_size must be > 0, got {chunk_size}")
+        check_writer_options(chunk_size, compression)
         self.path = check_output_path(path, force, directory=False, inputs=inputs)
         self._output = atomic_output(self.path, force, inputs=inputs)
         self.tmp_path: Path = self._output.__enter__()
+        self._start(int(chunk_size), compression, sinks)
+
+    @classmethod
+    def _unmanaged(cls, path: Path, *, chunk_size: int, compression: str) -> Recorder:
+        """A recorder writing ``path`` itself, with no temporary name and no rename: for the
+        child process of :class:`vortexnav.io.background.BackgroundRecorder`, whose parent owns
+        the atomic output (``path`` is the parent's temporary file)."""
+        rec = cls.__new__(cls)
+        rec.path = rec.tmp_path = Path(path)
+        rec._output = contextlib.nullcontext()
+        rec._start(int(chunk_size), compression, ())
+        return rec
+
+    def _start(self, chunk_size: int, compression: str, sinks: Sequence[Any]) -> None:
         self._stream: IO[bytes] | None = None
         try:
             self._stream = open(self.tmp_path, "wb")  # closed in close()/abort()
             self._writer = McapWriter(
-                self._stream, chunk_size=int(chunk_size), compression=_COMPRESSION[compression]
+                self._stream, chunk_size=chunk_size, compression=_COMPRESSION[compression]
             )
             self._writer.start(profile="", library=_library())
         except BaseException as exc:
@@ -144,6 +162,12 @@ class Recorder:
         self._closed = True
         self._output.__exit__(None, None, None)
         return self.path
+
+    def flush(self) -> None:
+        """Nothing to do: every message is written when it is given (the method exists for
+        :class:`~vortexnav.io.background.BackgroundRecorder`, which sends its messages in
+        batches)."""
+        self._check_open()
 
     def abort(self, exc: BaseException | None = None) -> None:
         """Discard the recording: close and delete the temporary file; the target is untouched."""

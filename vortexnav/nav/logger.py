@@ -35,6 +35,9 @@ class Sink(Protocol):
     def scene(self, t_ns: int, boxes: Sequence) -> None: ...
     def key_image(self, t_ns: int, rgb: np.ndarray | bytes) -> None: ...
     def metadata(self, name: str, values: Mapping[str, Any]) -> None: ...
+    def flush(self) -> None:
+        """Optional: called after each batch of a step (see
+        :class:`vortexnav.io.background.BackgroundRecorder`)."""
 
 
 def throttle_steps(dt: float) -> int:
@@ -113,6 +116,14 @@ class RunLogger:
         self.boxes = list(boxes)
         self.grid_geometry = grid_geometry
         self.feature_decimals = feature_decimals
+        # sinks whose class defines flush (looked up on the class: a catch-all __getattr__
+        # of a test double is not a flush)
+        self._flushes = tuple(s.flush for s in self.sinks if hasattr(type(s), "flush"))
+
+    def flush(self) -> None:
+        """Hand what was logged so far to the sinks that batch (after each batch of a step)."""
+        for f in self._flushes:
+            f()
 
     def sensors(self, obs: Observation) -> None:
         """The sensor topics of one observation: image, calibration, features, scan, TF, pose."""
@@ -142,6 +153,7 @@ class RunLogger:
             if obs.transforms is not None:
                 s.transforms(t, obs.transforms)
             s.pose(t, obs.pose.x, obs.pose.y, obs.pose.theta)
+        self.flush()
 
     def step(self, step: int, obs: Observation, out: NavOutput, applied: Applied) -> None:
         """The navigator's topics of one step: ``/control``, ``/grid``, ``/vortex`` and the
@@ -162,6 +174,7 @@ class RunLogger:
                 s.scene(t, self.boxes)
             if key_jpeg is not None:
                 s.key_image(t, key_jpeg)
+        self.flush()
 
     def metadata(self, name: str, values: Mapping[str, Any]) -> None:
         for s in self.sinks:

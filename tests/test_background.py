@@ -1,0 +1,177 @@
+"""The background recorder (issue 15): a child process writes the same bytes as the plain
+recorder, errors reach the caller, and nothing half-written is left under the target's name."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import threading
+
+import numpy as np
+import pytest
+
+from vortexnav.errors import OutputError, OutputExistsError
+from vortexnav.io.background import (
+    IMAGE_SLOTS,
+    BackgroundRecorder,
+    background_available,
+    open_recorder,
+)
+from vortexnav.io.reader import Recording
+from vortexnav.io.writer import Recorder
+
+pytestmark = pytest.mark.skipif(not background_available(), reason="needs fork, one thread")
+
+TF = [
+    ("world", "base_link", np.array([1.0, 2.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0])),
+    ("base_link", "scanner", (0.3, 0.0, 0.2), (0.0, 0.0, 0.0, 1.0)),
+]
+BOXES = [("purple", (4.0, 1.2), (2.0, 0.4, 1.0), 0.5, (0.5, 0.0, 0.5))]
+
+
+def frame(k: int, shape=(24, 32, 3)) -> np.ndarray:
+    rng = np.random.default_rng(k)
+    return rng.integers(0, 256, shape, dtype=np.uint8)
+
+
+def write(rec, steps: int = 3 * IMAGE_SLOTS) -> None:
+    """Every kind of call, over more steps than the ring has slots (so slots are reused)."""
+    rec.metadata("vortexnav", {"seed": 7})
+    rec.attachment("scenario.toml", b"x = 1\n")
+    rec.scene(0, BOXES)
+    for k in range(steps):
+        t = k * 33_333_333
+        rec.image(t, frame(k))
+        rec.key_image(t, _jpeg(k))
+        rec.image(t, frame(k, (8, 8, 3)), topic="/camera/small", format="png")
+        rec.calibration(t, width=32, height=24, fx=20.0, fy=20.0, cx=15.5, cy=11.5)
+        ranges = np.full(11, np.inf)
+        ranges[3:6] = 2.0 - 0.01 * k
+        rec.scan(t, ranges, -math.pi / 2, math.pi / 2)
+        rec.transforms(t, TF)
+        rec.pose(t, 0.06 * k, 0.01 * k, 0.002 * k)
+        rec.json("/camera/features", t, {"ids": [1, 2], "uv_px": [0.5 * k, 1.0, 2.0, 3.0]})
+        rec.control(t, {"step": k, "v": 2.0, "ok": True}, require=())
+        rec.grid(t, np.full((30, 30), 0.1 * k), cell_size=0.1, lateral=1.5)
+        rec.vortex(t, (0.1, 1.0), 0.2, 0.5)
+        rec.flush()
+
+
+def _jpeg(k: int) -> bytes:
+    from vortexnav.io.messages import compressed_image
+
+    return compressed_image(0, frame(50 + k % 2)).data
+
+
+def test_the_same_calls_give_the_same_bytes(tmp_path):
+    with Recorder(tmp_path / "plain.mcap") as rec:
+        write(rec)
+    with BackgroundRecorder(tmp_path / "bg.mcap") as rec:
+        write(rec)
+    plain = (tmp_path / "plain.mcap").read_bytes()
+    assert (tmp_path / "bg.mcap").read_bytes() == plain
+    with Recording(tmp_path / "bg.mcap") as r:
+        assert r.metadata["vortexnav"]["seed"] == "7"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bg.mcap", "plain.mcap"]
+
+
+def test_an_error_in_the_child_is_raised_in_the_parent_and_nothing_is_left(tmp_path):
+    out = tmp_path / "r.mcap"
+    with pytest.raises(ValueError, match="'v' is nan"), BackgroundRecorder(out) as rec:
+        rec.control(0, {"step": 0, "v": 1.0}, require=())
+        rec.control(1, {"step": 1, "v": math.nan}, require=())
+        for k in range(2, 40):  # the parent goes on until the error comes back
+            rec.image(k, frame(k))
+            rec.flush()
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="time goes back"), BackgroundRecorder(out) as rec:
+        rec.pose(5, 0.0, 0.0, 0.0)
+        rec.pose(4, 0.0, 0.0, 0.0)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_error_is_raised_again_by_later_calls(tmp_path):
+    rec = BackgroundRecorder(tmp_path / "r.mcap")
+    rec.pose(5, 0.0, 0.0, 0.0)
+    rec.pose(4, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="time goes back"):
+        rec.close()
+    with pytest.raises(ValueError, match="time goes back"):
+        rec.pose(6, 0.0, 0.0, 0.0)
+    assert rec.closed and list(tmp_path.iterdir()) == []
+
+
+def test_an_exception_in_the_block_keeps_the_previous_target(tmp_path):
+    out = tmp_path / "r.mcap"
+    out.write_bytes(b"previous")
+    with pytest.raises(KeyError), BackgroundRecorder(out, force=True) as rec:
+        write(rec, steps=2)
+        raise KeyError("boom")
+    assert out.read_bytes() == b"previous"
+    assert list(tmp_path.iterdir()) == [out]
+
+
+def test_output_checks_are_at_once(tmp_path):
+    out = tmp_path / "r.mcap"
+    out.write_bytes(b"x")
+    with pytest.raises(OutputExistsError):
+        BackgroundRecorder(out)
+    with pytest.raises(ValueError, match="compression"):
+        BackgroundRecorder(tmp_path / "s.mcap", compression="gzip")
+
+
+def test_a_dead_child_is_an_output_error_and_nothing_is_left(tmp_path):
+    out = tmp_path / "r.mcap"
+    with pytest.raises(OutputError, match="writer process ended"), BackgroundRecorder(out) as rec:
+        rec.pose(0, 0.0, 0.0, 0.0)
+        rec.flush()
+        os.kill(rec._proc.pid, signal.SIGKILL)
+        rec._proc.join()
+        for k in range(1, 3 * IMAGE_SLOTS):
+            rec.image(k, frame(k))
+            rec.flush()
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_open_recorder_writes_inline_with_sinks_or_threads(tmp_path):
+    with open_recorder(tmp_path / "a.mcap") as rec:
+        assert isinstance(rec, BackgroundRecorder)
+    with open_recorder(tmp_path / "b.mcap", background=False) as rec:
+        assert type(rec) is Recorder
+    with open_recorder(tmp_path / "c.mcap", sinks=[_NullSink()]) as rec:
+        assert type(rec) is Recorder
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        with open_recorder(tmp_path / "d.mcap", background=True) as rec:
+            assert type(rec) is Recorder  # a fork would copy a process with two threads
+    finally:
+        stop.set()
+        t.join()
+
+
+class _NullSink:
+    def add_channel(self, *args) -> None:
+        pass
+
+    def log(self, *args) -> None:
+        pass
+
+
+def test_a_replay_written_in_the_background_is_byte_identical(database, tmp_path):
+    from pathlib import Path
+
+    from vortexnav.replay import ReplayOptions, replay
+
+    scenario = Path(__file__).resolve().parent.parent / "datasets" / "scenarios" / "A.toml"
+    opts = ReplayOptions(max_time_s=1.0)
+    runs = {}
+    for background in (False, True):
+        out = tmp_path / f"{background}.mcap"
+        runs[background] = replay(
+            database.path, scenario, out, options=opts, progress=False, background=background
+        )
+    assert runs[True].steps == runs[False].steps == 30
+    assert (tmp_path / "True.mcap").read_bytes() == (tmp_path / "False.mcap").read_bytes()
