@@ -145,19 +145,29 @@ def check(table, ev):
     return res
 
 
-def test_side_and_signs_follow_omega_at_activation():
+def test_side_is_where_the_box_is_when_passed_and_signs_follow_omega_at_activation():
     base = straight_run(900)
     det = analyse_run(base, [RIGHT_BOX]).detected["right"]
     steps = list(range(det, det + 20))
     turn_left = with_activation(base, {"right": steps}, omega=+1.2, phi_dot=-1.5)
     ev = evidence(turn_left, [RIGHT_BOX])
     # a box on the right, avoided by turning left (omega > 0): "overtaken on the right"
-    assert check(one("side", obstacle="right", side="right"), ev).held is True
+    res = check(one("side", obstacle="right", side="right"), ev)
+    assert res.held is True and "ω > 0" in res.ours
     assert check(one("side", obstacle="right", side="left"), ev).held is False
     assert check(one("signs", obstacle="right", omega=1, phi_dot=-1), ev).held is True
     assert check(one("signs", obstacle="right", omega=1, phi_dot=1), ev).held is False
-    # an obstacle that never activates H cannot say on which side it was passed
-    assert check(one("side", obstacle="left", side="left"), evidence(base, [LEFT_BOX])).held is None
+    # a sign left out is not checked (Fig. 4 gives only the camera's)
+    assert check(one("signs", obstacle="right", phi_dot=-1), ev).held is True
+    assert check(one("signs", obstacle="right", phi_dot=1), ev).held is False
+    # the side is geometry: the box passed on the robot's left is on the left, whatever omega
+    # did at activation (here the opposite turn), and a box that never activates H has a side
+    wrong_turn = with_activation(base, {"right": steps}, omega=-1.2, phi_dot=1.5)
+    assert check(
+        one("side", obstacle="right", side="right"), evidence(wrong_turn, [RIGHT_BOX])
+    ).held
+    res = check(one("side", obstacle="left", side="left"), evidence(base, [LEFT_BOX]))
+    assert res.held is True and "never activates H" in res.ours
 
 
 def test_activations_order_and_durations():
@@ -283,6 +293,11 @@ def test_shipped_table_loads_and_covers_every_scenario():
         ("[settings]\nwho = 1\n", "unknown setting"),
         ('[[claim]]\nid = "a"\nscenario = "A"\nkind = "side"\nside = "up"\npaper = "x"\n', "side"),
         ("[[claim]]\nid = 3\n", "id"),
+        ('[[claim]]\nid = "a"\nscenario = "A"\nkind = "signs"\npaper = "x"\n', "needs omega"),
+        (
+            '[[claim]]\nid = "a"\nscenario = "A"\nkind = "signs"\nomega = 2\npaper = "x"\n',
+            "1 or -1",
+        ),
         ("not toml [", "not a claims table"),
     ],
 )

@@ -12,9 +12,12 @@ the first ``window`` steps attributed to the obstacle with H > ``h_threshold``, 
 * ``e_mean`` — ē ≤ ``value`` + ``e_margin_px``; ``delta`` — Δ ≤ ``delta_max_cm``;
 * ``activates`` — exactly ``obstacles`` activate H;
 * ``order`` — ``obstacles`` activate H first in this order;
-* ``side`` — ``side`` = "right" (the box kept on the robot's right): ω > 0 at activation;
-  "left": ω < 0;
-* ``signs`` — the signs of ω and φ̇ at activation are ``omega`` and ``phi_dot`` (±1);
+* ``side`` — ``side`` = "right": the box is on the robot's right when the robot passes it (at
+  the closest approach of R to the box centre, where the robot→box vector is across the
+  heading, the sign of heading × (box − R)); "left": on its left. The sign of ω at activation
+  is reported beside it (a box kept on the right makes the field turn the robot left, ω > 0);
+* ``signs`` — the signs of ω and φ̇ at activation are ``omega`` and ``phi_dot`` (±1; a sign
+  left out is not checked);
 * ``first_activation_step`` — the obstacle first activates H at ``value`` ± ``tolerance``;
 * ``h_zero_from`` — H ≤ threshold from iteration ``value`` + ``tolerance`` on;
 * ``phi_reset`` — |φ| ≤ ``phi_zero_rad`` from ``value`` iterations after the last activation to
@@ -183,6 +186,11 @@ def load_claims(path: str | Path) -> ClaimTable:
         seen.add(row["id"])
         if row.get("side") not in (None, "left", "right"):
             raise EvaluationError(f"{where}: side must be 'left' or 'right'")
+        for key in ("omega", "phi_dot"):
+            if row.get(key) not in (None, -1, 1):
+                raise EvaluationError(f"{where}: {key} must be 1 or -1")
+        if row["kind"] == "signs" and "omega" not in row and "phi_dot" not in row:
+            raise EvaluationError(f"{where}: a signs claim needs omega or phi_dot")
         if row.get("basis", "stated") not in ("stated", "implied"):
             raise EvaluationError(f"{where}: basis must be 'stated' or 'implied'")
         kwargs: dict[str, Any] = dict(row)
@@ -247,15 +255,14 @@ def _check(c: Claim, ev: RunEvidence, s: Mapping[str, float]) -> tuple[str, bool
         )
     if c.kind == "side":
         assert c.obstacle is not None
+        seen = b.closest_side.get(c.obstacle)
+        if seen is None:
+            return "no pose of the robot", None
         w = _at_activation(ev, c.obstacle, "omega", window)
-        if w is None:
-            return _never(ev, c.obstacle), None
-        want = 1 if c.side == "right" else -1
-        seen = b.closest_side.get(c.obstacle, "?")
-        ours = (
-            f"ω {_sign(w)} ({w:+.2f} rad/s) at activation; box on the robot's {seen} when closest"
+        turn = (
+            _never(ev, c.obstacle) if w is None else f"ω {_sign(w)} ({w:+.2f} rad/s) at activation"
         )
-        return ours, w * want > 0
+        return f"box on the robot's {seen} when passed; {turn}", seen == c.side
     if c.kind == "signs":
         assert c.obstacle is not None
         w = _at_activation(ev, c.obstacle, "omega", window)
@@ -264,7 +271,9 @@ def _check(c: Claim, ev: RunEvidence, s: Mapping[str, float]) -> tuple[str, bool
             return _never(ev, c.obstacle), None
         first = b.first_active(c.obstacle)
         ours = f"ω {_sign(w)} ({w:+.2f}), φ̇ {_sign(pd_)} ({pd_:+.2f}) at iteration {first}"
-        return ours, w * (c.omega or 0) > 0 and pd_ * (c.phi_dot or 0) > 0
+        ok_w = c.omega is None or w * c.omega > 0
+        ok_p = c.phi_dot is None or pd_ * c.phi_dot > 0
+        return ours, ok_w and ok_p
     if c.kind == "first_activation_step":
         assert c.obstacle is not None
         first = b.first_active(c.obstacle)
