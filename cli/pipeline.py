@@ -205,6 +205,15 @@ def build_db(
     help="Override a controller parameter, e.g. --param beta=0.3 (repeatable).",
 )
 @click.option(
+    "--noise",
+    "noise",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Opt-in sensor/matching noise, seeded by --seed (repeatable): image_sigma [grey "
+    "levels], blur_px, brightness_gain, brightness_offset, scan_sigma_m, scan_drop, "
+    "feature_dropout, outlier_fraction (vortexnav.noise); recorded in the metadata.",
+)
+@click.option(
     "--no-avoidance", is_flag=True, help="Force H = 0: visual path following only (the baseline)."
 )
 @click.option(
@@ -265,6 +274,7 @@ def replay(
     out: str,
     seed: int,
     params: tuple[str, ...],
+    noise: tuple[str, ...],
     no_avoidance: bool,
     switch_rule: str,
     actuators: bool,
@@ -281,12 +291,14 @@ def replay(
     with --from-recording, open loop on a recorded drive)."""
     from vortexnav.actuators import ActuatorLimits
     from vortexnav.io.atomic import check_output_path
+    from vortexnav.noise import NoiseSpec
     from vortexnav.replay import ReplayOptions, replay_recording
     from vortexnav.replay import replay as run
     from vortexnav.world import referenced_world
 
     if (scenario is None) == (recording is None):
         raise click.UsageError("give exactly one of --scenario and --from-recording")
+    noise_spec = NoiseSpec.from_items(noise) if noise else None
     if scenario is not None:
         scenario = str(resources.resolve(scenario))
     inputs = [db, recording] if scenario is None else [db, scenario, referenced_world(scenario)]
@@ -303,6 +315,7 @@ def replay(
         image_rate_hz=image_rate,
         actuators=ActuatorLimits() if actuators else None,
         safety_stop=safety_stop,
+        noise=noise_spec,
     )
     sinks = ()
     if live:

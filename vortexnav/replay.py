@@ -37,6 +37,7 @@ from vortexnav.nav.navigator import Navigator
 from vortexnav.nav.platform import VISION_MODES, Platform, SimPlatform, StageClock
 from vortexnav.nav.switching import SWITCH_RULES, make_switch_rule
 from vortexnav.nav.types import NavOutput, Observation
+from vortexnav.noise import NoiseSpec, NoisyPlatform
 from vortexnav.params import Params
 from vortexnav.progress import Progress, ProgressMode
 
@@ -68,6 +69,10 @@ class ReplayOptions:
         safety_stop: the opt-in safety stop (:mod:`vortexnav.nav.safety`): v_hat ramps down to 0
             when no heading is free or the way ahead is short, and the run stops as ``blocked``
             when it stays stopped. Off (the paper) by default.
+        noise: sensor and matching noise (:class:`vortexnav.noise.NoiseSpec`: image noise and
+            blur, brightness change, scan range noise and dropped rays, ideal-feature dropout
+            and outliers), drawn from the run's generator; None (no noise, the paper) by
+            default. Recorded in the metadata under ``noise`` when any level is set.
     """
 
     params: Params = field(default_factory=Params)
@@ -82,6 +87,7 @@ class ReplayOptions:
     image_rate_hz: float | None = None
     actuators: ActuatorLimits | None = None
     safety_stop: bool = False
+    noise: NoiseSpec | None = None
 
     def __post_init__(self) -> None:
         if self.vision not in VISION_MODES:
@@ -243,27 +249,38 @@ def make_navigator(db, options: ReplayOptions, world=None) -> Navigator:
 def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
     """The ``vortexnav`` metadata record of a replay, before the run's outcome is added."""
     p = options.params
-    return {
-        "stage": "replay",
-        "version": __version__,
-        **{k: repr(v) for k, v in p.to_dict().items()},
-        "seed": str(options.seed),
-        "avoidance": str(options.avoidance).lower(),
-        "switch_rule": options.switch_rule,
-        **({"safety_stop": "true"} if options.safety_stop else {}),
-        "pixel_noise_px": repr(options.pixel_noise_px),
-        **_vision_metadata(options),
-        "scenario_name": scn.name,
-        "scenario_file": str(scn.source_path),
-        "scenario": scn.source_text,
-        "world": scn.world.source_text,
-        "world_sha256": scn.world.sha256,
-        "db_path": str(db_path),
-        "db_sha256": db.content_sha256,
-        "db_source_sha256": db.source_sha256,
-        "n_keys": str(db.n_keys),
-        "frontend": db.frontend,
-    } | ({"actuators": repr(options.actuators)} if options.actuators else {})
+    return (
+        {
+            "stage": "replay",
+            "version": __version__,
+            **{k: repr(v) for k, v in p.to_dict().items()},
+            "seed": str(options.seed),
+            "avoidance": str(options.avoidance).lower(),
+            "switch_rule": options.switch_rule,
+            **({"safety_stop": "true"} if options.safety_stop else {}),
+            "pixel_noise_px": repr(options.pixel_noise_px),
+            **_vision_metadata(options),
+            "scenario_name": scn.name,
+            "scenario_file": str(scn.source_path),
+            "scenario": scn.source_text,
+            "world": scn.world.source_text,
+            "world_sha256": scn.world.sha256,
+            "db_path": str(db_path),
+            "db_sha256": db.content_sha256,
+            "db_source_sha256": db.source_sha256,
+            "n_keys": str(db.n_keys),
+            "frontend": db.frontend,
+        }
+        | ({"actuators": repr(options.actuators)} if options.actuators else {})
+        | _noise_metadata(options)
+    )
+
+
+def _noise_metadata(options: ReplayOptions) -> dict[str, str]:
+    """``noise`` (the levels that are set, JSON) when the run has any; nothing otherwise."""
+    if options.noise is None or not options.noise.active:
+        return {}
+    return {"noise": json.dumps(options.noise.to_dict(changed_only=True), sort_keys=True)}
 
 
 def _vision_metadata(options: ReplayOptions) -> dict[str, str]:
@@ -327,13 +344,14 @@ def replay(
     stop = StopRule(max(1, round(options.lost_timeout_s / p.dt)), options.stop_on_collision)
     meta = run_metadata(options, scn, db, db_path)
     clock = StageClock()
+    rng = np.random.default_rng(options.seed)
     with (
         SimPlatform(
             scn.world,
             scn.obstacles,
             pose=db.keys[0].pose,
             pixel_noise_px=options.pixel_noise_px,
-            rng=np.random.default_rng(options.seed),
+            rng=rng,
             clock=clock,
             vision=options.vision,
             image_rate_hz=options.image_rate_hz,
@@ -348,6 +366,8 @@ def replay(
         Progress(db.n_keys, f"replay {scn.name}", "key", progress) as bar,
     ):
         platform = sim_platform
+        if options.noise is not None and options.noise.active:  # opt-in: noisy sensors
+            platform = NoisyPlatform(platform, options.noise, rng, scn.world.scanner.range_m)
         if options.actuators is not None:  # opt-in: limits between law (13) and the robot
             platform = ActuatedPlatform(sim_platform, options.actuators)
         spec = navigator.avoidance.spec

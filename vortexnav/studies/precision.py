@@ -112,9 +112,13 @@ def reproject(
     return proj, zc, valid & (zc > 0)
 
 
-def match_precision(recording: str | Path, db_path: str | Path, *, every: int = 1) -> Precision:
+def match_precision(
+    recording: str | Path, db_path: str | Path, *, every: int = 1, matcher=None
+) -> Precision:
     """Reproject the inliers of every ``every``-th step of an image-front-end replay (see the
-    module docstring)."""
+    module docstring). ``matcher``: a :class:`~vortexnav.vision.MatchSpec` to match with
+    instead of the database's (to compare matchers on the same poses; the steps' e then
+    differ from the logged ones, and ``e_mismatch`` counts them)."""
     from vortexnav.database import load_database
     from vortexnav.errors import DatabaseError
     from vortexnav.io.reader import Recording, decode_jpeg
@@ -136,7 +140,7 @@ def match_precision(recording: str | Path, db_path: str | Path, *, every: int = 
     matcher = ImageMatcher(
         Intrinsics.from_dict(db.camera),
         DetectorSpec(**vision.get("detector", {})),
-        MatchSpec(**vision.get("matcher", {})),
+        matcher if matcher is not None else MatchSpec(**vision.get("matcher", {})),
     )
     cam = world.camera
     K = cam.K

@@ -220,10 +220,16 @@ def main() -> None:  # pragma: no cover - the study's entry point
     ap.add_argument("--every", type=int, default=3)
     ap.add_argument("--scenarios", default="ABCD")
     ap.add_argument("--reuse", action="store_true", help="reuse teach.mcap and the databases")
+    ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     run_study(
-        args.out, args.work, scenarios=tuple(args.scenarios), every=args.every, reuse=args.reuse
+        args.out,
+        args.work,
+        scenarios=tuple(args.scenarios),
+        every=args.every,
+        reuse=args.reuse,
+        workers=args.workers,
     )
 
 

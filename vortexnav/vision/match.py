@@ -22,6 +22,17 @@
    1.5 m off a key image) 85 % of the raw inliers were within 2 px of the true point, median
    0.89 px; refined (9 x 9 patch, at most 2 px), 96.3 %, median 0.44 px, keeping 84 % of
    the pairs (at most 3 px: 95.7 %, 94 % kept), for 1-2 ms a frame.
+4. Forward-backward check (``fb_max_px`` > 0, the default 0.5 px): each refined point is
+   tracked back into the key image; a pair that does not come back within ``fb_max_px`` of its
+   key keypoint is dropped (the patch did not lock onto one place: a silhouette, a repeated
+   texture). Then a second geometric check (``recheck_px`` > 0, the default 0.7 px): the
+   fundamental matrix is fitted again by RANSAC to the refined pairs, now sub-pixel, with a
+   tighter threshold, and its outliers are dropped. Measured on the logged poses of the ORB
+   replays of C and D (every 6th step, ground truth as in :mod:`vortexnav.studies.precision`):
+   within 2 px 95.5 / 94.4 % without, 97.6 / 97.0 % with both (median 0.45 -> 0.37 / 0.46 ->
+   0.40 px), keeping 78 / 79 % of the pairs; the forward-backward check alone 96.4 % (D), the
+   second check alone (1 px) 95.6 % (D); a tighter first check (0.5 px) 94.0 % and a lower
+   ratio (0.7) 94.2 % (D) do not help: the wrong pairs are refined ones, not descriptor ones.
 
 The result is a pair list in pixels, from which :func:`vortexnav.core.matching.pairs_error`
 computes X, X^ and e exactly as the paper defines them.
@@ -42,7 +53,11 @@ MIN_GEOMETRIC = 8
 @dataclass(frozen=True)
 class MatchSpec:
     """ratio: Lowe's ratio; ransac_px: inlier threshold of the geometric check [px];
-    confidence: of the fundamental-matrix estimate."""
+    confidence: of the fundamental-matrix estimate; refine_px, refine_max_px: the
+    Lucas-Kanade window [px] (0: no refinement) and the largest move it may make [px];
+    fb_max_px: forward-backward check of the refinement [px] (0: off); recheck_px: threshold
+    of the second geometric check on the refined pairs [px] (0: off). See the module
+    docstring for the measurements behind the defaults."""
 
     ratio: float = 0.8
     ransac_px: float = 1.0
@@ -50,6 +65,8 @@ class MatchSpec:
     method: str = "ransac"
     refine_px: int = 9
     refine_max_px: float = 2.0
+    fb_max_px: float = 0.5
+    recheck_px: float = 0.7
 
     def __post_init__(self) -> None:
         if self.method not in ("ransac", "magsac"):
@@ -60,6 +77,9 @@ class MatchSpec:
             raise ParameterError(f"ransac_px must be > 0, got {self.ransac_px}")
         if self.refine_px != 0 and self.refine_px < 3:
             raise ParameterError(f"refine_px must be 0 (off) or >= 3, got {self.refine_px}")
+        for name in ("fb_max_px", "recheck_px"):
+            if not getattr(self, name) >= 0:
+                raise ParameterError(f"{name} must be >= 0 (0: off), got {getattr(self, name)}")
 
     def to_dict(self) -> dict:
         return {
@@ -69,6 +89,8 @@ class MatchSpec:
             "method": self.method,
             "refine_px": self.refine_px,
             "refine_max_px": self.refine_max_px,
+            "fb_max_px": self.fb_max_px,
+            "recheck_px": self.recheck_px,
         }
 
 
@@ -162,7 +184,25 @@ class Matcher:
         if self.spec.refine_px and cur_gray is not None and key_gray is not None and len(a):
             a, ok = self._refine(a, b, cur_gray, key_gray)
             a, b, ik = a[ok], b[ok], ik[ok]
+            if self.spec.recheck_px and len(a) >= MIN_GEOMETRIC:
+                ok = self._recheck(a, b)
+                a, b, ik = a[ok], b[ok], ik[ok]
         return PairMatches(a, b, ik, n)
+
+    def _recheck(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """kept (n,) bool: the refined pairs within ``recheck_px`` of the epipolar lines of a
+        fundamental matrix fitted to them again (RANSAC)."""
+        import cv2
+
+        try:
+            _, mask = cv2.findFundamentalMat(
+                a, b, cv2.FM_RANSAC, self.spec.recheck_px, self.spec.confidence
+            )
+        except cv2.error:
+            mask = None
+        if mask is None:
+            return np.ones(len(a), dtype=bool)
+        return mask.ravel().astype(bool)
 
     def _refine(self, a: np.ndarray, b: np.ndarray, cur_gray: np.ndarray, key_gray: np.ndarray):
         """Lucas-Kanade refinement of the current points ``a`` (n, 2) of the key points ``b``:
@@ -179,4 +219,11 @@ class Matcher:
         )  # fmt: skip
         refined = p1.reshape(-1, 2).astype(np.float64)
         ok = status.ravel().astype(bool) & (np.hypot(*(refined - a).T) <= self.spec.refine_max_px)
+        if self.spec.fb_max_px:
+            back, st2, _ = cv2.calcOpticalFlowPyrLK(
+                cur_gray, key_gray, p1, p0.copy(), winSize=(w, w), maxLevel=1, criteria=crit,
+                flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+            )  # fmt: skip
+            fb = np.hypot(*(back.reshape(-1, 2).astype(np.float64) - b).T)
+            ok &= st2.ravel().astype(bool) & (fb <= self.spec.fb_max_px)
         return refined, ok

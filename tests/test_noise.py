@@ -1,0 +1,157 @@
+"""Noise models (vortexnav.noise): validation, each model's invariants over seeded samples, and
+a short noisy replay (recorded in the metadata, seeded, the default untouched)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from vortexnav.errors import ParameterError
+from vortexnav.nav.types import Features, Intrinsics, ScanData
+from vortexnav.noise import (
+    MIN_RANGE_M,
+    NoiseSpec,
+    noisy_features,
+    noisy_image,
+    noisy_scan,
+)
+
+CAM = Intrinsics(320, 240, 200.0, 200.0, 159.5, 119.5)
+MOUNT = 0.3  # scanner ahead of R [m] in the synthetic scans
+
+
+def _scan(rng, n=181, range_max=3.0) -> ScanData:
+    angles = np.linspace(-math.pi / 2, math.pi / 2, n)
+    ranges = rng.uniform(0.2, range_max, n)
+    ranges[rng.random(n) < 0.4] = np.inf
+    hit = np.isfinite(ranges)
+    a, r = angles[hit], ranges[hit]
+    pts = np.column_stack((-r * np.sin(a), MOUNT + r * np.cos(a)))
+    return ScanData(angles, ranges, pts)
+
+
+def test_default_is_no_noise_and_validation():
+    assert not NoiseSpec().active and not NoiseSpec().image_active
+    assert NoiseSpec().to_dict(changed_only=True) == {}
+    s = NoiseSpec.from_items(["image_sigma=4", "scan_drop = 0.1"])
+    assert s.active and s.to_dict(changed_only=True) == {"image_sigma": 4.0, "scan_drop": 0.1}
+    for bad in (
+        ["image_sigma=-1"],
+        ["scan_drop=1.5"],
+        ["outlier_fraction=nan"],
+        ["brightness_gain=0"],
+        ["typo=1"],
+        ["blur_px"],
+        ["blur_px=abc"],
+    ):
+        with pytest.raises(ParameterError):
+            NoiseSpec.from_items(bad)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_scan_noise_keeps_points_on_their_rays(seed):
+    rng = np.random.default_rng(seed)
+    scan = _scan(rng)
+    assert noisy_scan(scan, NoiseSpec(), rng, 3.0).points_robot.tolist() == (
+        scan.points_robot.tolist()
+    )
+    out = noisy_scan(scan, NoiseSpec(scan_sigma_m=0.05, scan_drop=0.2), rng, 3.0)
+    hit = np.isfinite(out.ranges)
+    assert hit.sum() == len(out.points_robot) and hit.sum() <= np.isfinite(scan.ranges).sum()
+    assert not np.any(hit & ~np.isfinite(scan.ranges))  # noise never invents a return
+    a, r = out.angles[hit], out.ranges[hit]
+    assert np.all((r >= MIN_RANGE_M) & (r <= 3.0))
+    expected = np.column_stack((-r * np.sin(a), MOUNT + r * np.cos(a)))
+    assert np.allclose(out.points_robot, expected, atol=1e-12)
+    moved = r - scan.ranges[hit]
+    assert 0.03 < np.std(moved) < 0.07
+
+
+def test_scan_drop_rate():
+    rng = np.random.default_rng(1)
+    scan = _scan(rng, n=20000)
+    n0 = np.isfinite(scan.ranges).sum()
+    out = noisy_scan(scan, NoiseSpec(scan_drop=0.3), rng, 3.0)
+    assert abs(np.isfinite(out.ranges).sum() / n0 - 0.7) < 0.02
+    assert len(noisy_scan(scan, NoiseSpec(scan_drop=1.0), rng, 3.0).points_robot) == 0
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_feature_dropout_and_outliers(seed):
+    rng = np.random.default_rng(seed)
+    n = 4000
+    uv = rng.uniform((0, 0), (319, 239), (n, 2))
+    XY = np.column_stack(((uv[:, 0] - CAM.cx) / CAM.fx, (uv[:, 1] - CAM.cy) / CAM.fy))
+    feats = Features(np.arange(n), uv, XY)
+    out = noisy_features(feats, NoiseSpec(feature_dropout=0.25), rng, CAM)
+    assert abs(len(out) / n - 0.75) < 0.03
+    assert np.all(np.diff(out.ids) > 0)  # ids stay increasing (the identity matching's rule)
+    assert np.array_equal(out.uv, uv[out.ids])  # the seen ones are untouched
+    out = noisy_features(feats, NoiseSpec(outlier_fraction=0.2), rng, CAM)
+    moved = np.any(out.uv != uv, axis=1)
+    assert len(out) == n and abs(moved.mean() - 0.2) < 0.03
+    assert np.all((out.uv >= 0) & (out.uv <= [319, 239]))
+    assert np.allclose(out.XY[:, 0], (out.uv[:, 0] - CAM.cx) / CAM.fx)
+    assert np.allclose(out.XY[:, 1], (out.uv[:, 1] - CAM.cy) / CAM.fy)
+
+
+def test_image_models():
+    rng = np.random.default_rng(3)
+    img = np.full((240, 320, 3), 100, np.uint8)
+    img[:, 160:] = 200
+    same = noisy_image(img, NoiseSpec(), rng)
+    assert np.array_equal(same, img)
+    bright = noisy_image(img, NoiseSpec(brightness_gain=1.2, brightness_offset=10), rng)
+    assert bright[0, 0, 0] == 130 and bright[0, 300, 0] == 250
+    assert noisy_image(img, NoiseSpec(brightness_gain=2.0), rng).max() == 255  # clipped
+    blurred = noisy_image(img, NoiseSpec(blur_px=2.0), rng)
+    assert 100 < blurred[120, 160, 0] < 200 and blurred[120, 20, 0] == 100
+    noisy = noisy_image(img, NoiseSpec(image_sigma=5.0), rng).astype(float)
+    assert abs(np.std(noisy[:, :150] - 100) - 5.0) < 0.2
+    again = noisy_image(img, NoiseSpec(image_sigma=5.0), np.random.default_rng(3))
+    first = noisy_image(img, NoiseSpec(image_sigma=5.0), np.random.default_rng(3))
+    assert np.array_equal(again, first)
+
+
+def test_noisy_replay_is_recorded_and_seeded(database, tmp_path):
+    """A short analytic replay with every non-image noise: the metadata says which, the same
+    seed gives the same /control, and a default run has no noise key."""
+    from vortexnav.io.reader import Recording
+    from vortexnav.replay import ReplayOptions, replay
+    from vortexnav.resources import shipped
+    from vortexnav.world import load_scenario
+
+    scn = load_scenario(shipped("datasets/scenarios/A.toml"))
+    noise = NoiseSpec(scan_sigma_m=0.02, scan_drop=0.1, feature_dropout=0.2, outlier_fraction=0.1)
+    frames = []
+    for name, spec in (("a", noise), ("b", noise), ("clean", None)):
+        opts = ReplayOptions(max_time_s=2.0, vision="analytic", image_rate_hz=0.0, noise=spec)
+        replay(database.path, scn, tmp_path / f"{name}.mcap", options=opts, progress=False)
+        with Recording(tmp_path / f"{name}.mcap") as rec:
+            meta = rec.metadata["vortexnav"]
+            frames.append((meta, rec.control_frame()))
+    (ma, a), (_, b), (mc, clean) = frames
+    assert json.loads(ma["noise"]) == noise.to_dict(changed_only=True)
+    assert "noise" not in mc
+    assert a.equals(b)
+    assert (a.n_matched < clean.n_matched).any()  # dropout seen by the controller
+    assert not np.allclose(a.omega, clean.omega)
+
+
+@pytest.mark.parametrize(
+    ("item", "field"),
+    [("typo=1", "typo"), ("scan_drop=2", "scan_drop"), ("blur_px", "key=value")],
+)
+def test_cli_noise_option_refused_in_one_line(item, field, tmp_path):
+    from click.testing import CliRunner
+
+    from vortexnav.cli.main import cli
+
+    args = ["replay", "--db", "d", "--scenario", "s", "--out", str(tmp_path / "o.mcap")]
+    r = CliRunner().invoke(cli, [*args, "--noise", item])
+    assert r.exit_code == 2
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error:") and field in lines[0]

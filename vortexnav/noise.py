@@ -1,0 +1,211 @@
+"""Sensor and matching noise models for robustness studies (issue 12), seeded, all off by default.
+
+A :class:`NoiseSpec` names the noise of one run; :class:`NoisyPlatform` wraps a platform and
+applies it to every observation, drawing from the run's one random generator (the replay's, so
+the same seed gives the same noise). With every level 0 (the default) the wrapper is not used at
+all: the paper's runs are untouched.
+
+Models (each field of :class:`NoiseSpec`; units in the name):
+
+- ``image_sigma``: additive Gaussian noise on every RGB channel [grey levels, 0..255], drawn per
+  pixel and step (sensor noise), then rounded and clipped to uint8;
+- ``blur_px``: Gaussian blur of standard deviation ``blur_px`` [px] (defocus, motion);
+- ``brightness_gain``, ``brightness_offset``: the replay's image is ``gain * I + offset``
+  [grey levels] before blur and noise (the scene lit differently from teach time; the key
+  images are the teach images, unchanged);
+- ``scan_sigma_m``: additive Gaussian range noise on every returned ray [m]; a ray pushed past
+  the scanner's range returns nothing, one pushed below 1 cm is held at 1 cm;
+- ``scan_drop``: probability that a ray returns nothing (dropped), each ray independently;
+- ``feature_dropout``: probability that an ideal feature is not seen (each feature and step);
+- ``outlier_fraction``: probability that a seen ideal feature is matched to a wrong place: its
+  pixel is replaced by one drawn uniformly in the image (a gross outlier the identity matching
+  cannot reject).
+
+The image models apply to rendered frames (the image front-ends see them; ideal features come
+from the segmentation mask and do not); the ideal-matching models apply to the observation's
+ideal features, in either vision mode; the scan models to every scan. Order within a step:
+scan, features, image (brightness, blur, noise).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+from vortexnav.errors import ParameterError
+from vortexnav.nav.types import Features, Observation, ScanData
+
+MIN_RANGE_M = 0.01
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """The noise of one run (see the module docstring); the defaults are no noise at all."""
+
+    image_sigma: float = 0.0
+    blur_px: float = 0.0
+    brightness_gain: float = 1.0
+    brightness_offset: float = 0.0
+    scan_sigma_m: float = 0.0
+    scan_drop: float = 0.0
+    feature_dropout: float = 0.0
+    outlier_fraction: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v):
+                raise ParameterError(f"noise {f.name} must be a finite number, got {v!r}")
+        for name in ("image_sigma", "blur_px", "scan_sigma_m"):
+            if getattr(self, name) < 0:
+                raise ParameterError(f"noise {name} must be >= 0, got {getattr(self, name)}")
+        for name in ("scan_drop", "feature_dropout", "outlier_fraction"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ParameterError(f"noise {name} must be in [0, 1], got {getattr(self, name)}")
+        if self.brightness_gain <= 0:
+            raise ParameterError(f"noise brightness_gain must be > 0, got {self.brightness_gain}")
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "noise") -> NoiseSpec:
+        """From ``{"image_sigma": 3.0, ...}`` (values may be strings, as from ``--noise``)."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ParameterError(
+                f"{source}: unknown noise {unknown[0]!r} (known: {', '.join(sorted(known))})"
+            )
+        out = {}
+        for k, v in d.items():
+            try:
+                out[k] = float(v)
+            except (TypeError, ValueError):
+                raise ParameterError(f"{source}: noise {k} must be a number, got {v!r}") from None
+        return cls(**out)
+
+    @classmethod
+    def from_items(cls, items, source: str = "--noise") -> NoiseSpec:
+        """From ``["image_sigma=3", "blur_px=1"]`` (the CLI's repeatable option)."""
+        d = {}
+        for item in items:
+            key, sep, value = str(item).partition("=")
+            if not sep or not key.strip():
+                raise ParameterError(f"{source} expects key=value, got {item!r}")
+            d[key.strip()] = value.strip()
+        return cls.from_dict(d, source)
+
+    def to_dict(self, *, changed_only: bool = False) -> dict[str, float]:
+        """Every level, or only those that differ from no noise."""
+        base = NoiseSpec()
+        return {
+            f.name: float(getattr(self, f.name))
+            for f in fields(self)
+            if not changed_only or getattr(self, f.name) != getattr(base, f.name)
+        }
+
+    @property
+    def active(self) -> bool:
+        """Any noise at all."""
+        return self != NoiseSpec()
+
+    @property
+    def image_active(self) -> bool:
+        return (
+            self.image_sigma > 0
+            or self.blur_px > 0
+            or self.brightness_gain != 1
+            or self.brightness_offset != 0
+        )
+
+
+def noisy_image(image: np.ndarray, spec: NoiseSpec, rng: np.random.Generator) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> the same with brightness change, blur and noise (in that order)."""
+    img = np.asarray(image, dtype=np.float32)
+    if spec.brightness_gain != 1 or spec.brightness_offset != 0:
+        img = spec.brightness_gain * img + spec.brightness_offset
+    if spec.blur_px > 0:
+        import cv2
+
+        img = cv2.GaussianBlur(img, (0, 0), sigmaX=spec.blur_px, sigmaY=spec.blur_px)
+    if spec.image_sigma > 0:
+        img = img + rng.normal(0.0, spec.image_sigma, img.shape).astype(np.float32)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def noisy_scan(
+    scan: ScanData, spec: NoiseSpec, rng: np.random.Generator, range_max: float
+) -> ScanData:
+    """Range noise and dropped rays; hit points moved along their rays (``points_robot`` is
+    rebuilt from the hits' own directions, so the scanner's mounting is kept)."""
+    ranges = np.asarray(scan.ranges, dtype=float)
+    angles = np.asarray(scan.angles, dtype=float)
+    hit = np.isfinite(ranges)
+    pts = np.asarray(scan.points_robot, dtype=float).reshape(-1, 2)
+    # ray direction in the (x' right, z' forward) frame of points_robot
+    d_hit = np.column_stack((-np.sin(angles[hit]), np.cos(angles[hit])))
+    r_hit = ranges[hit]
+    new_r = r_hit.copy()
+    if spec.scan_sigma_m > 0:
+        new_r = np.maximum(r_hit + rng.normal(0.0, spec.scan_sigma_m, r_hit.shape), MIN_RANGE_M)
+    keep = new_r <= range_max
+    if spec.scan_drop > 0:
+        keep &= rng.random(len(ranges))[hit] >= spec.scan_drop
+    new_pts = pts + (new_r - r_hit)[:, None] * d_hit
+    out_r = np.full_like(ranges, np.inf)
+    idx = np.flatnonzero(hit)
+    out_r[idx[keep]] = new_r[keep]
+    return ScanData(angles, out_r, new_pts[keep])
+
+
+def noisy_features(feats: Features, spec: NoiseSpec, rng: np.random.Generator, camera) -> Features:
+    """Dropout, then gross outliers, of ideal features (``camera``: width, height, fx, fy,
+    cx, cy)."""
+    ids = np.asarray(feats.ids)
+    uv = np.asarray(feats.uv, dtype=float).reshape(-1, 2)
+    if spec.feature_dropout > 0:
+        seen = rng.random(len(ids)) >= spec.feature_dropout
+        ids, uv = ids[seen], uv[seen]
+    if spec.outlier_fraction > 0:
+        wrong = rng.random(len(ids)) < spec.outlier_fraction
+        k = int(wrong.sum())
+        uv = uv.copy()
+        uv[wrong] = rng.uniform((0.0, 0.0), (camera.width - 1.0, camera.height - 1.0), (k, 2))
+    XY = np.column_stack(((uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy))
+    return Features(ids, uv, XY)
+
+
+class NoisyPlatform:
+    """A platform whose observations carry the noise of ``spec``.
+
+    Args:
+        inner: the platform to wrap (``observe``/``act``; other attributes pass through).
+        spec: the noise levels.
+        rng: the run's random generator.
+        range_max: the scanner's range [m] (a ray pushed past it returns nothing).
+    """
+
+    def __init__(self, inner, spec: NoiseSpec, rng: np.random.Generator, range_max: float):
+        self.inner = inner
+        self.spec = spec
+        self.rng = rng
+        self.range_max = float(range_max)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def observe(self, t_ns: int) -> Observation:
+        obs = self.inner.observe(t_ns)
+        s, rng = self.spec, self.rng
+        changes = {}
+        if s.scan_sigma_m > 0 or s.scan_drop > 0:
+            changes["scan"] = noisy_scan(obs.scan, s, rng, self.range_max)
+        if (s.feature_dropout > 0 or s.outlier_fraction > 0) and obs.features is not None:
+            changes["features"] = noisy_features(obs.features, s, rng, obs.camera)
+        if s.image_active and obs.image is not None:
+            changes["image"] = noisy_image(obs.image, s, rng)
+            changes["image_jpeg"] = None  # the held JPEG (if any) shows the clean frame
+        return replace(obs, **changes) if changes else obs
+
+    def act(self, command, dt: float):
+        return self.inner.act(command, dt)
