@@ -22,17 +22,21 @@
    1.5 m off a key image) 85 % of the raw inliers were within 2 px of the true point, median
    0.89 px; refined (9 x 9 patch, at most 2 px), 96.3 %, median 0.44 px, keeping 84 % of
    the pairs (at most 3 px: 95.7 %, 94 % kept), for 1-2 ms a frame.
-4. Forward-backward check (``fb_max_px`` > 0, the default 0.5 px): each refined point is
+4. Forward-backward check (``fb_max_px`` > 0, the default 1 px): each refined point is
    tracked back into the key image; a pair that does not come back within ``fb_max_px`` of its
    key keypoint is dropped (the patch did not lock onto one place: a silhouette, a repeated
    texture). Then a second geometric check (``recheck_px`` > 0, the default 0.7 px): the
    fundamental matrix is fitted again by RANSAC to the refined pairs, now sub-pixel, with a
-   tighter threshold, and its outliers are dropped. Measured on the logged poses of the ORB
+   tighter threshold, and its outliers are dropped (only with at least ``MIN_RECHECK`` pairs).
+   Measured on the logged poses of the ORB
    replays of C and D (every 6th step, ground truth as in :mod:`vortexnav.studies.precision`):
-   within 2 px 95.5 / 94.4 % without, 97.6 / 97.0 % with both (median 0.45 -> 0.37 / 0.46 ->
-   0.40 px), keeping 78 / 79 % of the pairs; the forward-backward check alone 96.4 % (D), the
-   second check alone (1 px) 95.6 % (D); a tighter first check (0.5 px) 94.0 % and a lower
-   ratio (0.7) 94.2 % (D) do not help: the wrong pairs are refined ones, not descriptor ones.
+   within 2 px 95.5 / 94.4 % without, 96.9 / 96.3 % with both (median 0.45 -> 0.39 / 0.46 ->
+   0.42 px), keeping 86 % of the pairs; with a 0.5 px forward-backward check 97.6 / 97.0 %
+   (79 % kept), but on the paper's untextured spheres (smooth patches, where Lucas-Kanade is
+   ill-conditioned) that left frames with no pair at all. The forward-backward check alone
+   (0.5 px) gives 96.4 % (D), the second check alone (1 px) 95.6 % (D); a tighter first check
+   (0.5 px) 94.0 % and a lower ratio (0.7) 94.2 % (D) do not help: the wrong pairs are
+   refined ones, not descriptor ones.
 
 The result is a pair list in pixels, from which :func:`vortexnav.core.matching.pairs_error`
 computes X, X^ and e exactly as the paper defines them.
@@ -48,6 +52,9 @@ from vortexnav.errors import ParameterError
 from vortexnav.vision.features import Keypoints
 
 MIN_GEOMETRIC = 8
+MIN_RECHECK = 2 * MIN_GEOMETRIC
+"""The second geometric check needs this many refined pairs: on fewer, a 7-point RANSAC sample
+fits most of the set exactly, and the check only drops good pairs."""
 
 
 @dataclass(frozen=True)
@@ -65,7 +72,7 @@ class MatchSpec:
     method: str = "ransac"
     refine_px: int = 9
     refine_max_px: float = 2.0
-    fb_max_px: float = 0.5
+    fb_max_px: float = 1.0
     recheck_px: float = 0.7
 
     def __post_init__(self) -> None:
@@ -184,7 +191,7 @@ class Matcher:
         if self.spec.refine_px and cur_gray is not None and key_gray is not None and len(a):
             a, ok = self._refine(a, b, cur_gray, key_gray)
             a, b, ik = a[ok], b[ok], ik[ok]
-            if self.spec.recheck_px and len(a) >= MIN_GEOMETRIC:
+            if self.spec.recheck_px and len(a) >= MIN_RECHECK:
                 ok = self._recheck(a, b)
                 a, b, ik = a[ok], b[ok], ik[ok]
         return PairMatches(a, b, ik, n)
