@@ -40,6 +40,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from operator import itemgetter
 from pathlib import Path
 from typing import NamedTuple
 
@@ -53,6 +54,9 @@ from vortexnav.world import Obstacle, World
 p = import_pybullet()
 log = logging.getLogger(__name__)
 OBSTACLE_GROUP = 1
+SCAN_CULL_MARGIN_M = 0.1
+"""Widening of an obstacle's footprint circle when the scan decides which rays may hit it [m]
+(pybullet's box shapes have their collision margin inside the box; this is far above it)."""
 ROBOT_GROUP = 2
 OCCLUSION_TESTS = ("raytest", "boxes")
 """How :meth:`Simulator.analytic_features` tests occlusion by obstacles."""
@@ -338,6 +342,22 @@ class Simulator:
         self._rows = np.repeat(np.arange(cam.height, dtype=np.float64), cam.width)
         self._angles = w.scanner.angles
         self._angles.setflags(write=False)
+        n = len(self._angles)
+        # the scan's ray buffers, refilled at each scan (the height column stays)
+        self._ray_from = np.full((n, 3), float(w.scanner.mount_height))
+        self._ray_to = np.full((n, 3), float(w.scanner.mount_height))
+        self._ray_trig = np.empty(n)
+        # each obstacle's footprint circle (centre x, y, radius + margin), for the ray culling
+        self._obstacle_circles = np.array(
+            [
+                (ob.center[0], ob.center[1], 0.5 * math.hypot(ob.size[0], ob.size[1]))
+                for ob in self.obstacles
+            ],
+            dtype=float,
+        ).reshape(-1, 3)
+        self._obstacle_circles[:, 2] += SCAN_CULL_MARGIN_M
+        step = np.diff(self._angles)
+        self._ray_spacing = float(np.abs(step).max()) if len(step) else 0.0
 
     def _build_posters(self) -> list[int]:
         """Textured posters (visual only): a two-sided quad mesh scaled to each poster, with
@@ -743,32 +763,79 @@ class Simulator:
         return FeatureObs(ids=ids, uv=uv, XY=cam.to_normalized(uv), n_pixels=counts[ids])
 
     def scan(self) -> Scan:
-        """Cast the scanner's rays (rayTestBatch, obstacles only) in the horizontal plane."""
+        """Cast the scanner's rays (rayTestBatch, obstacles only) in the horizontal plane.
+
+        Ray i goes from the scanner origin O to O + range (cos(theta + a_i), sin(theta + a_i)).
+        Only the rays that can reach an obstacle are cast (:meth:`_rays_to_cast`); the others
+        are misses without asking pybullet, which casts each ray of a batch on its own, so the
+        result is the same, ray for ray, as casting all of them (tested). The ray arrays are
+        filled in place and given to pybullet as numpy arrays (the same doubles as lists)."""
         cid = self._client()
         sc = self.world.scanner
         c, s = math.cos(self._theta), math.sin(self._theta)
         ox = self._x + sc.mount_forward * c
         oy = self._y + sc.mount_forward * s
-        world_ang = self._theta + self._angles
         n = len(self._angles)
-        start = np.column_stack((np.full(n, ox), np.full(n, oy), np.full(n, sc.mount_height)))
-        end = start.copy()
-        end[:, 0] += sc.range_m * np.cos(world_ang)
-        end[:, 1] += sc.range_m * np.sin(world_ang)
-        res = p.rayTestBatch(
-            start.tolist(),
-            end.tolist(),
-            numThreads=1,
-            collisionFilterMask=OBSTACLE_GROUP,
-            physicsClientId=cid,
-        )
-        hit = np.array([r[0] for r in res]) >= 0
-        frac = np.array([r[2] for r in res], dtype=float)
+        cast = self._rays_to_cast(ox, oy, sc.range_m)
+        hit = np.zeros(n, dtype=bool)
+        frac = np.ones(n)
+        if cast is None or len(cast):
+            world_ang = self._theta + self._angles
+            start, end, trig = self._ray_from, self._ray_to, self._ray_trig
+            start[:, 0] = ox
+            start[:, 1] = oy
+            np.cos(world_ang, out=trig)
+            trig *= sc.range_m
+            np.add(trig, ox, out=end[:, 0])
+            np.sin(world_ang, out=trig)
+            trig *= sc.range_m
+            np.add(trig, oy, out=end[:, 1])
+            if cast is not None:
+                start, end = start[cast], end[cast]
+            res = p.rayTestBatch(
+                start,
+                end,
+                numThreads=1,
+                collisionFilterMask=OBSTACLE_GROUP,
+                physicsClientId=cid,
+            )
+            m = len(res)
+            got = np.fromiter(map(itemgetter(0), res), np.int64, m) >= 0
+            got_frac = np.fromiter(map(itemgetter(2), res), np.float64, m)
+            where = slice(None) if cast is None else cast
+            hit[where] = got
+            frac[where] = got_frac
         ranges = np.where(hit, frac * sc.range_m, np.inf)
         a = self._angles[hit]
         rr = ranges[hit]
         pts = np.column_stack((-rr * np.sin(a), sc.mount_forward + rr * np.cos(a)))
         return Scan(angles=self._angles, ranges=ranges, points_robot=pts, range_max=sc.range_m)
+
+    def _rays_to_cast(self, ox: float, oy: float, range_m: float) -> np.ndarray | None:
+        """Indices of the scan rays that may hit an obstacle from the scanner origin (ox, oy),
+        or None for all of them.
+
+        A ray of length ``range_m`` can only hit a box whose footprint circle (half diagonal +
+        ``SCAN_CULL_MARGIN_M``) it enters: none when the circle lies beyond the range, else the
+        rays within the circle's angular half-width asin(R / d) of its bearing, widened by one
+        ray spacing. Conservative: a ray left out cannot hit (obstacles never move)."""
+        circles = self._obstacle_circles
+        if not len(circles):
+            return np.zeros(0, dtype=np.intp)
+        dx = circles[:, 0] - ox
+        dy = circles[:, 1] - oy
+        d = np.hypot(dx, dy)
+        radius = circles[:, 2]
+        near = d < range_m + radius
+        if not near.any():
+            return np.zeros(0, dtype=np.intp)
+        if np.any(d[near] <= radius[near]):
+            return None  # inside a circle: any ray may hit
+        bearing = np.arctan2(dy[near], dx[near]) - self._theta
+        half = np.arcsin(radius[near] / d[near]) + self._ray_spacing
+        off = self._angles[:, None] - bearing[None, :]
+        off = np.abs((off + math.pi) % (2 * math.pi) - math.pi)
+        return np.flatnonzero((off <= half[None, :]).any(axis=1))
 
     def contact(self) -> Contact:
         """Closest distance between the robot body and every obstacle (pybullet
