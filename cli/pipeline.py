@@ -10,6 +10,7 @@ from vortexnav import resources
 from vortexnav.cli import progress_mode
 from vortexnav.cli.types import SEED, FiniteFloat, positive
 from vortexnav.nav.platform import VISION_MODES
+from vortexnav.nav.primary import PRIMARY_TASKS
 from vortexnav.nav.switching import SWITCH_RULES
 from vortexnav.params import Params, parse_overrides
 
@@ -239,6 +240,15 @@ def build_db(
     "stays stopped (vortexnav.nav.safety).",
 )
 @click.option(
+    "--primary",
+    type=click.Choice(list(PRIMARY_TASKS)),
+    default="paper",
+    show_default=True,
+    help="Primary task: "
+    + "; ".join(f"{name} ({task.summary})" for name, task in PRIMARY_TASKS.items())
+    + ". All but paper are opt-in variants (vortexnav.nav.primary).",
+)
+@click.option(
     "--max-time",
     default=None,
     type=positive(),
@@ -279,6 +289,7 @@ def replay(
     switch_rule: str,
     actuators: bool,
     safety_stop: bool,
+    primary: str,
     max_time: float | None,
     live: bool,
     port: int,
@@ -316,6 +327,7 @@ def replay(
         actuators=ActuatorLimits() if actuators else None,
         safety_stop=safety_stop,
         noise=noise_spec,
+        primary=primary,
     )
     sinks = ()
     if live:

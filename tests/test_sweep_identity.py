@@ -47,7 +47,17 @@ def test_run_id_changes_with_every_input_that_determines_the_result(database, tm
         "switch rule": _spec(
             tmp_path, database.path, 'max_time_s = 1.0\nswitch_rules = ["matched-set"]\n'
         ),
+        "primary task": _spec(
+            tmp_path, database.path, 'max_time_s = 1.0\nprimary_tasks = ["lateral"]\n'
+        ),
     }
+    # naming the default primary task keeps the ids (and the cache) of the paper's runs
+    assert (
+        _ids(_spec(tmp_path, database.path, 'max_time_s = 1.0\nprimary_tasks = ["paper"]\n'), out)
+        == base
+    )
+    with pytest.raises(ConfigError, match="primary_tasks"):
+        _spec(tmp_path, database.path, 'max_time_s = 1.0\nprimary_tasks = ["nope"]\n')
     moved = tmp_path / "A-moved.toml"  # the same name, one obstacle moved by 1 cm
     moved.write_text((SCEN / "A.toml").read_text().replace("6.748", "6.758"))
     (tmp_path / "A").mkdir()
@@ -84,8 +94,14 @@ def test_cached_run_reused_only_when_it_recomputes(database, tmp_path, caplog):
     assert again["cached"] and {k: again[k] for k in first if k != "cached"} == {
         k: first[k] for k in first if k != "cached"
     }
-    # a hand-edited metrics.json is not trusted
+    # a run stored before a task field existed (here: primary) is reused when the new task
+    # has that field's default
     done = Path(task.run_dir) / "metrics.json"
+    stored = json.loads(done.read_text())
+    del stored["task"]["primary"]
+    done.write_text(json.dumps(stored))
+    assert run_task(task, str(WORLD))["cached"]
+    # a hand-edited metrics.json is not trusted
     stored = json.loads(done.read_text())
     stored["metrics"]["e_mean_px"] = 1.0
     done.write_text(json.dumps(stored))

@@ -58,4 +58,9 @@ def test_summary_counts_success_as_completed_without_collision():
     assert t.loc["relocalise+safety-stop", "success"] == 2
     assert t.loc["relocalise+safety-stop", "completed_far"] == 1
     assert method_name("raw", True) == "raw+safety-stop"
+    assert method_name("raw", False, "lateral") == "lateral"
+    assert method_name("relocalise", False, "lateral") == "lateral+relocalise"
+    assert method_name("relocalise", True, "lateral") == "lateral+relocalise+safety-stop"
+    assert method_name("raw", True, "lateral") == "lateral+safety-stop"
+    assert method_name("relocalise", True) == "relocalise+safety-stop"
     assert "| paper | 3 | 1 (33 %)" in markdown({"x": summarize(pd.DataFrame(rows))})

@@ -35,6 +35,7 @@ from vortexnav.nav.image_frontend import ImageFrontEnd
 from vortexnav.nav.logger import RunLogger
 from vortexnav.nav.navigator import Navigator
 from vortexnav.nav.platform import VISION_MODES, Platform, SimPlatform, StageClock
+from vortexnav.nav.primary import PRIMARY_TASKS, make_primary
 from vortexnav.nav.switching import SWITCH_RULES, make_switch_rule
 from vortexnav.nav.types import NavOutput, Observation
 from vortexnav.noise import NoiseSpec, NoisyPlatform
@@ -73,6 +74,8 @@ class ReplayOptions:
             blur, brightness change, scan range noise and dropped rays, ideal-feature dropout
             and outliers), drawn from the run's generator; None (no noise, the paper) by
             default. Recorded in the metadata under ``noise`` when any level is set.
+        primary: the primary task, a name of :data:`vortexnav.nav.primary.PRIMARY_TASKS`:
+            "paper" (s1 = [X, integral of v], law (13), the default) or the opt-in "lateral".
     """
 
     params: Params = field(default_factory=Params)
@@ -88,6 +91,7 @@ class ReplayOptions:
     actuators: ActuatorLimits | None = None
     safety_stop: bool = False
     noise: NoiseSpec | None = None
+    primary: str = "paper"
 
     def __post_init__(self) -> None:
         if self.vision not in VISION_MODES:
@@ -105,6 +109,10 @@ class ReplayOptions:
         if self.switch_rule not in SWITCH_RULES:
             raise ParameterError(
                 f"switch_rule must be one of {', '.join(SWITCH_RULES)}, got {self.switch_rule!r}"
+            )
+        if self.primary not in PRIMARY_TASKS:
+            raise ParameterError(
+                f"primary must be one of {', '.join(PRIMARY_TASKS)}, got {self.primary!r}"
             )
         if not (math.isfinite(self.pixel_noise_px) and self.pixel_noise_px >= 0):
             raise ParameterError(f"pixel_noise_px must be >= 0, got {self.pixel_noise_px}")
@@ -243,7 +251,7 @@ def make_navigator(db, options: ReplayOptions, world=None) -> Navigator:
 
         spec = SafetySpec() if world is None else SafetySpec.for_robot(world.robot, world.scanner)
         safety = SafetyStop(spec)
-    return Navigator(db, p, frontend, avoidance, rule, safety)
+    return Navigator(db, p, frontend, avoidance, rule, safety, make_primary(options.primary, db, p))
 
 
 def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
@@ -258,6 +266,7 @@ def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
             "avoidance": str(options.avoidance).lower(),
             "switch_rule": options.switch_rule,
             **({"safety_stop": "true"} if options.safety_stop else {}),
+            **({"primary": options.primary} if options.primary != "paper" else {}),
             "pixel_noise_px": repr(options.pixel_noise_px),
             **_vision_metadata(options),
             "scenario_name": scn.name,
@@ -469,6 +478,7 @@ def replay_recording(
         "seed": str(options.seed),
         "avoidance": str(options.avoidance).lower(),
         "switch_rule": options.switch_rule,
+        **({"primary": options.primary} if options.primary != "paper" else {}),
         "source_recording": str(recording),
         "source_recording_sha256": file_sha256(recording),
         "source_t0_ns": str(getattr(platform, "t0_ns", 0)),

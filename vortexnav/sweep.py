@@ -11,6 +11,7 @@ A sweep file (TOML)::
     avoidance = [true]                        # optional; [true, false] adds the baseline
     switch_rules = ["raw"]                    # optional; vortexnav.nav.SWITCH_RULES: variants
     safety_stop = [false]                     # optional; [false, true] adds the safety stop
+    primary_tasks = ["paper"]                 # optional; vortexnav.nav.primary.PRIMARY_TASKS
     max_time_s = 90.0                         # optional time limit of each replay
     vision = "analytic"                       # optional: "rendered" (default) or "analytic"
     image_rate_hz = 0.0                       # optional, analytic only: replay images per s
@@ -44,7 +45,7 @@ import os
 import re
 import tomllib
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +70,7 @@ _TOP_KEYS = {
     "avoidance",
     "switch_rules",
     "safety_stop",
+    "primary_tasks",
     "max_time_s",
     "vision",
     "image_rate_hz",
@@ -106,6 +108,7 @@ class SweepSpec:
     vision: str = "rendered"
     image_rate_hz: float | None = None
     safety_stop: tuple[bool, ...] = (False,)
+    primary_tasks: tuple[str, ...] = ("paper",)
 
 
 @dataclass(frozen=True)
@@ -137,6 +140,7 @@ class RunTask:
     image_rate_hz: float | None = None
     identity_sha256: str = ""  # see run_identity: everything that determines the result
     safety_stop: bool = False
+    primary: str = "paper"
 
 
 _PATH_FIELDS = ("scenario_file", "db_dir", "run_dir")  # where things are, not what they are
@@ -156,6 +160,7 @@ def run_identity(
     vision: str = "rendered",
     image_rate_hz: float | None = None,
     safety_stop: bool = False,
+    primary: str = "paper",
 ) -> str:
     """SHA-256 over everything that determines a run's result: the scenario and world file
     contents, every controller parameter (the defaults included), the time limit, the seeds,
@@ -180,6 +185,8 @@ def run_identity(
     }
     if safety_stop:  # only when on: the identities of the other runs stay as they were
         identity["safety_stop"] = True
+    if primary != "paper":  # likewise
+        identity["primary"] = primary
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -307,6 +314,20 @@ def load_sweep(path: str | Path) -> SweepSpec:
         raise _fail(
             file, "switch_rules", f"expected a list of {', '.join(SWITCH_RULES)}, got {rules!r}"
         )
+    from vortexnav.nav.primary import PRIMARY_TASKS
+
+    primaries = data.get("primary_tasks", ["paper"])
+    if (
+        not isinstance(primaries, list)
+        or not primaries
+        or not all(isinstance(r, str) for r in primaries)
+        or not set(primaries) <= set(PRIMARY_TASKS)
+    ):
+        raise _fail(
+            file,
+            "primary_tasks",
+            f"expected a list of {', '.join(PRIMARY_TASKS)}, got {primaries!r}",
+        )
     vision, image_rate = _vision(file, data)
     name = data.get("name", file.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
@@ -327,6 +348,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         vision,
         image_rate,
         tuple(safety),
+        tuple(primaries),
     )
 
 
@@ -427,8 +449,14 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
             teach_tasks.append(
                 TeachTask(fseed, world_file, str(wdir / "teach.mcap"), db_dir, spec.vision)
             )
-        for (sname, stext, sfile), seed, avoid, rule, safe, values in itertools.product(
-            scen_texts, spec.seeds, spec.avoidance, spec.switch_rules, spec.safety_stop, grid
+        for (sname, stext, sfile), seed, avoid, rule, safe, prim, values in itertools.product(
+            scen_texts,
+            spec.seeds,
+            spec.avoidance,
+            spec.switch_rules,
+            spec.safety_stop,
+            spec.primary_tasks,
+            grid,
         ):
             pv = tuple(zip(grid_keys, values, strict=True))
             ident = run_identity(
@@ -444,11 +472,13 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
                 vision=spec.vision,
                 image_rate_hz=spec.image_rate_hz,
                 safety_stop=safe,
+                primary=prim,
             )
             label = "_".join(
                 [sname, tag, f"seed{seed}", "avoid" if avoid else "noavoid"]
                 + ([] if rule == "raw" else [rule])
                 + (["safety-stop"] if safe else [])
+                + ([] if prim == "paper" else [prim])
                 + [f"{k}{v:g}" for k, v in pv]
                 + [ident[:10]]
             )
@@ -470,6 +500,7 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
                     spec.image_rate_hz,
                     ident,
                     safe,
+                    prim,
                 )
             )
     return teach_tasks, runs
@@ -509,10 +540,12 @@ def _same_task(stored: Any, task: RunTask) -> str:
     if not isinstance(stored, dict):
         return "no stored task"
     new = asdict(task)
+    defaults = {f.name: f.default for f in fields(RunTask)}
     for key in sorted(set(new) | set(stored)):
         if key in _PATH_FIELDS:
             continue
-        a, b = stored.get(key), new.get(key)
+        # a field added later matches a task stored before it when it has its default value
+        a, b = stored.get(key, defaults.get(key)), new.get(key)
         if key == "params" and isinstance(a, list):
             a = tuple(tuple(x) if isinstance(x, list) else x for x in a)
         if a != b:
@@ -565,6 +598,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
         "avoidance": task.avoidance,
         "switch_rule": task.switch_rule,
         "safety_stop": task.safety_stop,
+        "primary": task.primary,
         "vision": task.vision,
         **dict(task.params),
     }
@@ -592,6 +626,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
             vision=task.vision,
             image_rate_hz=task.image_rate_hz if task.vision == "analytic" else None,
             safety_stop=task.safety_stop,
+            primary=task.primary,
         )
         run_dir.mkdir(parents=True, exist_ok=True)
         replay(task.db_dir, scenario, mcap, options=opts, force=True, progress=False)

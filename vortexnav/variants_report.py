@@ -38,19 +38,27 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     return lo, hi
 
 
-def method_name(switch_rule: str, safety_stop: bool) -> str:
-    """``paper`` for the paper's method, else ``RULE`` or ``RULE+safety-stop``."""
-    if switch_rule == "raw" and not safety_stop:
+def method_name(switch_rule: str, safety_stop: bool, primary: str = "paper") -> str:
+    """``paper`` for the paper's method, else the opt-in parts joined by ``+``: the primary
+    task when not the paper's (``lateral``), the switch rule when not ``raw``, then
+    ``safety-stop`` (``relocalise``, ``relocalise+safety-stop``, ``lateral+relocalise``)."""
+    parts = [p for p in (primary, switch_rule) if p not in ("paper", "raw")]
+    parts += ["safety-stop"] if safety_stop else []
+    if not parts:
         return "paper"
-    return f"{switch_rule}+safety-stop" if safety_stop else switch_rule
+    return "+".join(parts) if parts[0] != "safety-stop" else f"{switch_rule}+safety-stop"
 
 
 def methods_of(results: pd.DataFrame) -> pd.Series:
     """The method name of each row of a sweep's ``results.csv``."""
     safety = results.get("safety_stop", pd.Series(False, index=results.index))
     safety = safety.fillna(False).astype(str).str.lower().eq("true")
+    primary = results.get("primary", pd.Series("paper", index=results.index)).fillna("paper")
     return pd.Series(
-        [method_name(r, s) for r, s in zip(results["switch_rule"], safety, strict=True)],
+        [
+            method_name(r, s, p)
+            for r, s, p in zip(results["switch_rule"], safety, primary, strict=True)
+        ],
         index=results.index,
     )
 

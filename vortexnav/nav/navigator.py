@@ -15,7 +15,7 @@ import logging
 from vortexnav.core.visual import closed_form_law
 from vortexnav.nav.avoidance import Avoidance, VortexAvoidance
 from vortexnav.nav.frontend import FrontEnd, IdentityFrontEnd
-from vortexnav.nav.switching import RawRule, SwitchRule, SwitchStep
+from vortexnav.nav.switching import Decision, RawRule, SwitchRule, SwitchStep
 from vortexnav.nav.types import NavOutput, Observation
 
 log = logging.getLogger(__name__)
@@ -33,6 +33,10 @@ class Navigator:
         switch_rule: the paper's rule by default.
         safety: the opt-in safety stop (:class:`vortexnav.nav.safety.SafetyStop`), which scales
             v_hat in law (13) down to 0 when the way is not free; None (the paper) by default.
+        primary: an opt-in primary task (:mod:`vortexnav.nav.primary`, e.g. ``LateralTask``)
+            computing the command instead of law (13), whose ``passed(obs, index)`` may also
+            declare the key image reached; None (the paper's s1 = [X, integral of v] with
+            law (13), and the switching rule alone) by default.
     """
 
     def __init__(
@@ -43,6 +47,7 @@ class Navigator:
         avoidance: Avoidance | None = None,
         switch_rule: SwitchRule | None = None,
         safety=None,
+        primary=None,
     ) -> None:
         self.keys = tuple(db.keys)
         if not self.keys:
@@ -52,6 +57,7 @@ class Navigator:
         self.avoidance = avoidance if avoidance is not None else VortexAvoidance.from_params(params)
         self.switch_rule = switch_rule if switch_rule is not None else RawRule(params.tau_px)
         self.safety = safety
+        self.primary = primary
         self.key_index = 0
         self.done = False
         self.v_integral = 0.0
@@ -79,15 +85,27 @@ class Navigator:
         decision = self.switch_rule.update(
             SwitchStep(matches, error, has_next, error_next, error_at, p.dt)
         )
+        if (
+            self.primary is not None
+            and not (decision.reached or decision.fallback)
+            and self.primary.passed(obs, index)
+        ):
+            decision = Decision(True)  # the primary task's own test (lateral: pose past key)
         av = self.avoidance.update(obs.scan.points_robot)
         law_params, extra = p, dict(matches.info)
         if self.safety is not None:
             extra.update(self.safety.update(obs.scan.points_robot, p.dt))
             law_params = p.replace(v_hat=self.safety.scale * p.v_hat)
         self._v_hat = law_params.v_hat
-        cmd = closed_form_law(
-            error.X, error.X_hat, obs.phi, av.alpha, self.v_integral, law_params, H=av.H
-        )
+        if self.primary is None:  # the paper's primary task, law (13)
+            cmd = closed_form_law(
+                error.X, error.X_hat, obs.phi, av.alpha, self.v_integral, law_params, H=av.H
+            )
+        else:
+            cmd, more = self.primary.command(
+                obs, index, matches, error, av, self.v_integral, law_params
+            )
+            extra.update(more)
         if self.safety is not None and not self.safety.turn_ok:
             cmd = cmd._replace(omega=0.0)  # stopped with an obstacle in the turning circle
         v_integral = self.v_integral

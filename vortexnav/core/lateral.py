@@ -1,0 +1,264 @@
+"""Opt-in variant ``lateral``: a primary task that regulates the lateral error as well (issue 16).
+
+The paper's primary task s1 = [X, integral of v] corrects the heading through the centroid
+abscissa X; a lateral offset from the taught path shows in X only through the parallax of near
+features, so far features hardly pull the robot back (Section V: "some portions of the replayed
+path are far from the taught one"). Teach-and-repeat systems that get home regulate the lateral
+error too, from a local reconstruction of the taught path: VT&R (Furgale & Barfoot, J. Field
+Robotics 2010: a local metric map per teach segment, localisation against it), and the
+visual-memory controllers of Royer et al. (IJCV 2007) and Courbon et al. (2009), which control
+the lateral and angular error to the segment between two key images.
+
+**What is measured.** Only image bearings and the teach pass's key poses (the odometry a teach
+pass records, as VT&R's does): no depth sensor, and nothing of the replay's own pose.
+
+- *Local map* (:func:`triangulate`): a feature matched in neighbouring key images (i - 1, i,
+  i + 1, taken with the pan at 0) is triangulated in the ground plane from its bearings
+  ``yaw - atan X`` seen from the key optical centres (C = R + delta ahead), least squares over
+  the views; features with less than ``MIN_PARALLAX`` rad of parallax are left out.
+- *Resection* (:func:`resect`): the robot pose (x, y, theta) that best explains the current
+  image's X of the mapped features (Gauss-Newton on the abscissa residuals, pan phi known),
+  started at the key pose.
+- *Lateral error* (:func:`key_line_error`): the robot's signed offset ``l`` from the key's
+  line (through the key pose along its heading; positive to its right) and its heading
+  relative to the key's, dtheta (CCW). The key's line, not the chord between two key images:
+  X regulates the camera toward the key's heading, and on a curve a chord reference (0.13 rad
+  off the key's heading here) made the two terms settle against each other 0.35-0.5 m off.
+
+In this world a two-view estimate from the images alone (the planar essential matrix, whose
+depth cue is the points' Y) was tried first and failed: the features lie within 0.5 m of the
+camera's height, so their Y is 1-3 px, the size of the features' centroid errors.
+
+**The task.** The lateral feature is ``sigma = l / z``: the abscissa shift a point at the
+paper's fixed depth z shows for the offset l. With the key's line fixed, dl/dt = -v sin(dtheta)
+(unicycle; omega and phi_dot do not move R sideways), so its row is
+``[-sin(dtheta) / z, 0, 0]`` (:func:`lateral_row`). s1 = [X - k sigma, integral of v], desired
+[X^, integral of v^] (sigma^ = 0): row (10) becomes ``[j_v + k sin(dtheta)/z, j_omega, j_phi]``,
+row (12) is unchanged. Only j_v changes, so J1 stays full rank (j_phi = 1 + X^2 > 0), Theorem 1
+holds as it is, P1 is the paper's projector exactly (avoidance acts in the same null space), and
+law (13) keeps its closed form with the new j_v and lambda1 (X^ - X + k sigma) in place of
+lambda1 (X^ - X) (:func:`lateral_law`, checked against the generic law (8) in the tests).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from vortexnav.core.activation import activation
+from vortexnav.core.redundancy import projected_gradient_law
+from vortexnav.core.visual import Command, LawParams, visual_row
+
+MIN_PARALLAX = 0.02  # rad between the extreme bearings of a mapped feature
+MIN_POINTS = 4  # mapped features needed in the current image for a resection
+MAX_RMS = 0.02  # normalized abscissa residual (about 2.7 px at fx = 134) for a valid pose
+MAX_SIGMA = 0.5  # |sigma| is clipped here (2.5 m of offset at z = 5 m)
+
+
+def _camera(pose: np.ndarray, delta: float) -> np.ndarray:
+    """Optical centre (x, y) of a robot at pose (x, y, theta): delta ahead of R."""
+    return pose[:2] + delta * np.array([math.cos(pose[2]), math.sin(pose[2])])
+
+
+def triangulate(
+    poses: np.ndarray, X: np.ndarray, delta: float, min_parallax: float = MIN_PARALLAX
+) -> np.ndarray | None:
+    """Ground-plane position of a point from its abscissae in several views (pan 0).
+
+    Args:
+        poses: (m, 3) robot poses (x, y, theta) of the views [m, rad]; X: (m,) its normalized
+            abscissa in each (right positive); delta: R-to-C distance [m].
+
+    Returns:
+        (2,) the point (least squares intersection of the bearing lines), or None when its
+        bearings span less than ``min_parallax`` rad or it lies behind a view.
+    """
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    beta = poses[:, 2] - np.arctan(np.asarray(X, dtype=float))  # bearing, CCW from world x
+    if len(beta) < 2 or np.ptp(np.unwrap(beta)) < min_parallax:
+        return None
+    C = np.array([_camera(p, delta) for p in poses])
+    n = np.column_stack([-np.sin(beta), np.cos(beta)])  # normal of each bearing line
+    A = n.T @ n
+    b = n.T @ np.sum(n * C, axis=1)
+    p = np.linalg.solve(A, b)
+    ahead = np.sum((p - C) * np.column_stack([np.cos(beta), np.sin(beta)]), axis=1)
+    return p if (ahead > 0).all() else None
+
+
+def abscissae(points: np.ndarray, pose: np.ndarray, phi: float, delta: float) -> np.ndarray:
+    """Normalized abscissae X (n,) of ground-plane points (n, 2) seen by a robot at pose
+    (x, y, theta) with pan phi; points behind the camera give inf."""
+    yaw = pose[2] + phi
+    d = np.asarray(points, dtype=float) - _camera(np.asarray(pose, dtype=float), delta)
+    xc = d @ np.array([math.sin(yaw), -math.cos(yaw)])  # right
+    zc = d @ np.array([math.cos(yaw), math.sin(yaw)])  # forward
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(zc > 1e-6, xc / zc, np.inf)
+
+
+class Resection(NamedTuple):
+    """pose: (3,) robot pose (x, y, theta) [m, rad]; rms: abscissa residual (normalized);
+    n: points used."""
+
+    pose: np.ndarray
+    rms: float
+    n: int
+
+
+def resect(
+    points: np.ndarray,
+    X: np.ndarray,
+    phi: float,
+    start: np.ndarray,
+    delta: float,
+    iterations: int = 8,
+) -> Resection | None:
+    """The robot pose whose view of ``points`` (n, 2) gives the abscissae ``X`` (n,), pan phi
+    [rad] known: Gauss-Newton on the abscissa residuals from ``start`` (x, y, theta), with
+    analytic derivatives. None with fewer than ``MIN_POINTS`` points or a point behind the
+    camera at the solution."""
+    P = np.asarray(points, dtype=float).reshape(-1, 2)
+    X = np.asarray(X, dtype=float)
+    if len(P) < MIN_POINTS:
+        return None
+    q = np.asarray(start, dtype=float).copy()
+    lin = _linearise(P, X, phi, q, delta)
+    if lin is None:
+        return None
+    for _ in range(iterations):
+        r, J = lin
+        step, *_ = np.linalg.lstsq(J, -r, rcond=None)
+        for _halving in range(6):  # keep every point in front of the camera
+            new = _linearise(P, X, phi, q + step, delta)
+            if new is not None and float(new[0] @ new[0]) <= float(r @ r) + 1e-30:
+                break
+            step = 0.5 * step
+        else:
+            break
+        q, lin = q + step, new
+        if np.abs(step).max() < 1e-12:
+            break
+    r = lin[0]
+    return Resection(q, float(np.sqrt(np.mean(r**2))), len(P))
+
+
+def _linearise(P, X, phi, q, delta):
+    """(residuals X(q) - X (n,), their Jacobian (n, 3) with respect to (x, y, theta)), or None
+    when a point is not in front of the camera at q."""
+    yaw = q[2] + phi
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    ct, st = math.cos(q[2]), math.sin(q[2])
+    d = P - (q[:2] + delta * np.array([ct, st]))
+    xc = d[:, 0] * sy - d[:, 1] * cy
+    zc = d[:, 0] * cy + d[:, 1] * sy
+    if (zc <= 1e-6).any():
+        return None
+    # d(xc, zc)/d(x, y): the offset d changes by -I; d/dtheta: d changes by -delta (-st, ct),
+    # and the yaw too (d xc/d yaw = zc, d zc/d yaw = -xc)
+    dd = -delta * np.array([-st, ct])
+    dxc_th = dd[0] * sy - dd[1] * cy + zc
+    dzc_th = dd[0] * cy + dd[1] * sy - xc
+    z2 = zc * zc
+    J = np.column_stack(
+        [(-sy * zc + xc * cy) / z2, (cy * zc + xc * sy) / z2, (dxc_th * zc - xc * dzc_th) / z2]
+    )
+    return xc / zc - X, J
+
+
+def key_line_error(pose: np.ndarray, key_pose: np.ndarray) -> tuple[float, float, float]:
+    """(l, dtheta, s): the signed offset of R [m] from the key's line (through the key pose,
+    along its heading), positive to its right; the robot heading relative to the key's [rad],
+    CCW, in (-pi, pi]; and how far R is past the key along that line [m] (> 0: passed)."""
+    th = float(key_pose[2])
+    d = np.asarray(pose[:2], dtype=float) - np.asarray(key_pose[:2], dtype=float)
+    lat = float(d @ np.array([math.sin(th), -math.cos(th)]))
+    along = float(d @ np.array([math.cos(th), math.sin(th)]))
+    dth = (float(pose[2]) - th + math.pi) % (2 * math.pi) - math.pi
+    return lat, dth, along
+
+
+def lateral_row(dtheta: float, z: float) -> tuple[float, float, float]:
+    """The Jacobian row of sigma = l / z with respect to u = [v, omega, phi_dot]:
+    dl/dt = -v sin(dtheta) for a fixed reference line."""
+    return -math.sin(dtheta) / z, 0.0, 0.0
+
+
+def lateral_visual_row(
+    X: float, phi: float, dtheta: float, z: float, delta: float, k: float
+) -> tuple[float, float, float]:
+    """Row of s_{1,1} = X - k sigma: row (11) minus k times :func:`lateral_row`."""
+    j_v, j_omega, j_phi = visual_row(X, phi, z, delta)  # eq. (11)
+    return j_v - k * lateral_row(dtheta, z)[0], j_omega, j_phi
+
+
+def lateral_primary_jacobian(
+    X: float, phi: float, dtheta: float, z: float, delta: float, k: float
+) -> np.ndarray:
+    """J1 of the lateral task: :func:`lateral_visual_row` and row (12) stacked, (2, 3)."""
+    return np.array([lateral_visual_row(X, phi, dtheta, z, delta, k), (1.0, 0.0, 0.0)])
+
+
+def lateral_law(
+    X: float,
+    X_hat: float,
+    sigma: float,
+    dtheta: float,
+    phi: float,
+    alpha: float,
+    v_integral: float,
+    params: LawParams,
+    k: float,
+    H: float | None = None,
+) -> Command:
+    """Law (13) for the lateral task: the closed form with the row of
+    :func:`lateral_visual_row` and the error lambda1 (X^ - X + k sigma).
+
+    Args:
+        X, X_hat: centroid abscissae (normalized); sigma: l / z; dtheta: heading to the
+            key's [rad]; phi: pan [rad]; alpha: vortex heading [rad]; v_integral: integral
+            of (v^ - v) dt [m]; params: gains, z, delta, beta, v_hat; k: lateral gain (0: the
+            paper's law (13)); H: activation, by default H(alpha, beta).
+    """
+    if H is None:
+        H = activation(alpha, params.beta)
+    l1, l2 = params.lambda1, params.lambda2
+    j_v, j_omega, j_phi = lateral_visual_row(X, phi, dtheta, params.z, params.delta, k)
+    v = params.v_hat + l1 * v_integral  # eq. (13), first row
+    visual = l1 * (X_hat - X + k * sigma) - j_v * v
+    omega = (1.0 - H) * (visual + j_phi * l2 * phi) / j_omega + H * l2 * alpha  # eq. (13)
+    phi_dot = H * (visual - j_omega * l2 * alpha) / j_phi - (1.0 - H) * l2 * phi  # eq. (13)
+    return Command(v, omega, phi_dot)
+
+
+def lateral_generic_law(
+    X: float,
+    X_hat: float,
+    sigma: float,
+    dtheta: float,
+    phi: float,
+    alpha: float,
+    v_integral: float,
+    params: LawParams,
+    k: float,
+    H: float | None = None,
+) -> Command:
+    """The same command through the generic projected-gradient law (8) (to check
+    :func:`lateral_law`)."""
+    if H is None:
+        H = activation(alpha, params.beta)
+    l1, l2 = params.lambda1, params.lambda2
+    J1 = lateral_primary_jacobian(X, phi, dtheta, params.z, params.delta, k)
+    s1_dot = np.array([l1 * (X_hat - (X - k * sigma)), params.v_hat + l1 * v_integral])  # (5)
+    u = projected_gradient_law(
+        J1,
+        s1_dot,
+        np.array([[0.0, 1.0, 0.0]]),
+        np.array([l2 * alpha]),
+        np.array([[0.0, 0.0, 1.0]]),
+        np.array([-l2 * phi]),
+        H,
+    )
+    return Command(float(u[0]), float(u[1]), float(u[2]))

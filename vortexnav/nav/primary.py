@@ -1,0 +1,197 @@
+"""Primary tasks: the command of one step from the matches, the pan, the avoidance and v_hat.
+
+A primary task turns the step's observation and matched points into (v, omega, phi_dot), with
+avoidance in the null space of its Jacobian. ``"paper"`` is Section IV-A's s1 = [X, integral of
+v] with law (13), the default; the navigator calls :func:`vortexnav.core.visual.closed_form_law`
+itself for it, so the paper's numbers do not depend on this module. :data:`PRIMARY_TASKS` is the
+registry the CLI (``--primary``), the sweep files (``primary_tasks``) and the reports use.
+
+- ``lateral`` (:class:`LateralTask`, opt-in): s1 = [X - k sigma, integral of v], sigma = l / z
+  the lateral offset l from the key image's line (its pose and heading) over the fixed depth z,
+  l from
+  a resection of the current image's feature bearings against a local map triangulated from
+  the neighbouring key images and their teach poses (:mod:`vortexnav.core.lateral`, which gives
+  the law and its checks). As in VT&R (Furgale & Barfoot, J. Field Robotics 2010: local maps
+  of the teach pass) and the visual-memory controllers of Royer et al. (IJCV 2007) and Courbon
+  et al. (2009) (lateral and angular error to the segment between two key images). It uses the
+  current image's matched points (abscissae), the pan angle, the key images' points and the
+  teach pass's key poses; nothing of the replay's own pose. Ideal (identity) features only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from vortexnav.core.lateral import (
+    MAX_RMS,
+    MAX_SIGMA,
+    key_line_error,
+    lateral_law,
+    resect,
+    triangulate,
+)
+from vortexnav.core.visual import Command, closed_form_law
+from vortexnav.nav.types import AvoidanceOutput, ImageError, Matches, Observation
+
+LATERAL_GAIN = 2.0  # k: sigma = l / z weighs twice as much as X
+MAP_KEYS = (-1, 0, 1)  # the local map of key i: features of key images i-1, i, i+1
+MAX_JUMP_M = 5.0  # a resected pose farther than this from the key pose is not trusted
+
+
+class PaperTask:
+    """Section IV-A: s1 = [X, integral of v], law (13)."""
+
+    name: ClassVar[str] = "paper"
+    summary: ClassVar[str] = "the paper: s1 = [X, integral of v], law (13)"
+
+    def __init__(self, db=None, params=None) -> None:
+        pass
+
+    def passed(self, obs: Observation, index: int) -> bool:
+        return False
+
+    def command(
+        self,
+        obs: Observation,
+        index: int,
+        matches: Matches,
+        error: ImageError,
+        av: AvoidanceOutput,
+        v_integral: float,
+        params,
+    ) -> tuple[Command, Mapping[str, Any]]:
+        cmd = closed_form_law(error.X, error.X_hat, obs.phi, av.alpha, v_integral, params, H=av.H)
+        return cmd, {}
+
+
+class LateralTask:
+    """Opt-in variant: s1 = [X - k sigma, integral of v] (:mod:`vortexnav.core.lateral`).
+
+    Each step: the local map of the current key image i (its features and those of keys i-1
+    and i+1 seen in at least two of them, triangulated from the teach poses; built once per
+    key), a resection of the robot pose from the current features that are in the map (started
+    at the last estimate, or at the key pose), and the offset l and heading dtheta to the key's
+    line (through the key pose along its heading). The key image is also reached (besides the
+    switching rule's test) once the pose crosses the line through the key normal to it
+    (:meth:`passed`), as the visual-memory controllers switch. With no valid pose
+    (fewer than 4 mapped points, residual above ``MAX_RMS``, a pose more than ``MAX_JUMP_M``
+    from the key) sigma = dtheta = 0, which is law (13) exactly. Logs ``lateral_sigma``,
+    ``lateral_dtheta``, ``lateral_valid``, ``lateral_n`` in ``/control`` (the recording's
+    metadata names the task: ``primary = lateral``).
+    """
+
+    name: ClassVar[str] = "lateral"
+    summary: ClassVar[str] = (
+        "s1 = [X - k sigma, integral of v], sigma the offset from the key's line over z, "
+        f"by resection against the neighbouring key images (k = {LATERAL_GAIN:g})"
+    )
+
+    def __init__(self, db, params, k: float = LATERAL_GAIN) -> None:
+        if getattr(db, "frontend", "ideal") != "ideal":
+            raise ValueError("the lateral primary task needs a database of ideal features")
+        self.keys = tuple(db.keys)
+        self.delta = params.delta
+        self.k = k
+        self._maps: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._last: np.ndarray | None = None
+        self._cache: tuple | None = None
+
+    def local_map(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """(ids (n,), ground-plane points (n, 2)) of key image ``index``'s local map."""
+        if index not in self._maps:
+            views = [self.keys[index + o] for o in MAP_KEYS if 0 <= index + o < len(self.keys)]
+            seen: dict[int, list[tuple[np.ndarray, float]]] = {}
+            for key in views:
+                pose = np.asarray(key.pose, dtype=float)
+                for fid, xy in zip(np.asarray(key.ids), np.asarray(key.XY), strict=True):
+                    seen.setdefault(int(fid), []).append((pose, float(xy[0])))
+            ids, pts = [], []
+            for fid, obs in sorted(seen.items()):
+                if len(obs) >= 2:
+                    p = triangulate(np.array([o[0] for o in obs]), [o[1] for o in obs], self.delta)
+                    if p is not None:
+                        ids.append(fid)
+                        pts.append(p)
+            self._maps[index] = (np.array(ids, dtype=int), np.array(pts).reshape(-1, 2))
+        return self._maps[index]
+
+    def _pose(self, obs: Observation, index: int) -> tuple[np.ndarray | None, int]:
+        """(the resected robot pose (3,), or None; mapped points seen), once per step."""
+        if self._cache is not None and self._cache[:2] == (obs.t_ns, index):
+            return self._cache[2], self._cache[3]
+        ids, pts = self.local_map(index)
+        feats = obs.features
+        key_pose = np.asarray(self.keys[index].pose, dtype=float)
+        pose, n = None, 0
+        if feats is not None and len(ids):
+            _, i_map, i_cur = np.intersect1d(
+                ids, np.asarray(feats.ids), assume_unique=True, return_indices=True
+            )
+            n = len(i_map)
+            start = self._last if self._last is not None else key_pose
+            if np.hypot(*(start[:2] - key_pose[:2])) > MAX_JUMP_M:
+                start = key_pose
+            res = resect(pts[i_map], np.asarray(feats.XY)[i_cur, 0], obs.phi, start, self.delta)
+            if (
+                res is not None
+                and res.rms <= MAX_RMS
+                and np.hypot(*(res.pose[:2] - key_pose[:2])) <= MAX_JUMP_M
+            ):
+                pose, n = res.pose, res.n
+        self._last = pose
+        self._cache = (obs.t_ns, index, pose, n)
+        return pose, n
+
+    def estimate(self, obs: Observation, index: int, z: float) -> tuple[float, float, bool, int]:
+        """(sigma = l / z (dimensionless), dtheta [rad], valid, mapped points used) for the
+        fixed depth z [m]."""
+        pose, n = self._pose(obs, index)
+        if pose is None:
+            return 0.0, 0.0, False, n
+        lat, dth, _ = key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))
+        return float(np.clip(lat / z, -MAX_SIGMA, MAX_SIGMA)), dth, True, n
+
+    def passed(self, obs: Observation, index: int) -> bool:
+        """The resected pose has crossed the line through key ``index`` normal to its heading:
+        the key image is reached (the visual-memory controllers' switching)."""
+        pose, _ = self._pose(obs, index)
+        if pose is None:
+            return False
+        return key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2] > 0.0
+
+    def command(
+        self,
+        obs: Observation,
+        index: int,
+        matches: Matches,
+        error: ImageError,
+        av: AvoidanceOutput,
+        v_integral: float,
+        params,
+    ) -> tuple[Command, Mapping[str, Any]]:
+        sigma, dth, valid, n = self.estimate(obs, index, params.z)
+        cmd = lateral_law(
+            error.X, error.X_hat, sigma, dth, obs.phi, av.alpha, v_integral, params, self.k, H=av.H
+        )
+        extra = {
+            "lateral_sigma": sigma,
+            "lateral_dtheta": dth,
+            "lateral_valid": valid,
+            "lateral_n": n,
+        }
+        return cmd, extra
+
+
+#: every primary task by name; "paper" first (the default)
+PRIMARY_TASKS: dict[str, type] = {task.name: task for task in (PaperTask, LateralTask)}
+
+
+def make_primary(name: str, db, params) -> LateralTask | None:
+    """The primary task called ``name`` for database ``db``: None for ``"paper"`` (the
+    navigator's own law (13) call), else an instance; ValueError for an unknown name."""
+    if name not in PRIMARY_TASKS:
+        raise ValueError(f"primary must be one of {', '.join(PRIMARY_TASKS)}, got {name!r}")
+    return None if name == "paper" else PRIMARY_TASKS[name](db, params)
