@@ -1,0 +1,89 @@
+"""The robustness study (vortexnav.studies.robustness): the shipped sweep file loads, clean runs
+are shared between curves, the summary finds the first level below 90 %, and a tiny study runs
+end to end (analytic, 1 s replays) and resumes without running again."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from vortexnav.errors import ConfigError, ParameterError
+from vortexnav.resources import shipped
+from vortexnav.studies.robustness import Curve, load_curves, run_study, runs_of, summarise
+
+
+def test_shipped_sweep_loads_and_shares_clean_runs():
+    curves = load_curves(shipped("sweeps/robustness.toml"))
+    assert {c.front_end for c in curves} == {"ideal", "orb"}
+    runs = runs_of(curves)
+    names = [r.name for r in runs]
+    assert len(names) == len(set(names))
+    for fe in ("ideal", "orb"):
+        cs = [c for c in curves if c.front_end == fe]
+        clean = {(c.scenarios, c.seeds) for c in cs}
+        assert len(clean) == 1  # one clean set per front-end
+        ((scen, seeds),) = clean
+        noisy = sum(len([v for v in c.levels if v != (1.0 if "gain" in c.noise else 0.0)])
+                    for c in cs) * len(scen) * len(seeds)  # fmt: skip
+        assert sum(r.front_end == fe for r in runs) == noisy + len(scen) * len(seeds)
+
+
+@pytest.mark.parametrize(
+    ("text", "err"),
+    [
+        ('[[curve]]\nnoise = "typo"\nfront_end = "ideal"\nlevels = [0.1]\n', ParameterError),
+        ('[[curve]]\nnoise = "scan_drop"\nfront_end = "x"\nlevels = [0.1]\n', ConfigError),
+        ('[[curve]]\nnoise = "scan_drop"\nfront_end = "ideal"\nlevels = [2.0]\n', ParameterError),
+        ('[[curve]]\nnoise = "scan_drop"\nfront_end = "ideal"\nbad = 1\n', ConfigError),
+        ("name = 'x'\n", ConfigError),
+    ],
+)
+def test_bad_sweep_files(tmp_path, text, err):
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    with pytest.raises(err):
+        load_curves(f)
+
+
+def test_summary_names_the_first_level_below_90():
+    c = Curve("scan_drop", "drops", "ideal", (0.0, 0.5, 0.9), ("A", "B"), (0,))
+
+    def row(noise, level, scen, ok, e):
+        return {"front_end": "ideal", "noise": noise, "level": level, "scenario": scen,
+                "seed": 0, "success": ok, "e_mean_px": e, "stop_reason": "x",
+                "collisions": 0}  # fmt: skip
+
+    rows = [
+        row("none", 0.0, "A", True, 10.0),
+        row("none", 0.0, "B", True, 12.0),
+        row("scan_drop", 0.5, "A", True, 11.0),
+        row("scan_drop", 0.5, "B", False, 13.0),
+        row("scan_drop", 0.9, "A", False, None),
+    ]
+    (s,) = summarise([c], rows)["curves"]
+    assert [p["success_rate"] for p in s["points"]] == [1.0, 0.5, 0.0]
+    assert s["points"][0]["e_mean_px"] == 11.0 and s["points"][2]["e_mean_px"] is None
+    assert s["points"][2]["runs"] == 1 and s["points"][2]["expected_runs"] == 2
+    assert s["first_level_below_90"] == 0.5
+
+
+def test_tiny_study_end_to_end(database, tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        '[[curve]]\nnoise = "scan_drop"\nfront_end = "ideal"\nlevels = [0.0, 0.5]\n'
+        'scenarios = ["A"]\nseeds = [0]\n'
+    )
+    kw = {"front_ends": ("ideal",), "reuse_db": {"ideal": str(database.path)}, "max_time_s": 1.0}
+    res = run_study(spec, tmp_path / "out", tmp_path / "work", **kw)
+    assert res["runs"] == 2
+    for name in ("results.csv", "metrics.json", "report.md", "robustness.png"):
+        assert (tmp_path / "out" / name).stat().st_size > 0
+    rows = [json.loads(f.read_text()) for f in sorted((tmp_path / "work" / "runs").iterdir())]
+    assert {r["noise"] for r in rows} == {"none", "scan_drop"}
+    assert all(r["stop_reason"] == "time_limit" and r["steps"] == 30 for r in rows)
+    before = {f.name: f.stat().st_mtime_ns for f in (tmp_path / "work" / "runs").iterdir()}
+    run_study(spec, tmp_path / "out", tmp_path / "work", **kw)  # resumes: nothing run again
+    after = {f.name: f.stat().st_mtime_ns for f in (tmp_path / "work" / "runs").iterdir()}
+    assert before == after
+    assert "scan_drop" in (tmp_path / "out" / "report.md").read_text()

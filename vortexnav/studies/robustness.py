@@ -1,0 +1,398 @@
+"""Robustness curves: success rate and ē of the paper's method against each noise level (issue 12).
+
+The sweep file (``sweeps/robustness.toml``) lists curves; each varies one field of
+:class:`vortexnav.noise.NoiseSpec` over its levels and replays its scenarios x seeds at each
+level, with either front-end:
+
+- ``ideal``: the paper's ideal matching on the paper world, ``vision = "analytic"`` (projected
+  features, cheap: for the ideal-matching and scan models);
+- ``orb``: ORB image features on the textured world, rendered (the image models need pixels).
+
+A run succeeds when it reaches the last key image with no collision step. Each run's metrics go
+to ``<work>/runs/<name>.json`` (a rerun skips the runs already there, so the study can be run in
+parts, e.g. ``--front-ends ideal`` first); the whole is written to ``<out>``: ``results.csv``
+(one row per run), ``metrics.json``, ``report.md`` and ``robustness.png``.
+
+    python -m vortexnav.studies.robustness --spec sweeps/robustness.toml \
+        --out reports/robustness --work runs/robustness [--front-ends ideal,orb]
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import logging
+import math
+import os
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from vortexnav import resources
+from vortexnav.errors import ConfigError
+from vortexnav.noise import NoiseSpec
+
+log = logging.getLogger(__name__)
+
+FRONT_ENDS = {
+    # front-end: (world, scenario folder, vision mode)
+    "ideal": ("datasets/worlds/paper.toml", "datasets/scenarios", "analytic"),
+    "orb": ("datasets/worlds/textured.toml", "datasets/scenarios/textured", "rendered"),
+}
+SUCCESS_THRESHOLD = 0.9
+
+
+@dataclass(frozen=True)
+class Curve:
+    noise: str
+    label: str
+    front_end: str
+    levels: tuple[float, ...]
+    scenarios: tuple[str, ...]
+    seeds: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class Run:
+    front_end: str
+    noise: str
+    level: float
+    scenario: str
+    seed: int
+
+    @property
+    def name(self) -> str:
+        spec = self.spec
+        tag = "clean" if not spec.active else f"{self.noise}={self.level:g}"
+        return f"{self.front_end}-{tag}-{self.scenario}-s{self.seed}"
+
+    @property
+    def spec(self) -> NoiseSpec:
+        return NoiseSpec(**{self.noise: float(self.level)})
+
+
+def load_curves(path: str | Path) -> list[Curve]:
+    """The curves of a robustness sweep file (see ``sweeps/robustness.toml``)."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"{p}: cannot read the sweep file ({err})") from None
+    curves = []
+    for i, c in enumerate(data.get("curve", [])):
+        where = f"{p}: curve {i + 1}"
+        unknown = set(c) - {"noise", "label", "front_end", "levels", "scenarios", "seeds"}
+        if unknown:
+            raise ConfigError(f"{where}: unknown key {sorted(unknown)[0]!r}")
+        if c.get("front_end") not in FRONT_ENDS:
+            raise ConfigError(f"{where}: front_end must be one of {', '.join(FRONT_ENDS)}")
+        levels = tuple(float(v) for v in c.get("levels", ()))
+        for v in levels:
+            NoiseSpec.from_dict({c.get("noise", "?"): v}, where)  # validates name and level
+        curves.append(
+            Curve(
+                c["noise"],
+                str(c.get("label", c["noise"])),
+                c["front_end"],
+                levels,
+                tuple(str(s) for s in c.get("scenarios", ("A", "B", "C", "D"))),
+                tuple(int(s) for s in c.get("seeds", (0,))),
+            )
+        )
+    if not curves:
+        raise ConfigError(f"{p}: no [[curve]]")
+    return curves
+
+
+def runs_of(curves: list[Curve]) -> list[Run]:
+    """Every distinct run; the no-noise runs of one front-end are shared by its curves."""
+    seen: dict[str, Run] = {}
+    for c in curves:
+        for level in c.levels:
+            for s in c.scenarios:
+                for seed in c.seeds:
+                    r = Run(c.front_end, c.noise, level, s, seed)
+                    if not r.spec.active:
+                        r = Run(c.front_end, "image_sigma", 0.0, s, seed)  # one clean run
+                    seen.setdefault(r.name, r)
+    return list(seen.values())
+
+
+def _replay_task(run: Run, db: str, out: str, max_time_s: float | None) -> dict:
+    from vortexnav.replay import ReplayOptions, replay
+
+    _, folder, vision = FRONT_ENDS[run.front_end]
+    scenario = resources.shipped(f"{folder}/{run.scenario}.toml")
+    opts = ReplayOptions(
+        seed=run.seed,
+        vision=vision,
+        image_rate_hz=0.0 if vision == "analytic" else None,
+        noise=run.spec if run.spec.active else None,
+        max_time_s=max_time_s,
+    )
+    c0, w0 = time.process_time(), time.perf_counter()
+    r = replay(db, scenario, out, options=opts, force=True, progress=False)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    Path(out).unlink(missing_ok=True)  # the recording is not needed: keep the work folder small
+    return {
+        "front_end": run.front_end,
+        "noise": run.noise if run.spec.active else "none",
+        "level": run.level,
+        "scenario": run.scenario,
+        "seed": run.seed,
+        "completed": r.completed,
+        "stop_reason": r.stop_reason,
+        "collisions": r.collisions,
+        "success": bool(r.completed and r.collisions == 0),
+        "e_mean_px": r.e_mean_px if math.isfinite(r.e_mean_px) else None,
+        "delta_cm": r.delta_cm,
+        "key_images_reached": r.key_images_reached,
+        "steps": r.steps,
+        "cpu_s": cpu,
+        "wall_s": wall,
+    }
+
+
+def _databases(work: Path, front_ends: set[str], reuse_db: dict[str, str]) -> dict[str, str]:
+    from vortexnav.database import build_database
+    from vortexnav.teach import teach
+
+    dbs = {}
+    for fe in sorted(front_ends):
+        if fe in reuse_db:
+            dbs[fe] = reuse_db[fe]
+            continue
+        world = resources.shipped(FRONT_ENDS[fe][0])
+        teach_file = work / f"teach-{Path(FRONT_ENDS[fe][0]).stem}.mcap"
+        if not teach_file.is_file():
+            teach(world, teach_file, force=True, progress=False)
+        db = work / f"db-{fe}"
+        if not (db / "database.json").is_file():
+            build_database(teach_file, db, force=True, features=fe, progress=False)
+        dbs[fe] = str(db)
+    return dbs
+
+
+def run_study(
+    spec: str | Path,
+    out: str | Path,
+    work: str | Path,
+    *,
+    front_ends: tuple[str, ...] = tuple(FRONT_ENDS),
+    workers: int = 1,
+    reuse_db: dict[str, str] | None = None,
+    max_time_s: float | None = None,
+) -> dict:
+    """Run the sweep's missing runs of ``front_ends`` and write the report of every run done."""
+    from vortexnav.pool import SpawnPool
+
+    curves = load_curves(spec)
+    out, work = Path(out), Path(work)
+    (work / "runs").mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    todo = [
+        r
+        for r in runs_of(curves)
+        if r.front_end in front_ends and not (work / "runs" / f"{r.name}.json").is_file()
+    ]
+    load_start = os.getloadavg()[0]
+    if todo:
+        dbs = _databases(work, {r.front_end for r in todo}, reuse_db or {})
+        with SpawnPool(workers) as ex:
+            futs = {
+                ex.submit(
+                    _replay_task, r, dbs[r.front_end], str(work / f"{r.name}.mcap"), max_time_s
+                ): r
+                for r in todo
+            }
+            for f in cf.as_completed(futs):
+                r = futs[f]
+                res = f.result()
+                (work / "runs" / f"{r.name}.json").write_text(json.dumps(res, sort_keys=True))
+                log.info("%s: %s", r.name, res["stop_reason"])
+    rows = []
+    for r in runs_of(curves):
+        file = work / "runs" / f"{r.name}.json"
+        if file.is_file():
+            rows.append(json.loads(file.read_text()))
+    result = summarise(curves, rows)
+    result["load_average"] = [load_start, os.getloadavg()[0]]
+    write_outputs(out, result, rows)
+    return result
+
+
+def summarise(curves: list[Curve], rows: list[dict]) -> dict:
+    """Per curve and level: runs, successes, success rate, ē over the runs (mean of their ē),
+    and the first level whose success rate is below 90 %."""
+    out = []
+    for c in curves:
+        points = []
+        for level in c.levels:
+            want = ("none", None) if not NoiseSpec(**{c.noise: level}).active else (c.noise, level)
+            sel = [
+                r
+                for r in rows
+                if r["front_end"] == c.front_end
+                and r["scenario"] in c.scenarios
+                and r["seed"] in c.seeds
+                and (r["noise"], r["level"] if want[1] is not None else None) == want
+            ]
+            es = [r["e_mean_px"] for r in sel if r["e_mean_px"] is not None]
+            points.append(
+                {
+                    "level": level,
+                    "runs": len(sel),
+                    "expected_runs": len(c.scenarios) * len(c.seeds),
+                    "successes": sum(r["success"] for r in sel),
+                    "success_rate": sum(r["success"] for r in sel) / len(sel) if sel else None,
+                    "e_mean_px": sum(es) / len(es) if es else None,
+                    "failed": sorted(
+                        f"{r['scenario']}/s{r['seed']} ({r['stop_reason']}"
+                        + (f", {r['collisions']} collision steps)" if r["collisions"] else ")")
+                        for r in sel
+                        if not r["success"]
+                    ),
+                }
+            )
+        below = next(
+            (
+                p["level"]
+                for p in points
+                if p["success_rate"] is not None and p["success_rate"] < SUCCESS_THRESHOLD
+            ),
+            None,
+        )
+        out.append(
+            {
+                "noise": c.noise,
+                "label": c.label,
+                "front_end": c.front_end,
+                "scenarios": list(c.scenarios),
+                "seeds": list(c.seeds),
+                "points": points,
+                "first_level_below_90": below,
+            }
+        )
+    return {"curves": out, "runs": len(rows)}
+
+
+def plot_curve(ax_rate, ax_e, curve: dict) -> None:
+    """Success rate (``ax_rate``) and ē (``ax_e``) against the noise level of one curve."""
+    pts = [p for p in curve["points"] if p["runs"]]
+    x = [p["level"] for p in pts]
+    ax_rate.plot(x, [100 * p["success_rate"] for p in pts], "o-", color="C0")
+    ax_rate.axhline(100 * SUCCESS_THRESHOLD, color="0.6", ls="--", lw=0.8)
+    ax_rate.set_ylim(-5, 105)
+    ax_rate.set_title(f"{curve['front_end']}: {curve['noise']}", fontsize=9)
+    ax_e.plot(x, [p["e_mean_px"] if p["e_mean_px"] is not None else math.nan for p in pts],
+              "s-", color="C1")  # fmt: skip
+    ax_e.set_xlabel(curve["label"], fontsize=8)
+
+
+def write_outputs(out: Path, result: dict, rows: list[dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from vortexnav.io.atomic import atomic_write_text
+
+    cols = [
+        "front_end", "noise", "level", "scenario", "seed", "success", "completed",
+        "stop_reason", "collisions", "e_mean_px", "delta_cm", "key_images_reached", "steps",
+        "cpu_s",
+    ]  # fmt: skip
+    lines = [",".join(cols)]
+    for r in sorted(rows, key=lambda r: tuple(str(r[c]) for c in cols[:5])):
+        lines.append(",".join("" if r[c] is None else str(r[c]) for c in cols))
+    atomic_write_text(out / "results.csv", "\n".join(lines) + "\n")
+    atomic_write_text(out / "metrics.json", json.dumps(result, indent=1, sort_keys=True) + "\n")
+    curves = result["curves"]
+    fig, axes = plt.subplots(2, len(curves), figsize=(2.6 * len(curves), 4.6), squeeze=False)
+    for j, c in enumerate(curves):
+        plot_curve(axes[0, j], axes[1, j], c)
+    axes[0, 0].set_ylabel("success rate [%]")
+    axes[1, 0].set_ylabel("ē [px]")
+    fig.tight_layout()
+    fig.savefig(out / "robustness.png", dpi=110)
+    plt.close(fig)
+    atomic_write_text(out / "report.md", report_markdown(result))
+
+
+def _f(x, spec: str) -> str:
+    return "–" if x is None else format(x, spec)
+
+
+def report_markdown(result: dict) -> str:
+    L = [
+        "# Robustness of the paper's method to sensor and matching noise",
+        "",
+        "`python -m vortexnav.studies.robustness --spec sweeps/robustness.toml` "
+        "(`vortexnav.noise` models, seeded by the run's seed). Success: the last key image "
+        "reached with no collision step. `ideal`: the paper's ideal matching, paper world, "
+        "analytic vision; `orb`: ORB image features, textured world, rendered. "
+        f"{result['runs']} runs.",
+        "",
+        "![robustness curves](robustness.png)",
+        "",
+        "| front-end | noise | level | runs | success | ē [px] | failed runs |",
+        "| --- | --- | ---: | ---: | ---: | ---: | --- |",
+    ]
+    for c in result["curves"]:
+        for p in c["points"]:
+            runs = f"{p['runs']}" + (
+                f" of {p['expected_runs']}" if p["runs"] != p["expected_runs"] else ""
+            )
+            rate = _f(None if p["success_rate"] is None else 100 * p["success_rate"], ".0f")
+            L.append(
+                f"| {c['front_end']} | {c['noise']} | {p['level']:g} | {runs} | "
+                f"{rate}{' %' if p['success_rate'] is not None else ''} | "
+                f"{_f(p['e_mean_px'], '.1f')} | {', '.join(p['failed']) or '–'} |"
+            )
+    L += ["", "Where success first drops below 90 %:", ""]
+    for c in result["curves"]:
+        b = c["first_level_below_90"]
+        L.append(
+            f"- {c['front_end']}, {c['label']} ({', '.join(c['scenarios'])} x "
+            f"{len(c['seeds'])} seed{'s' if len(c['seeds']) > 1 else ''}): "
+            + (f"at {b:g}" if b is not None else "not within the levels run")
+        )
+    la = result.get("load_average")
+    if la:
+        L += ["", f"Load average (1 min) at the start {la[0]:.1f}, at the end {la[1]:.1f}."]
+    L.append("")
+    return "\n".join(L)
+
+
+def main() -> None:  # pragma: no cover - the study's entry point
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--spec", default=str(resources.shipped("sweeps/robustness.toml")))
+    ap.add_argument("--out", default="reports/robustness")
+    ap.add_argument("--work", default="runs/robustness")
+    ap.add_argument("--front-ends", default=",".join(FRONT_ENDS))
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--max-time", type=float, default=None)
+    ap.add_argument(
+        "--db", action="append", default=[], metavar="FRONT_END=PATH", help="reuse a database"
+    )
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    reuse = dict(item.split("=", 1) for item in args.db)
+    run_study(
+        args.spec,
+        args.out,
+        args.work,
+        front_ends=tuple(args.front_ends.split(",")),
+        workers=args.workers,
+        reuse_db=reuse,
+        max_time_s=args.max_time,
+    )
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from vortexnav.studies import robustness
+
+    robustness.main()
