@@ -286,6 +286,9 @@ def main() -> None:
     parser.add_argument("--sweep-runs", type=int, default=8)
     parser.add_argument("--sweep-max-time", type=float, default=10.0)
     parser.add_argument("--quick", action="store_true", help="skip the sweeps")
+    parser.add_argument(
+        "--no-vision", action="store_true", help="skip the image-feature benchmark (issue 12)"
+    )
     args = parser.parse_args()
     work = Path(args.work or tempfile.mkdtemp(prefix="vortexnav-bench-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -355,11 +358,18 @@ def main() -> None:
                 }
             )
     res["checks"] = checks
+    if not args.no_vision:
+        import vision_matching  # benchmarks/vision_matching.py: issue 12's image features
+
+        res["vision"] = vision_matching.bench(work / "vision")
+        checks.append(vision_matching.check_row(res["vision"]))
     res["load_after"] = _load()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "benchmarks.json").write_text(json.dumps(res, indent=2, default=str) + "\n")
     md = _md(res)
+    if "vision" in res:
+        md += "\n" + vision_matching.markdown(res["vision"])
     (out / "benchmarks.md").write_text(md)
     print(md)
 
