@@ -14,7 +14,7 @@ from vortexnav.studies.robustness import Curve, load_curves, run_study, runs_of,
 
 
 def test_shipped_sweep_loads_and_shares_clean_runs():
-    curves = load_curves(shipped("sweeps/robustness.toml"))
+    curves = load_curves(shipped("datasets/studies/robustness.toml"))
     assert {c.front_end for c in curves} == {"ideal", "orb"}
     runs = runs_of(curves)
     names = [r.name for r in runs]

@@ -1,6 +1,6 @@
 """Robustness curves: success rate and ē of the paper's method against each noise level (issue 12).
 
-The sweep file (``sweeps/robustness.toml``) lists curves; each varies one field of
+The sweep file (``datasets/studies/robustness.toml``) lists curves; each varies one field of
 :class:`vortexnav.noise.NoiseSpec` over its levels and replays its scenarios x seeds at each
 level, with either front-end:
 
@@ -13,7 +13,7 @@ to ``<work>/runs/<name>.json`` (a rerun skips the runs already there, so the stu
 parts, e.g. ``--front-ends ideal`` first); the whole is written to ``<out>``: ``results.csv``
 (one row per run), ``metrics.json``, ``report.md`` and ``robustness.png``.
 
-    python -m vortexnav.studies.robustness --spec sweeps/robustness.toml \
+    python -m vortexnav.studies.robustness --spec datasets/studies/robustness.toml \
         --out reports/robustness --work runs/robustness [--front-ends ideal,orb]
 """
 
@@ -73,7 +73,7 @@ class Run:
 
 
 def load_curves(path: str | Path) -> list[Curve]:
-    """The curves of a robustness sweep file (see ``sweeps/robustness.toml``)."""
+    """The curves of a robustness sweep file (see ``datasets/studies/robustness.toml``)."""
     p = Path(path)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
@@ -328,7 +328,7 @@ def report_markdown(result: dict) -> str:
     L = [
         "# Robustness of the paper's method to sensor and matching noise",
         "",
-        "`python -m vortexnav.studies.robustness --spec sweeps/robustness.toml` "
+        "`python -m vortexnav.studies.robustness --spec datasets/studies/robustness.toml` "
         "(`vortexnav.noise` models, seeded by the run's seed). Success: the last key image "
         "reached with no collision step. `ideal`: the paper's ideal matching, paper world, "
         "analytic vision; `orb`: ORB image features, textured world, rendered. "
@@ -369,7 +369,7 @@ def main() -> None:  # pragma: no cover - the study's entry point
     import argparse
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--spec", default=str(resources.shipped("sweeps/robustness.toml")))
+    ap.add_argument("--spec", default=str(resources.shipped("datasets/studies/robustness.toml")))
     ap.add_argument("--out", default="reports/robustness")
     ap.add_argument("--work", default="runs/robustness")
     ap.add_argument("--front-ends", default=",".join(FRONT_ENDS))
