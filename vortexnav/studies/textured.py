@@ -20,6 +20,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from vortexnav import resources
 
 log = logging.getLogger(__name__)
@@ -60,6 +62,72 @@ def _replay_one(db: str, scenario: str, out: str, rule: str) -> dict:
         "realtime_factor": r.steps / 30.0 / wall,
         "navigate_ms_per_step": 1e3 * r.timings_s.get("navigate", 0.0) / max(1, r.steps),
     }
+
+
+def path_analysis(recording: str | Path, db_path: str | Path, taught: np.ndarray) -> dict:
+    """Where a replay drove, against the taught path ``taught`` (n, 3) (x, y, theta):
+    its length [m], the signed lateral offset from the nearest taught pose (median [m]; +:
+    left of the taught heading, the inside of the counter-clockwise loop), where each key image
+    was declared reached (along-track distance still to go to its pose, median [m]), the final
+    pose against the last key pose (along-track, lateral [m]) and the median step-to-step
+    change of e while the key image stays the same [px] (how noisy e is)."""
+    from vortexnav.database import load_database
+    from vortexnav.io.reader import Recording
+
+    df = Recording.open(recording).control_frame()
+    keys = load_database(db_path).key_poses
+    xy = df[["x", "y"]].to_numpy(dtype=float)
+    j = np.argmin(np.hypot(*(xy[:, None, :] - taught[None, :, :2]).transpose(2, 0, 1)), axis=1)
+    th = taught[j, 2]
+    d = xy - taught[j, :2]
+    lateral = -d[:, 0] * np.sin(th) + d[:, 1] * np.cos(th)
+
+    def along_lat(i: int, k: int) -> tuple[float, float]:
+        kx, ky, kth = keys[k]
+        dx, dy = kx - xy[i, 0], ky - xy[i, 1]
+        return dx * np.cos(kth) + dy * np.sin(kth), -dx * np.sin(kth) + dy * np.cos(kth)
+
+    ki = df.key_index.to_numpy()
+    switches = np.flatnonzero(np.diff(ki) != 0)
+    along = [along_lat(i, ki[i])[0] for i in switches]
+    fa, fl = along_lat(len(df) - 1, len(keys) - 1)
+    last = [
+        {
+            "key": int(ki[i]),
+            "step": int(i),
+            "to_go_m": float(along_lat(i, ki[i])[0]),
+            "lateral_m": float(-along_lat(i, ki[i])[1]),
+            "e_px": float(df.e_px.iloc[i]),
+            "n_matched": int(df.n_matched.iloc[i]),
+        }
+        for i in switches[-3:]
+    ]
+    e, n = df.e_px.to_numpy(dtype=float), df.n_matched.to_numpy()
+    same = (np.diff(ki) == 0) & (n[1:] > 0) & (n[:-1] > 0)
+    de = float(np.median(np.abs(np.diff(e)[same]))) if same.any() else None
+    return {
+        "path_m": float(np.sum(np.hypot(*np.diff(xy, axis=0).T))),
+        "lateral_median_m": float(np.median(lateral)),
+        "switch_along_median_m": float(np.median(along)) if along else None,
+        "final_along_m": float(fa),
+        "final_lateral_m": float(-fl),
+        "e_step_change_median_px": de,
+        "n_matched_median": float(np.median(n)),
+        "last_switches": last,
+        "steps_after_last_switch": int(len(df) - 1 - switches[-1]) if len(switches) else None,
+    }
+
+
+def taught_path(teach_file: str | Path) -> np.ndarray:
+    """(n, 3) poses (x, y, theta) of a teach recording's ``/robot/pose``."""
+    from vortexnav.io.reader import Recording
+
+    out = []
+    for _, _, m in Recording.open(teach_file).messages(["/robot/pose"]):
+        q = m.pose.orientation
+        th = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+        out.append((m.pose.position.x, m.pose.position.y, th))
+    return np.array(out, dtype=float)
 
 
 def _precision_one(out: str, db: str, every: int) -> dict:
@@ -127,11 +195,17 @@ def run_study(
         }
         for f in cf.as_completed(futs):
             runs[futs[f].name]["precision"] = f.result()
+    taught = taught_path(teach_file)
+    for sp in specs:
+        runs[sp.name]["path"] = path_analysis(
+            work / f"{sp.name}.mcap", dbs[sp.frontend].path, taught
+        )
     result = {
         "world": "datasets/worlds/textured.toml",
         "key_images": {fe: dbs[fe].n_keys for fe in FRONTENDS},
         "build_db_s": build_s,
         "precision_every": every,
+        "workers": workers,
         "load_average": [load_start, os.getloadavg()[0]],
         "runs": {k: runs[k] for k in sorted(runs)},
     }
@@ -185,6 +259,8 @@ def report_markdown(result: dict) -> str:
             f"({wr['scenario']}, {wr['rule']}), {100 * max(w for w, _ in within):.1f} % in the "
             "best."
         )
+    if all("path" in r for r in runs.values()):
+        lines += ["", *path_section(runs)]
     n = result["precision_every"]
     nth = {1: "every", 2: "every 2nd", 3: "every 3rd"}.get(n, f"every {n}th")
     lines += [
@@ -193,8 +269,8 @@ def report_markdown(result: dict) -> str:
         "pose, matched again (the same pairs: the step's e is checked against the logged one) "
         "and each inlier's key-image point is reprojected with the rendered depth and the known "
         "poses (`vortexnav.studies.precision`). Real-time factor: simulated time over wall-clock "
-        "time of the whole replay (render, matching, logging), two replays at a time, on a "
-        "shared 2-core machine"
+        "time of the whole replay (render, matching, logging), "
+        f"{result.get('workers', 2)} replay(s) at a time, on a shared 2-core machine"
         + (
             " (1-minute load average "
             + ", ".join(
@@ -211,6 +287,92 @@ def report_markdown(result: dict) -> str:
     return "\n".join(lines)
 
 
+def path_section(runs: dict) -> list[str]:
+    """The report's "where the runs drove" table and what it says (paper's rule only)."""
+    raw = [r for r in runs.values() if r["rule"] == "raw"]
+    L = [
+        "## Where the runs drove (paper's rule)",
+        "",
+        "Against the taught path: length driven, median lateral offset (+: left of the taught "
+        "heading = inside the counter-clockwise loop), median along-track distance still to go "
+        "to a key pose when it is declared reached, the final pose against the last key pose, "
+        "and the median step-to-step change of e while the key image stays the same.",
+        "",
+        "| scenario | front-end | path [m] | lateral offset [m] | to go at a switch [m] | "
+        "final: to go [m] | final: lateral [m] | step change of e [px] | matched points |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in raw:
+        a = r["path"]
+        L.append(
+            f"| {r['scenario']} | {r['frontend']} | {a['path_m']:.1f} | "
+            f"{a['lateral_median_m']:+.2f} | {_fmt(a['switch_along_median_m'], '+.2f')} | "
+            f"{a['final_along_m']:+.2f} | {a['final_lateral_m']:+.2f} | "
+            f"{_fmt(a['e_step_change_median_px'], '.2f')} | {a['n_matched_median']:.0f} |"
+        )
+
+    def rng(fe: str, key: str, spec: str, ok=lambda r: True) -> str:
+        v = [r["path"][key] for r in raw if r["frontend"] == fe and ok(r)]
+        v = [x for x in v if x is not None]
+        return f"{format(min(v), spec)}–{format(max(v), spec)}" if v else "–"
+
+    done = lambda r: r["completed"]  # noqa: E731
+    L += [
+        "",
+        "ORB runs take fewer steps because they drive a shorter loop, not because they skip "
+        f"key images: they settle inside the taught loop (median lateral offset "
+        f"{rng('orb', 'lateral_median_m', '+.2f')} m; path {rng('orb', 'path_m', '.1f')} m) while "
+        f"ideal matching settles outside ({rng('ideal', 'lateral_median_m', '+.2f')} m; path "
+        f"{rng('ideal', 'path_m', '.1f')} m; the taught loop is 60 m). Their large Δ is "
+        "along-track: the last key image is declared reached with "
+        f"{rng('orb', 'final_along_m', '.2f')} m still to go (ideal, completed runs: "
+        f"{rng('ideal', 'final_along_m', '+.2f', done)} m). ORB's e jumps "
+        f"{rng('orb', 'e_step_change_median_px', '.1f')} px from step to step (ideal "
+        f"{rng('ideal', 'e_step_change_median_px', '.1f')} px: the inlier set changes every "
+        'frame), so the paper\'s "e < τ and e starts to rise" fires on the first upward jump '
+        "after e falls below τ, well before the minimum. The controller keeps one heading "
+        "degree of freedom (the mean abscissa): the lateral offset where the means agree "
+        "depends on the depths of the matched points, which differ between the posters and "
+        "spheres ORB matches and the spheres ideal matching uses (a reading of the numbers, not "
+        "tested further).",
+    ]
+    for r in raw:
+        if r["completed"]:
+            continue
+        a = r["path"]
+        sw = "; ".join(
+            f"key {x['key'] + 1} with {x['to_go_m']:+.1f} m to go, {x['lateral_m']:+.1f} m "
+            f"lateral, e {x['e_px']:.1f} px on {x['n_matched']} points"
+            for x in a["last_switches"]
+        )
+        L += [
+            "",
+            f"{r['scenario']} with {r['frontend']} matching stops ({r['stop_reason']}) at key "
+            f"image {r['key_images_reached'] + 1} (1-based). Its last switches: {sw}. The robot "
+            "is then metres to the side of the taught path (after the avoidance) and e of the "
+            "current key image stays above τ: the paper's rule does not fire while the robot "
+            "drives past, it switches late, far past the key pose, and the next key image's "
+            f"features are out of view ({a['steps_after_last_switch']} steps after the last "
+            "switch the features are lost): the failure mode DESIGN.md's feasibility notes "
+            "describe. The matched-set rule, which judges the rise of e on the points matched "
+            "at both steps, completes it.",
+        ]
+    return L
+
+
+def refresh_report(out: str | Path, work: str | Path) -> dict:
+    """Recompute the path analysis of ``out/metrics.json``'s runs from the recordings in
+    ``work`` and rewrite the report (no replay)."""
+    out, work = Path(out), Path(work)
+    result = json.loads((out / "metrics.json").read_text())
+    taught = taught_path(work / "teach.mcap")
+    for name, r in result["runs"].items():
+        r["path"] = path_analysis(work / f"{name}.mcap", work / f"db-{r['frontend']}", taught)
+    (out / "metrics.json").write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
+    (out / "report.md").write_text(report_markdown(result))
+    return result
+
+
 def main() -> None:  # pragma: no cover - the study's entry point
     import argparse
 
@@ -221,8 +383,14 @@ def main() -> None:  # pragma: no cover - the study's entry point
     ap.add_argument("--scenarios", default="ABCD")
     ap.add_argument("--reuse", action="store_true", help="reuse teach.mcap and the databases")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--refresh", action="store_true", help="only recompute the path analysis and the report"
+    )
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
+    if args.refresh:
+        refresh_report(args.out, args.work)
+        return
     run_study(
         args.out,
         args.work,
