@@ -101,10 +101,47 @@ def test_obstacle_occlusion_full_and_partial():
     assert np.allclose(fa.uv, fr.uv, atol=0.5)
 
 
+@pytest.mark.parametrize("occlusion", ["raytest", "boxes"])
+def test_pruned_extraction_equals_sampling_every_sphere(occlusion, monkeypatch):
+    """Only the spheres at risk of a hidden sample are sampled (issue 15: most frames' cost);
+    the others are wholly visible, so the result is the one of sampling every sphere."""
+    scn = load_scenario(SCEN / "D.toml")
+    rng = np.random.default_rng(5)
+    full = analytic.analytic_features
+    n_frames = 0
+    with Simulator(scn.world, scn.obstacles) as sim:
+        for _ in range(40):
+            sim.reset_on_path(rng.uniform(0, 59), rng.uniform(-2, 2), rng.uniform(-1.5, 1.5))
+            fast = sim.analytic_features(occlusion)
+            monkeypatch.setattr(
+                analytic, "analytic_features", lambda *a, **k: full(*a, **k, prune=False)
+            )
+            ref = sim.analytic_features(occlusion)
+            monkeypatch.setattr(analytic, "analytic_features", full)
+            assert np.array_equal(fast.ids, ref.ids)
+            assert np.allclose(fast.uv, ref.uv, rtol=0, atol=1e-9)
+            assert np.allclose(fast.n_pixels, ref.n_pixels, rtol=1e-12, atol=0)
+            n_frames += len(ref) > 0
+    assert n_frames >= 35
+
+
+def test_box_occlusion_slab_test_against_known_segments():
+    centres = np.array([[5.0, 0.0, 0.0], [0.0, 5.0, 0.0]])
+    rot = np.stack([np.eye(3), np.eye(3)])
+    half = np.array([[0.5, 0.5, 0.5], [0.5, 0.5, 0.5]])
+    pts = np.array([[10.0, 0.0, 0.0], [4.0, 0.0, 0.0], [10.0, 2.0, 0.0], [0.0, 9.0, 0.3]])
+    hit = analytic.hidden_by_boxes(np.zeros(3), pts, centres, rot, half)
+    assert list(hit) == [True, False, False, True]
+    only_first = np.array([[True] * 4, [False] * 4])
+    assert list(analytic.hidden_by_boxes(np.zeros(3), pts, centres, rot, half, only_first)) == [
+        True, False, False, False,
+    ]  # fmt: skip
+
+
 def test_features_in_front_only_and_inside_the_image():
     cam = CameraSpec()
     P = np.array([[0.0, 0.0, 10.0], [50.0, 0.0, 10.0]])
-    keep, uv, npx = analytic.analytic_features(P, 0.35, cam, lambda pts: np.zeros(len(pts), bool))
+    keep, uv, npx = analytic.analytic_features(P, 0.35, cam, lambda pts, which: pts[:, 0] > 1e9)
     assert list(keep) == [True, False]
     assert uv[0] == pytest.approx([cam.cx + 0.5, cam.cy - 0.5])
     assert npx[0] == pytest.approx(math.pi * (cam.fx * math.tan(math.asin(0.035))) ** 2, rel=1e-9)

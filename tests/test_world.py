@@ -63,6 +63,51 @@ def test_circle_spline_is_a_circle():
         assert s_est == pytest.approx(s_true, abs=2e-3) and off == pytest.approx(0.7, abs=2e-3)
 
 
+def _brute_nearest(path, q):
+    """The brute-force argmin over every fine segment (what ``ClosedPath._nearest`` replaces)."""
+    a = path._fine_xy[:-1]
+    ab = path._fine_xy[1:] - a
+    ab2 = np.einsum("ij,ij->i", ab, ab)
+    p = q[:, None, :]
+    u = np.clip(((p - a) * ab).sum(axis=2) / ab2, 0.0, 1.0)
+    d2 = ((p - (a + u[..., None] * ab)) ** 2).sum(axis=2)
+    i = d2.argmin(axis=1)
+    return i, u[np.arange(len(i)), i]
+
+
+def _brute_distance(path, q):
+    a = path.points
+    ab = np.roll(a, -1, axis=0) - a
+    p = q[:, None, :]
+    u = np.clip(((p - a) * ab).sum(axis=2) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+    return np.sqrt(((p - (a + u[..., None] * ab)) ** 2).sum(axis=2).min(axis=1))
+
+
+def test_nearest_point_lookups_equal_brute_force_bit_for_bit(world):
+    """The block search of ClosedPath (issue 15: teach's pure pursuit looked at every one of
+    the 9600 fine segments per step) gives the brute-force result to the last bit, also on
+    the path's own vertices (ties between two segments: the first wins) and far from it."""
+    path = world.path
+    rng = np.random.default_rng(7)
+    lo, hi = path.points.min(axis=0) - 30, path.points.max(axis=0) + 30
+    q = np.vstack(
+        [
+            rng.uniform(lo, hi, size=(1500, 2)),
+            path._fine_xy[::37],  # on the fine table's vertices: ties
+            path.points[::3] + rng.normal(0, 0.3, size=path.points[::3].shape),
+        ]
+    )
+    idx, frac, _, _ = path._nearest(q)
+    bi, bf = _brute_nearest(path, q)
+    assert np.array_equal(idx, bi) and np.array_equal(frac, bf)
+    assert np.array_equal(path.distance_to(q), _brute_distance(path, q))
+    # one point at a time, as teach asks
+    for x in q[::50]:
+        i1, f1, _, _ = path._nearest(x[None, :])
+        b1, bf1 = _brute_nearest(path, x[None, :])
+        assert (i1[0], f1[0]) == (b1[0], bf1[0])
+
+
 def test_path_rejects_bad_points():
     with pytest.raises(ValueError):
         ClosedPath.from_control_points(np.zeros((2, 2)))

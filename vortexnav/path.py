@@ -58,6 +58,8 @@ class ClosedPath:
     _s_table: np.ndarray = field(repr=False)  # fine arc-length table (F+1,)
     _t_table: np.ndarray = field(repr=False)  # matching spline parameters (F+1,)
     _fine_xy: np.ndarray = field(repr=False)  # (F+1, 2) positions on the fine table
+    _blocks: _Blocks = field(repr=False)  # blocks of the fine table's segments
+    _point_blocks: _Blocks = field(repr=False)  # blocks of the closed polyline through points
 
     @classmethod
     def from_control_points(cls, points: np.ndarray, samples_per_m: float = 20) -> ClosedPath:
@@ -90,7 +92,12 @@ class ClosedPath:
         out = _evaluate(pts, knots, m, t_out, 0)
         for arr in (pts, out, knots, m, s_fine, t_fine, xy):
             arr.setflags(write=False)
-        return cls(pts, length, out, float(samples_per_m), knots, m, s_fine, t_fine, xy)
+        blocks = _Blocks.of(xy[:-1], np.diff(xy, axis=0), size=8 * _OVERSAMPLE)
+        point_blocks = _Blocks.of(out, np.roll(out, -1, axis=0) - out)
+        return cls(
+            pts, length, out, float(samples_per_m), knots, m, s_fine, t_fine, xy, blocks,
+            point_blocks,
+        )  # fmt: skip
 
     # -- queries -----------------------------------------------------------------------------
     def _t_at(self, s: np.ndarray) -> np.ndarray:
@@ -119,20 +126,26 @@ class ClosedPath:
         return float(k[0]) if s_arr.ndim == 0 else k
 
     def _nearest(self, q: np.ndarray):
-        """Per query point: fine-segment index, clamped segment fraction, foot point, distance^2."""
-        a = self._fine_xy[:-1]
-        ab = self._fine_xy[1:] - a
-        ab2 = np.einsum("ij,ij->i", ab, ab)
+        """Per query point: fine-segment index, clamped segment fraction, foot point, distance^2.
+
+        Exactly the brute-force argmin over every fine segment (the first of equal minima), but
+        evaluated on a few blocks of consecutive segments (:func:`_near_blocks`)."""
+        b = self._blocks
+        a, ab, ab2 = b.a, b.ab, b.ab2
+        seg, full = _near_blocks(q, b)  # candidates, increasing
         idx = np.empty(len(q), dtype=int)
         frac = np.empty(len(q))
-        chunk = max(1, 2_000_000 // max(1, len(a)))
-        for lo in range(0, len(q), chunk):
-            p = q[lo : lo + chunk, None, :]
-            u = np.clip(((p - a) * ab).sum(axis=2) / ab2, 0.0, 1.0)
-            d2 = ((p - (a + u[..., None] * ab)) ** 2).sum(axis=2)
-            i = d2.argmin(axis=1)
-            idx[lo : lo + chunk] = i
-            frac[lo : lo + chunk] = u[np.arange(len(i)), i]
+        for rows, cand in ((~full, seg[~full]), (full, None)):
+            if not rows.any():
+                continue
+            p = q[rows, None, :]
+            aa, bb, bb2 = (a, ab, ab2) if cand is None else (a[cand], ab[cand], ab2[cand])
+            u = np.clip(((p - aa) * bb).sum(axis=2) / bb2, 0.0, 1.0)
+            d2 = ((p - (aa + u[..., None] * bb)) ** 2).sum(axis=2)
+            k = d2.argmin(axis=1)
+            r = np.arange(len(k))
+            idx[rows] = k if cand is None else cand[r, k]
+            frac[rows] = u[r, k]
         foot = a[idx] + frac[:, None] * ab[idx]
         return idx, frac, foot, ab[idx]
 
@@ -158,34 +171,79 @@ class ClosedPath:
         ``points`` (chord error under 0.1 mm for curvature radii over 3 m at 20 samples/m).
 
         Exact and bit-identical to the distance to every segment: the segment formula is
-        evaluated only on the ``_NEAR_SEGMENTS`` segments with the smallest lower bound
-        |q - m_i| - |a_i b_i| / 2 (m_i the segment's midpoint), and on all of them for a point
-        where that set could miss the nearest one (the next lower bound not above the minimum
-        found)."""
+        evaluated only on the segments of the blocks :func:`_near_blocks` picks (all of them
+        for a point where those could miss the nearest one)."""
         q = np.asarray(xy, dtype=float).reshape(-1, 2)
-        a = self.points
-        ab = np.roll(a, -1, axis=0) - a
-        ab2 = np.einsum("ij,ij->i", ab, ab)
-        mid, half = a + 0.5 * ab, 0.5 * np.sqrt(ab2)
+        blocks = self._point_blocks
+        a, ab, ab2 = blocks.a, blocks.ab, blocks.ab2
         out = np.empty(len(q))
-        k = min(_NEAR_SEGMENTS, len(a) - 1)
-        chunk = max(1, 1_000_000 // len(a))
+        chunk = 4096
         for lo in range(0, len(q), chunk):
             p = q[lo : lo + chunk]
-            # lower bound of the distance to segment i: to its midpoint, less half its length
-            dm = np.sqrt(((p[:, None, :] - mid) ** 2).sum(axis=2))
-            bound = dm - half
-            near = np.argpartition(bound, k, axis=1)
-            cand, nxt = near[:, :k], np.take_along_axis(bound, near[:, k : k + 1], axis=1)[:, 0]
-            d = _segment_distance(p[:, None, :], a[cand], ab[cand], ab2[cand])
-            full = nxt <= d
+            seg, full = _near_blocks(p, blocks)
+            d = np.empty(len(p))
+            part = ~full
+            d[part] = _segment_distance(
+                p[part, None, :], a[seg[part]], ab[seg[part]], ab2[seg[part]]
+            )
             if full.any():
                 d[full] = _segment_distance(p[full, None, :], a, ab, ab2)
             out[lo : lo + chunk] = d
         return out
 
 
-_NEAR_SEGMENTS = 48
+@dataclass(frozen=True, eq=False)
+class _Blocks:
+    """Segments (a_i, a_i + ab_i) (m, 2) with their squared lengths ab2, grouped in blocks of
+    ``size`` consecutive ones: each block's bounding circle (centre (B, 2), radius (B,)) and
+    its segment indices (B, size) (the last block padded with its own last segment)."""
+
+    a: np.ndarray
+    ab: np.ndarray
+    ab2: np.ndarray
+    centre: np.ndarray
+    radius: np.ndarray
+    members: np.ndarray
+
+    @classmethod
+    def of(cls, a: np.ndarray, ab: np.ndarray, size: int = 16) -> _Blocks:
+        m = len(a)
+        nb = -(-m // size)
+        members = np.minimum(np.arange(nb * size).reshape(nb, size), m - 1)
+        ends = np.concatenate([a[members], (a + ab)[members]], axis=1)  # (B, 2 size, 2)
+        centre = 0.5 * (ends.min(axis=1) + ends.max(axis=1))
+        radius = np.sqrt(((ends - centre[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
+        ab2 = np.einsum("ij,ij->i", ab, ab)
+        arrays = (a, ab, ab2, centre, radius * (1 + 1e-12) + 1e-12, members)
+        for arr in arrays:
+            arr.setflags(write=False)
+        return cls(*arrays)
+
+
+_NEAR_BLOCKS = 8
+
+
+def _near_blocks(q: np.ndarray, blocks: _Blocks):
+    """(seg, full): seg (n, c) indices, increasing along each row, of the segments of the
+    ``_NEAR_BLOCKS`` blocks with the smallest lower bound |q - centre| - radius of the distance
+    from each point of q (n, 2); full (n,) bool where a block left out has a lower bound not
+    above the least distance found in those (there, every segment must be searched; elsewhere
+    seg holds every segment at the least distance)."""
+    nb = len(blocks.radius)
+    dc = np.sqrt(((q[:, None, :] - blocks.centre[None, :, :]) ** 2).sum(axis=2))
+    bound = dc - blocks.radius  # (n, B) lower bounds of the distance to each block
+    k = min(_NEAR_BLOCKS, nb)
+    if k == nb:
+        return np.zeros((len(q), 0), dtype=int), np.ones(len(q), dtype=bool)
+    near = np.sort(np.argpartition(bound, k - 1, axis=1)[:, :k], axis=1)
+    seg = blocks.members[near].reshape(len(q), -1)  # (n, k size), increasing
+    rest = bound.copy()
+    np.put_along_axis(rest, near, np.inf, axis=1)
+    nxt = rest.min(axis=1)  # the smallest lower bound of the blocks left out
+    a, ab, ab2 = blocks.a, blocks.ab, blocks.ab2
+    found = _segment_distance(q[:, None, :], a[seg], ab[seg], ab2[seg])
+    full = nxt <= found * (1 + 1e-9) + 1e-12
+    return seg, full
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, ab: np.ndarray, ab2: np.ndarray):

@@ -34,10 +34,12 @@ Unknown keys, wrong types, NaN/inf, non-positive sizes, missing files and TOML s
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import logging
 import math
 import tomllib
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -761,11 +763,7 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
 def parse_world(text: str, source_path: str | Path) -> World:
     """Parse world TOML ``text`` as if read from ``source_path`` (e.g. a recording's metadata)."""
     label = str(source_path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{label}: TOML syntax error: {err}") from None
-    return _parse_world(text, data, label, label)
+    return _parse_world_text(text, label, label)
 
 
 def obstacle_on_path(
@@ -788,8 +786,37 @@ def obstacle_on_path(
 
 def load_world(path: str | Path) -> World:
     """Load a world TOML file (see the module docstring). Raises ConfigError."""
-    text, data, label = _read_toml(path)
-    return _parse_world(text, data, label, str(path))
+    text, _, label = _read_toml(path)
+    return _parse_world_text(text, label, str(path))
+
+
+_WORLDS: OrderedDict[str, World] = OrderedDict()
+"""The last ``_WORLDS_KEPT`` worlds parsed in this process, by TOML text (see
+:func:`_parse_world_text`)."""
+_WORLDS_KEPT = 8
+
+
+def _parse_world_text(text: str, label: str, source_path: str) -> World:
+    """The world of ``text``, read from ``source_path``. The path and the generated features
+    are made once per process for one text (a sweep worker's teach, replay and metrics of one
+    feature draw generate its features once): a :class:`World` is immutable (its arrays are
+    read-only), so the cached one is handed out again, with this ``source_path``. Parse errors
+    are never cached (they name ``label``); a world's warnings are logged once per process."""
+    world = _WORLDS.get(text)
+    if world is None:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"{label}: TOML syntax error: {err}") from None
+        world = _parse_world(text, data, label, source_path)
+        _WORLDS[text] = world
+        while len(_WORLDS) > _WORLDS_KEPT:
+            _WORLDS.popitem(last=False)
+    else:
+        _WORLDS.move_to_end(text)
+    if world.source_path != source_path:
+        world = dataclasses.replace(world, source_path=source_path)
+    return world
 
 
 def parse_scenario(text: str, source_path: str | Path, world: World | None = None) -> Scenario:

@@ -119,7 +119,8 @@ class SimPlatform:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.clock = clock if clock is not None else StageClock()
         self.camera = intrinsics(world.camera)
-        self.sim = Simulator(world, obstacles)
+        # analytic mode without images never renders: no visual body for the features
+        self.sim = Simulator(world, obstacles, camera=self.image_rate_hz != 0.0)
         if pose is not None:
             self.sim.reset(*pose, 0.0)
 

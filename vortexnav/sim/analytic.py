@@ -94,89 +94,175 @@ def ellipse_of_sphere(P_cam: np.ndarray, radius: float) -> tuple[np.ndarray, np.
     return np.column_stack((X0, Y0)), area
 
 
+def ellipse_half_extents(P_cam: np.ndarray, radius: float) -> np.ndarray:
+    """(n, 2) half width and half height of the image of each sphere, NORMALIZED coordinates:
+    with the conic of :func:`ellipse_of_sphere` written (q - q0)^T A (q - q0) = -F', the half
+    extents are sqrt(-F' (A^-1)_11) and sqrt(-F' (A^-1)_22)."""
+    d = np.linalg.norm(P_cam, axis=1)
+    c = P_cam / d[:, None]
+    k = 1.0 - (radius / d) ** 2
+    cx, cy, cz = c[:, 0], c[:, 1], c[:, 2]
+    a11, a22, a12 = cx * cx - k, cy * cy - k, cx * cy
+    detA = a11 * a22 - a12 * a12
+    b1, b2, a33 = cx * cz, cy * cz, cz * cz - k
+    x0 = -(a22 * b1 - a12 * b2) / detA  # q0 = -A^-1 b
+    y0 = -(a11 * b2 - a12 * b1) / detA
+    f = a33 + b1 * x0 + b2 * y0  # F': the conic's value at its centre (> 0)
+    return np.sqrt(np.column_stack((-f * a22 / detA, -f * a11 / detA)))
+
+
+_RING_COS = np.concatenate(
+    [[0.0]]
+    + [
+        rad * np.cos(2 * math.pi * (np.arange(n) + 0.5 * (k > 0)) / n)
+        for k, (n, rad) in enumerate(RINGS)
+    ]
+)
+_RING_SIN = np.concatenate(
+    [[0.0]]
+    + [
+        rad * np.sin(2 * math.pi * (np.arange(n) + 0.5 * (k > 0)) / n)
+        for k, (n, rad) in enumerate(RINGS)
+    ]
+)
+"""(N_SAMPLES,) sample offsets on the disc in units of r along its horizontal (e1) and vertical
+(e2) axes: the centre, then each ring (the second ring turned by half a step)."""
+
+
 def disc_samples(P_cam: np.ndarray, radius: float) -> np.ndarray:
     """(n, N_SAMPLES, 3) points of each sphere's visible disc: the centre and the ``RINGS``,
-    in the plane through the centre perpendicular to the line of sight."""
-    n = len(P_cam)
-    view = P_cam / np.linalg.norm(P_cam, axis=1)[:, None]
-    # e1: horizontal in the image (perpendicular to view and to the optical y axis)
-    e1 = np.cross(np.array([0.0, 1.0, 0.0]), view)
-    e1 /= np.linalg.norm(e1, axis=1)[:, None]
-    e2 = np.cross(view, e1)
-    out = np.empty((n, N_SAMPLES, 3))
-    out[:, 0] = P_cam
-    k = 1
-    for count, rad in RINGS:
-        ang = 2 * math.pi * (np.arange(count) + 0.5 * (k > 1)) / count
-        ring = (rad * radius) * (
-            np.cos(ang)[None, :, None] * e1[:, None, :]
-            + np.sin(ang)[None, :, None] * e2[:, None, :]
-        )
-        out[:, k : k + count] = P_cam[:, None, :] + ring
-        k += count
-    return out
+    in the plane through the centre perpendicular to the line of sight (e1 horizontal in the
+    image, e2 = view x e1)."""
+    view = P_cam / np.sqrt(np.einsum("ij,ij->i", P_cam, P_cam))[:, None]
+    vx, vy, vz = view[:, 0], view[:, 1], view[:, 2]
+    h = np.sqrt(vx * vx + vz * vz)
+    e1 = np.column_stack((vz / h, np.zeros(len(view)), -vx / h))  # (0, 1, 0) x view, unit
+    e2 = np.column_stack((vy * e1[:, 2], vz * e1[:, 0] - vx * e1[:, 2], -vy * e1[:, 0]))
+    return P_cam[:, None, :] + radius * (
+        _RING_COS[None, :, None] * e1[:, None, :] + _RING_SIN[None, :, None] * e2[:, None, :]
+    )
 
 
-def hidden_by_spheres(samples: np.ndarray, P_cam: np.ndarray, radius: float) -> np.ndarray:
-    """(n, S) bool: the line of sight to sample s of sphere i passes through another sphere j
-    nearer than that sample (spheres: centres P_cam (n, 3), common radius). Only pairs whose
-    angular discs overlap are tested."""
+def overlap_pairs(P_cam: np.ndarray, radius: float, occluders: np.ndarray | None = None):
+    """(i, j) index arrays: occluder j (of ``occluders`` (m, 3), default P_cam) is nearer than
+    sphere i (of P_cam (n, 3)) and their angular discs overlap: cos(angle) > cos(a_i + a_j),
+    a = asin(r / d) the angular radius. Sorted by i."""
+    occ = P_cam if occluders is None else occluders
+    d = np.sqrt(np.einsum("ij,ij->i", P_cam, P_cam))
+    d_o = np.sqrt(np.einsum("ij,ij->i", occ, occ))
+    s, s_o = np.minimum(1.0, radius / d), np.minimum(1.0, radius / d_o)
+    c, c_o = np.sqrt(1.0 - s * s), np.sqrt(1.0 - s_o * s_o)
+    cos_ang = (P_cam / d[:, None]) @ (occ / d_o[:, None]).T
+    pair = (cos_ang > np.outer(c, c_o) - np.outer(s, s_o)) & (d_o[None, :] < d[:, None])
+    return np.nonzero(pair)
+
+
+def overlapped_by_nearer(P_cam: np.ndarray, radius: float) -> np.ndarray:
+    """(n,) bool: the angular disc of sphere i overlaps that of a nearer sphere (the only
+    spheres another one can hide, as in :func:`hidden_by_spheres`)."""
+    i, _ = overlap_pairs(P_cam, radius)
+    return np.bincount(i, minlength=len(P_cam)) > 0
+
+
+def hidden_by_spheres(
+    samples: np.ndarray, P_cam: np.ndarray, radius: float, occluders: np.ndarray | None = None
+) -> np.ndarray:
+    """(n, S) bool: the line of sight to sample s of sphere i (centres P_cam (n, 3), samples
+    (n, S, 3)) passes through a sphere j of ``occluders`` (default P_cam) nearer than sphere i
+    (common radius r) before reaching the sample. Only the pairs of :func:`overlap_pairs` are
+    tested (see :func:`_hidden_by_pairs`)."""
+    occ = P_cam if occluders is None else occluders
+    if len(samples) == 0 or len(occ) == 0:
+        return np.zeros(samples.shape[:2], dtype=bool)
+    i, j = overlap_pairs(P_cam, radius, occ)
+    return _hidden_by_pairs(samples, i, occ[j], radius)
+
+
+def _hidden_by_pairs(samples: np.ndarray, i: np.ndarray, P_occ: np.ndarray, radius: float):
+    """(n, S) bool: sample s of sphere i[p] is hidden by the sphere centred P_occ[p] (p pairs):
+    its direction q lies in that sphere's tangent cone, (q . c)^2 > (1 - r^2 / d^2) |q|^2 with
+    q . c > 0 (c the unit vector to the occluder, d its distance), and the occluder's centre
+    projects on the ray nearer than the sample, (q . c) d < |q|^2."""
     n, s, _ = samples.shape
-    out = np.zeros((n, s), dtype=bool)
-    if n < 2:
-        return out
-    dist = np.linalg.norm(P_cam, axis=1)
-    u = P_cam / dist[:, None]
-    alpha = np.arcsin(np.minimum(1.0, radius / dist))
-    ang = np.arccos(np.clip(u @ u.T, -1.0, 1.0))
-    pair = (ang < alpha[:, None] + alpha[None, :]) & (dist[None, :] < dist[:, None])
-    i, j = np.nonzero(pair)  # sphere j is nearer than i and their discs overlap
     if not len(i):
-        return out
+        return np.zeros((n, s), dtype=bool)
+    d = np.sqrt(np.einsum("ij,ij->i", P_occ, P_occ))
     smp = samples[i]  # (p, S, 3)
-    sd = np.linalg.norm(smp, axis=2)
-    su = smp / sd[:, :, None]
-    t = np.einsum("psk,pk->ps", su, P_cam[j])
-    d2 = np.sum(P_cam[j] ** 2, axis=1)[:, None] - t**2
-    hit = (d2 < radius**2) & (t > 0) & (t < sd)
-    np.logical_or.at(out, i, hit)
-    return out
+    q2 = np.einsum("psk,psk->ps", smp, smp)
+    t = np.einsum("psk,pk->ps", smp, P_occ / d[:, None])  # q . c
+    hit = (t > 0) & (t * t > (1.0 - (radius / d) ** 2)[:, None] * q2) & (t * d[:, None] < q2)
+    flat = (i[:, None] * s + np.arange(s)[None, :])[hit]
+    return (np.bincount(flat, minlength=n * s) > 0).reshape(n, s)
 
 
 def in_rects(uv: np.ndarray, depth: np.ndarray, rects) -> np.ndarray:
-    """(m,) bool: points uv (m, 2) [px] at distance depth (m,) [m] inside any rectangle
-    (u0, u1, v0, v1, d): its image bounds and d its distance from the optical centre."""
-    out = np.zeros(len(uv), dtype=bool)
-    for u0, u1, v0, v1, d in rects:
-        inside = (uv[:, 0] >= u0) & (uv[:, 0] <= u1) & (uv[:, 1] >= v0) & (uv[:, 1] <= v1)
-        out |= inside & (depth > d)
-    return out
+    """(b, m) bool: points uv (m, 2) [px] at distance depth (m,) [m] inside rectangle k of
+    ``rects`` (b rows (u0, u1, v0, v1, d): its image bounds and d its distance from the optical
+    centre) and farther than its d: the points obstacle k may hide."""
+    r = np.asarray(rects, dtype=float).reshape(-1, 5)
+    u, v = uv[None, :, 0], uv[None, :, 1]
+    return (
+        (u >= r[:, 0:1]) & (u <= r[:, 1:2]) & (v >= r[:, 2:3]) & (v <= r[:, 3:4])
+        & (depth[None, :] > r[:, 4:5])
+    )  # fmt: skip
 
 
 def hidden_by_boxes(
     origin: np.ndarray,
     points: np.ndarray,
     centres: np.ndarray,
-    world_to_box: np.ndarray,
+    to_box: np.ndarray,
     half: np.ndarray,
+    which: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(m,) bool: the segment from ``origin`` (3,) to each of ``points`` (m, 3) (world frame)
-    crosses one of the boxes (centres (b, 3), rotations world -> box (b, 3, 3), half extents
-    (b, 3)): the slab test, exact for the boxes the renderer draws."""
-    out = np.zeros(len(points), dtype=bool)
-    for c, rot, h in zip(centres, world_to_box, half, strict=True):
-        o = rot @ (origin - c)
-        d = (points - c) @ rot.T - o
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t1 = (-h - o) / d
-            t2 = (h - o) / d
-        inside = np.abs(o) <= h
-        lo = np.where(d == 0, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
-        hi = np.where(d == 0, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
-        t_in = lo.max(axis=1)
-        t_out = hi.min(axis=1)
-        out |= (t_in <= t_out) & (t_out >= 0.0) & (t_in <= 1.0)
-    return out
+    """(m,) bool: the segment from ``origin`` (3,) to each of ``points`` (m, 3) crosses one of
+    the boxes (centres (b, 3), rotations frame -> box (b, 3, 3), half extents (b, 3), all in
+    the points' frame): the slab test, exact for the boxes the renderer draws, vectorised over
+    the boxes. ``which`` (b, m) bool: test point i against box k only where set (default all)."""
+    o = np.einsum("bij,bj->bi", to_box, origin - centres)  # the origin in each box's frame
+    d = np.einsum("bij,mj->bmi", to_box, points - origin)  # (b, m, 3) segment directions
+    o3, h3 = o[:, None, :], half[:, None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (-h3 - o3) / d
+        t2 = (h3 - o3) / d
+    zero = d == 0
+    inside = np.broadcast_to(np.abs(o3) <= h3, d.shape)
+    lo = np.where(zero, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2)).max(axis=2)
+    hi = np.where(zero, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2)).min(axis=2)
+    hit = (lo <= hi) & (hi >= 0.0) & (lo <= 1.0)
+    if which is not None:
+        hit &= which
+    return hit.any(axis=0)
+
+
+def at_risk(
+    P_cam: np.ndarray,
+    radius: float,
+    camera,
+    uv0: np.ndarray,
+    rects: Sequence[tuple[float, float, float, float, float]] = (),
+    overlapped: np.ndarray | None = None,
+) -> np.ndarray:
+    """(n,) bool: the spheres (centres P_cam (n, 3), image centres uv0 (n, 2) [px]) of which a
+    sample may be hidden: the image's bounding box (one pixel of margin) leaves the image or
+    meets an obstacle's rectangle nearer than the sphere's far side, its disc overlaps a nearer
+    sphere's (``overlapped``, default :func:`overlapped_by_nearer`), or it reaches the near
+    plane. Every sample lies inside the tangent cone (its angular offset atan(0.85 r / d) <
+    asin(r / d)), hence inside the image's bounding box: the others are wholly visible."""
+    cam = camera
+    half = ellipse_half_extents(P_cam, radius) * (cam.fx, cam.fy) + 1.0
+    lo, hi = uv0 - half, uv0 + half
+    risk = (lo[:, 0] < -0.5) | (hi[:, 0] >= cam.width - 0.5)
+    risk |= (lo[:, 1] < -0.5) | (hi[:, 1] >= cam.height - 0.5)
+    risk |= P_cam[:, 2] - radius <= cam.near
+    if len(rects):
+        r = np.asarray(rects, dtype=float)  # (b, 5)
+        far_side = np.sqrt(np.einsum("ij,ij->i", P_cam, P_cam)) + radius
+        meets = (hi[:, None, 0] >= r[None, :, 0]) & (lo[:, None, 0] <= r[None, :, 1])
+        meets &= (hi[:, None, 1] >= r[None, :, 2]) & (lo[:, None, 1] <= r[None, :, 3])
+        risk |= (meets & (far_side[:, None] > r[None, :, 4])).any(axis=1)
+    risk |= overlapped_by_nearer(P_cam, radius) if overlapped is None else overlapped
+    return risk
 
 
 def analytic_features(
@@ -185,15 +271,20 @@ def analytic_features(
     camera,
     blocked: Callable[[np.ndarray], np.ndarray],
     rects: Sequence[tuple[float, float, float, float, float]] = (),
+    *,
+    prune: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The observed spheres among candidates P_cam (n, 3) (optical frame, in front).
 
     Args:
-        blocked: maps sample points (m, 3) in the optical frame to (m,) bool "an obstacle is
-            on the line of sight from the optical centre" (the simulator's rayTestBatch).
+        blocked: maps sample points (m, 3) in the optical frame and (b, m) bool "obstacle k
+            may hide point i" (:func:`in_rects`) to (m,) bool "an obstacle is on the line of
+            sight from the optical centre"; called once per frame at most.
         rects: (u0, u1, v0, v1, d) per obstacle: image rectangle [px] bounding its image and
             its distance d [m] from the optical centre. Only the samples inside a rectangle and
-            farther than its d can be hidden by that obstacle, and only those get a ray.
+            farther than its d can be hidden by that obstacle, and only those are tested.
+        prune: sample only the spheres :func:`at_risk` (the others are wholly visible: the
+            same result, tests/test_analytic.py); False samples every sphere.
 
     Returns:
         (keep (n,) bool, uv (n, 2) [px], n_pixels (n,)) for the candidates.
@@ -205,30 +296,42 @@ def analytic_features(
     fx, fy = cam.fx, cam.fy
     cx, cy = cam.cx + RENDER_OFFSET_PX[0], cam.cy + RENDER_OFFSET_PX[1]
     centre, area_n = ellipse_of_sphere(P_cam, radius)
-    uv0 = np.column_stack((fx * centre[:, 0] + cx, fy * centre[:, 1] + cy))
-    area_px = area_n * fx * fy
-    samples = disc_samples(P_cam, radius)
-    z = samples[:, :, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        su = fx * samples[:, :, 0] / z + cx
-        sv = fy * samples[:, :, 1] / z + cy
-    inside = (z > cam.near) & (su >= -0.5) & (su < cam.width - 0.5)
-    inside &= (sv >= -0.5) & (sv < cam.height - 0.5)
-    visible = inside & ~hidden_by_spheres(samples, P_cam, radius)
-    dist = np.linalg.norm(samples, axis=2).ravel()
-    near_obstacle = in_rects(np.column_stack((su.ravel(), sv.ravel())), dist, rects)
-    rays = visible & near_obstacle.reshape(n, -1)
-    if rays.any():
-        visible[rays] &= ~blocked(samples[rays])
-    frac = visible.astype(float) @ WEIGHTS  # visible share of the disc
-    n_vis = visible.sum(axis=1)
-    full = n_vis == N_SAMPLES
-    uv = uv0.copy()
-    part = (~full) & (n_vis > 0)
-    if part.any():
-        w = visible[part] * WEIGHTS[None, :]
-        uv[part, 0] = (su[part] * w).sum(axis=1) / frac[part]
-        uv[part, 1] = (sv[part] * w).sum(axis=1) / frac[part]
-    n_pixels = area_px * frac
+    uv = np.column_stack((fx * centre[:, 0] + cx, fy * centre[:, 1] + cy))
+    frac = np.full(n, np.ones(N_SAMPLES) @ WEIGHTS)  # visible share of each disc
+    n_vis = np.full(n, N_SAMPLES)
+    pi, pj = overlap_pairs(P_cam, radius)  # one pair test for the whole frame
+    if prune:
+        overlapped = np.bincount(pi, minlength=n) > 0
+        idx = np.flatnonzero(at_risk(P_cam, radius, cam, uv, rects, overlapped))
+    else:
+        idx = np.arange(n)
+    if len(idx):
+        local = np.full(n, -1)
+        local[idx] = np.arange(len(idx))
+        samples = disc_samples(P_cam[idx], radius)
+        z = samples[:, :, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            su = fx * samples[:, :, 0] / z + cx
+            sv = fy * samples[:, :, 1] / z + cy
+        inside = (z > cam.near) & (su >= -0.5) & (su < cam.width - 0.5)
+        inside &= (sv >= -0.5) & (sv < cam.height - 0.5)
+        visible = inside & ~_hidden_by_pairs(samples, local[pi], P_cam[pj], radius)
+        if len(rects):
+            dist = np.sqrt(np.einsum("nsk,nsk->ns", samples, samples)).ravel()
+            which = in_rects(np.column_stack((su.ravel(), sv.ravel())), dist, rects)
+            rays = visible & which.any(axis=0).reshape(len(idx), -1)
+            if rays.any():
+                visible[rays] &= ~blocked(samples[rays], which[:, rays.ravel()])
+        f = visible.astype(float) @ WEIGHTS
+        nv = visible.sum(axis=1)
+        part = (nv < N_SAMPLES) & (nv > 0)
+        if part.any():
+            w = visible[part] * WEIGHTS[None, :]
+            sel = idx[part]
+            uv[sel, 0] = (su[part] * w).sum(axis=1) / f[part]
+            uv[sel, 1] = (sv[part] * w).sum(axis=1) / f[part]
+        frac[idx] = f
+        n_vis[idx] = nv
+    n_pixels = area_n * fx * fy * frac
     keep = (n_vis > 0) & (n_pixels >= cam.min_pixels)
     return keep, uv, n_pixels

@@ -32,6 +32,8 @@ the controller sees (the segmentation mask of the spheres, hence every feature) 
   view frustum is hidden (alpha 0) for that frame: it covers no pixel, so nothing changes, but
   the renderer no longer transforms its mesh.
 ``Simulator(..., fast_render=False)`` renders the reference way (everything drawn), for tests.
+``Simulator(..., camera=False)`` builds no visual body of the features or posters and never
+renders (the analytic vision mode without images: the spheres would only cost their creation).
 """
 
 from __future__ import annotations
@@ -166,11 +168,17 @@ class Simulator:
     :meth:`close`. The robot starts at the path's pose s = 0 with phi = 0."""
 
     def __init__(
-        self, world: World, obstacles: Sequence[Obstacle] = (), *, fast_render: bool = True
+        self,
+        world: World,
+        obstacles: Sequence[Obstacle] = (),
+        *,
+        fast_render: bool = True,
+        camera: bool = True,
     ) -> None:
         self.world = world
         self.obstacles = tuple(obstacles)
-        self.fast_render = bool(fast_render)
+        self.camera = bool(camera)
+        self.fast_render = bool(fast_render) and self.camera
         self._cid = p.connect(p.DIRECT)
         if self._cid < 0:
             raise SimulatorError("cannot connect a pybullet DIRECT client")
@@ -211,7 +219,7 @@ class Simulator:
         )
         # features: visual-only spheres in one batch
         self._feature_ids = np.zeros(0, dtype=int)
-        if w.n_features:
+        if w.n_features and self.camera:
             svis = p.createVisualShape(
                 p.GEOM_SPHERE,
                 radius=w.feature_radius,
@@ -237,7 +245,7 @@ class Simulator:
                     physicsClientId=cid,
                 )
             self._feature_ids = np.asarray(ids, dtype=int)
-        self._poster_ids = self._build_posters()
+        self._poster_ids = self._build_posters() if self.camera else []
         # obstacles
         self._obstacle_ids: list[int] = []
         self._obstacle_corners: list[np.ndarray] = []
@@ -519,6 +527,8 @@ class Simulator:
         With ``fast_render`` the ground is composited and out-of-view spheres are culled (see
         the module docstring): the ground's pixels read -1 (background) in the mask."""
         cid = self._client()
+        if not self.camera:
+            raise SimulatorError("this simulator was built without the camera (camera=False)")
         pos, quat = self._camera_link()
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
         if self.fast_render:
@@ -661,16 +671,14 @@ class Simulator:
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=self._cid)).reshape(3, 3)
         return pos, np.column_stack((-rot[:, 1], -rot[:, 2], rot[:, 0]))
 
-    def _obstacle_rects(
-        self, pos: np.ndarray, basis: np.ndarray
-    ) -> list[tuple[float, float, float, float, float]]:
-        """Per obstacle in front of the camera: the image rectangle (u0, u1, v0, v1) [px]
-        bounding it (the whole image for one that straddles the camera's plane) and its
-        distance [m] from the optical centre (exact: the camera clamped into the box)."""
+    def _obstacle_rects(self, pos: np.ndarray, basis: np.ndarray) -> np.ndarray:
+        """(b', 5) rows (u0, u1, v0, v1, d), one per obstacle in front of the camera: the image
+        rectangle [px] bounding it (the whole image for one that straddles the camera's plane)
+        and its distance [m] from the optical centre (exact: the camera clamped into the box)."""
         cam = self.world.camera
-        if not self.obstacles:
-            return []
         nb = len(self.obstacles)
+        if not nb:
+            return np.zeros((0, 5))
         c = ((self._corners_all - pos) @ basis).reshape(nb, 8, 3)
         # the camera in each box's frame, clamped into the box: the nearest point's distance
         rel = pos - self._box_centres  # (nb, 3)
@@ -680,18 +688,13 @@ class Simulator:
         with np.errstate(divide="ignore", invalid="ignore"):
             u = cam.fx * c[:, :, 0] / z + cam.cx
             v = cam.fy * c[:, :, 1] / z + cam.cy
-        rects = []
-        for b in range(nb):
-            zb = z[b]
-            if np.all(zb <= cam.near):
-                continue
-            if np.any(zb <= cam.near):
-                rects.append((-np.inf, np.inf, -np.inf, np.inf, float(dist[b])))
-                continue
-            rects.append(
-                (u[b].min() - 1, u[b].max() + 1, v[b].min() - 1, v[b].max() + 1, float(dist[b]))
-            )
-        return rects
+        ahead = z > cam.near
+        straddle = ahead.any(axis=1) & ~ahead.all(axis=1)
+        rects = np.column_stack(
+            (u.min(axis=1) - 1, u.max(axis=1) + 1, v.min(axis=1) - 1, v.max(axis=1) + 1, dist)
+        )
+        rects[straddle, :4] = (-np.inf, np.inf, -np.inf, np.inf)
+        return rects[ahead.any(axis=1)]
 
     def analytic_features(self, occlusion: str = "raytest") -> FeatureObs:
         """Ideal features without rendering (:mod:`vortexnav.sim.analytic`): the spheres'
@@ -718,14 +721,26 @@ class Simulator:
         cand = analytic.frustum_mask(P_cam, r, tan_h, tan_v, cam.near, cam.far)
         cand &= P_cam[:, 2] > max(cam.near, 1.01 * r)  # wholly in front: an ellipse
         idx = np.flatnonzero(cand)
+        front = (
+            np.flatnonzero(
+                (((self._corners_all - pos) @ basis)[:, 2] > cam.near).reshape(-1, 8).any(axis=1)
+            )
+            if self.obstacles
+            else np.zeros(0, dtype=int)
+        )
         rects = self._obstacle_rects(pos, basis)
 
-        def blocked(pts_cam: np.ndarray) -> np.ndarray:
-            ends = pos + pts_cam @ basis.T
-            if occlusion == "boxes":
+        def blocked(pts_cam: np.ndarray, which: np.ndarray | None = None) -> np.ndarray:
+            if occlusion == "boxes":  # in the optical frame: the boxes in front, as rects
                 return analytic.hidden_by_boxes(
-                    pos, ends, self._box_centres, self._box_world_to_local, self._box_half
+                    np.zeros(3),
+                    pts_cam,
+                    (self._box_centres[front] - pos) @ basis,
+                    self._box_world_to_local[front] @ basis,
+                    self._box_half[front],
+                    which,
                 )
+            ends = pos + pts_cam @ basis.T
             starts = np.broadcast_to(pos, ends.shape)
             res = p.rayTestBatch(
                 starts.tolist(),
