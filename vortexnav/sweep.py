@@ -28,8 +28,11 @@ A sweep file (TOML)::
 Each replay is one task that writes ``<out>/runs/<run_id>/replay.mcap`` and ``metrics.json``.
 Re-running a sweep skips the runs whose metrics file exists and whose recording still has the
 hash recorded in it, so a killed sweep loses at most the runs in flight; a failing run is
-recorded with its error and never stops the sweep. Teaching (one per feature seed) is done first,
-in the same pool.
+recorded with its error and never stops the sweep. Teaching (one per feature seed) runs in the
+same pool, with no barrier: one task teaches a feature draw and replays its first run, the draw's
+other runs follow as soon as it is taught. The workers are the pool's persistent processes (one
+interpreter start per worker, not per task); the elapsed wall time, the workers and their CPU
+time go into ``summary.md`` and ``timing.json``.
 """
 
 from __future__ import annotations
@@ -43,9 +46,11 @@ import logging
 import math
 import os
 import re
+import resource
+import time
 import tomllib
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -535,6 +540,14 @@ def _prepare_teach(task: TeachTask, world_src: str) -> dict:
     return {"db_dir": task.db_dir, "status": "ok"}
 
 
+def _teach_and_run(task: TeachTask, world_src: str, first: RunTask | None) -> tuple[dict, dict]:
+    """Worker: teach one feature draw (:func:`_prepare_teach`) and replay its first run in the
+    same process (its world is then generated once: :mod:`vortexnav.world` keeps it). Returns
+    (teach status, the run's row or {} when there is none)."""
+    status = _prepare_teach(task, world_src)
+    return status, (run_task(first, task.world_file) if first is not None else {})
+
+
 def _same_task(stored: Any, task: RunTask) -> str:
     """ "" when the stored task is the new one (paths aside), else the first field that differs."""
     if not isinstance(stored, dict):
@@ -729,8 +742,13 @@ def make_executor(
 
 @dataclass(frozen=True)
 class SweepResult:
+    """A sweep's rows and how it ran: ``timing`` holds the engine, the workers, the elapsed
+    wall time [s] from the engine's start to the last run, the workers' CPU time [s] (local
+    engine), the runs, the runs replayed (not reused) and the feature draws taught."""
+
     out: Path
     rows: tuple[dict, ...]
+    timing: dict = field(default_factory=dict)
 
     def to_pandas(self):
         """One row per run, in run_id order, columns in :func:`result_columns` order."""
@@ -758,6 +776,54 @@ def result_columns(rows: list[dict]) -> list[str]:
     return [*_ID_COLUMNS, *params, *metrics, *_END_COLUMNS]
 
 
+def _children_cpu_s() -> float:
+    """CPU time [s] of this process's finished children (the local pool's workers, once shut
+    down)."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _schedule(ex, spec, teach_tasks, runs, world_src, progress) -> list[dict]:
+    """Run the teach tasks and the replays on ``ex`` with no barrier between them: each feature
+    draw is one task that teaches it and replays its first run (:func:`_teach_and_run`); its
+    other runs are submitted as soon as it is taught; runs of a given database start at once.
+    The parent only collects rows (metrics are computed and written by the workers)."""
+    world_of = {t.db_dir: t.world_file for t in teach_tasks}
+    if spec.db is not None:
+        world_of[str(spec.db)] = str(spec.world)
+    by_db: dict[str, list[RunTask]] = {}
+    for r in runs:
+        by_db.setdefault(r.db_dir, []).append(r)
+    rows: list[dict] = []
+    pending: dict[cf.Future, str] = {}
+    for t in teach_tasks:
+        mine = by_db.get(t.db_dir, [])
+        pending[ex.submit(_teach_and_run, t, world_src, mine[0] if mine else None)] = t.db_dir
+    taught = {t.db_dir for t in teach_tasks}
+    for db_dir, mine in by_db.items():
+        if db_dir not in taught:
+            for r in mine:
+                pending[ex.submit(run_task, r, world_of[db_dir])] = ""
+    with Progress(len(runs), f"sweep {spec.name}", "run", progress) as bar:
+        while pending:
+            done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for f in done:
+                db_dir = pending.pop(f)
+                result = f.result()  # a teach that fails ends the sweep, as before
+                if db_dir:  # a teach (and its first run)
+                    _, row = result
+                    rest = by_db.get(db_dir, [])[1:]
+                    for r in rest:
+                        pending[ex.submit(run_task, r, world_of[db_dir])] = ""
+                    if not row:
+                        continue
+                else:
+                    row = result
+                rows.append(row)
+                bar.update(1)
+    return rows
+
+
 def run_sweep(
     spec_path: str | Path,
     out: str | Path,
@@ -783,7 +849,8 @@ def run_sweep(
         needed = {r.db_dir for r in runs}  # teach only the feature draws these runs replay
         teach_tasks = [t for t in teach_tasks if t.db_dir in needed]
     world_src = spec.world.read_text(encoding="utf-8")
-    rows: list[dict] = []
+    n_workers = workers or os.cpu_count() or 1
+    t0, cpu0 = time.perf_counter(), _children_cpu_s()
     with make_executor(engine, workers, address, connect_timeout_s) as ex:
         # nothing is written before the engine is up
         try:
@@ -794,21 +861,20 @@ def run_sweep(
             file = Path(r.scenario_file)
             if out in file.parents and (not file.is_file() or file.read_text() != r.scenario_text):
                 atomic_write_text(file, r.scenario_text)
-        futures = [ex.submit(_prepare_teach, t, world_src) for t in teach_tasks]
-        with Progress(len(futures), f"sweep {spec.name} teach", "world", progress) as bar:
-            for f in cf.as_completed(futures):
-                f.result()
-                bar.update(1)
-        world_of = {t.db_dir: t.world_file for t in teach_tasks}
-        if spec.db is not None:
-            world_of[str(spec.db)] = str(spec.world)
-        futures = [ex.submit(run_task, r, world_of[r.db_dir]) for r in runs]
-        with Progress(len(futures), f"sweep {spec.name}", "run", progress) as bar:
-            for f in cf.as_completed(futures):
-                rows.append(f.result())
-                bar.update(1)
+        rows = _schedule(ex, spec, teach_tasks, runs, world_src, progress)
+    elapsed = time.perf_counter() - t0
+    cpu = _children_cpu_s() - cpu0 if engine == "local" else None
     rows.sort(key=lambda r: r["run_id"])
-    result = SweepResult(out, tuple(rows))
+    timing = {
+        "engine": engine,
+        "workers": n_workers if address is None else None,
+        "elapsed_s": elapsed,
+        "workers_cpu_s": cpu,
+        "runs": len(rows),
+        "runs_replayed": sum(not r.get("cached") for r in rows),
+        "teaches": len(teach_tasks),
+    }
+    result = SweepResult(out, tuple(rows), timing)
     from vortexnav.sweep_report import write_sweep_outputs
 
     write_sweep_outputs(result, spec)

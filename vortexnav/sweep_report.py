@@ -4,13 +4,14 @@ state (a :class:`~matplotlib.figure.Figure` drawn by :mod:`vortexnav.evaluate.sw
 
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 
 from vortexnav.evaluate.sweeps import plot_distribution, render_summary, summarize
 from vortexnav.io.atomic import atomic_output
 
-__all__ = ["plot_distribution", "summarize", "write_sweep_outputs"]
+__all__ = ["plot_distribution", "summarize", "timing_text", "write_sweep_outputs"]
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +57,29 @@ def write_sweep_outputs(result, spec) -> Path:
             )
         head, sep, rest = text.partition("\n\n| quantity")
         text = f"{head}\n\n{note}{sep}{rest}"
+    timing = getattr(result, "timing", None) or {}
+    if timing:
+        text = text.rstrip("\n") + "\n\n" + timing_text(timing) + "\n"
+        with atomic_output(out / "timing.json", force=True) as tmp:
+            tmp.write_text(json.dumps(timing, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     with atomic_output(out / "summary.md", force=True) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return out / "summary.md"
+
+
+def timing_text(timing: dict) -> str:
+    """The ``## Timing`` section of summary.md from a sweep's timing record."""
+    el = float(timing["elapsed_s"])
+    workers = timing.get("workers")
+    who = f"{workers} worker(s)" if workers else "a Dask scheduler's workers"
+    line = (
+        f"Engine `{timing['engine']}`, {who}: {timing['runs']} runs ({timing['runs_replayed']} "
+        f"replayed, the others reused; {timing['teaches']} feature draw(s) to teach) in "
+        f"{int(el // 60)} min {el % 60:.0f} s wall"
+    )
+    cpu = timing.get("workers_cpu_s")
+    if cpu is not None and timing["runs_replayed"]:
+        line += (
+            f"; workers' CPU {cpu:.0f} s ({cpu / timing['runs_replayed']:.2f} s per run replayed)"
+        )
+    return f"## Timing\n\n{line}."
