@@ -9,11 +9,16 @@ Measures, on the shipped world and scenario A:
   the "before");
 - a full replay of A per vision mode: real-time factor and the per-step split by stage;
 - the ratio replay step / render-only step;
-- sweep runs per minute on 1 and 2 workers (scenario A, short replays).
+- sweep runs per minute on 1 and 2 workers (scenario A, rendered replays);
+- the D study in analytic mode (``sweeps/paper-d-minimum-1000.toml``, its first ``--d-draws``
+  feature draws, each an analytic teach + build-db + replay + metrics) on 1 and 2 workers:
+  seconds per draw per worker, the 2-worker speed-up, and the 1000-draw study's time on two
+  workers extrapolated from it.
 
 Wall-clock and CPU time (``time.process_time``) are both reported, with the load average
 before and after: the machine may be shared, and CPU time is what a busy neighbour disturbs
-least. Prints a table and writes ``<out>/benchmarks.json`` and ``<out>/benchmarks.md``.
+least; the CPU time of a replay counts its background MCAP writer (a child process) too.
+Prints a table and writes ``<out>/benchmarks.json`` and ``<out>/benchmarks.md``.
 """
 
 from __future__ import annotations
@@ -93,8 +98,10 @@ def bench_replay(work: Path, vision: str, image_rate_hz: float | None = None) ->
             kwargs["image_rate_hz"] = image_rate_hz
     opts = ReplayOptions(**kwargs)
     out = work / f"A-{vision}.mcap"
+    c0 = _children_cpu()
     with _Timer() as t:
         r = replay(work / "db", SCEN_A, out, options=opts, force=True, progress=False)
+    t.cpu += _children_cpu() - c0  # the background writer, when there is one
     sim_s = r.steps / RATE_HZ
     return {
         "vision": vision,
@@ -204,6 +211,43 @@ def bench_sweep(work: Path, runs: int, max_time: float, vision: str) -> dict:
     return out
 
 
+D_SPEC = ROOT / "sweeps" / "paper-d-minimum-1000.toml"
+
+
+def bench_d_study(work: Path, draws: int) -> dict:
+    """The first ``draws`` feature draws of the 1000-draw D study (analytic), from scratch, on
+    1 worker and on 2: wall and CPU time per draw, the speed-up, the workers' utilisation
+    (their CPU time / (workers x wall): 1 when no worker waits for the parent or a barrier, and
+    no neighbour takes the cores) and the whole study's time on 2 workers, extrapolated."""
+    from vortexnav.sweep import run_sweep
+
+    out: dict = {"draws": draws, "spec": str(D_SPEC.relative_to(ROOT))}
+    for workers in (1, 2):
+        dest = work / f"d-study-{workers}"
+        shutil.rmtree(dest, ignore_errors=True)
+        c0 = _children_cpu()
+        with _Timer() as t:
+            r = run_sweep(D_SPEC, dest, workers=workers, limit=draws, progress=False)
+        cpu = _children_cpu() - c0
+        rows = r.rows
+        out[f"workers_{workers}"] = {
+            "wall_s": t.wall,
+            "parent_cpu_s": t.cpu,
+            "workers_cpu_s": cpu,
+            "s_per_draw_per_worker": t.wall * workers / draws,
+            "cpu_s_per_draw": cpu / draws,
+            "utilisation": cpu / (workers * t.wall),
+            "completed": sum(bool(x.get("completed")) for x in rows),
+            "collided": sum(int(x.get("collisions") or 0) > 0 for x in rows),
+            "failed": sum(x["status"] != "ok" for x in rows),
+        }
+    w1, w2 = out["workers_1"], out["workers_2"]
+    out["speedup_2_workers"] = w1["wall_s"] / w2["wall_s"]
+    out["study_1000_min_2_workers"] = 1000 * w2["wall_s"] / draws / 60
+    out["study_1000_min_2_workers_cpu"] = 1000 * w1["cpu_s_per_draw"] / 2 / 60
+    return out
+
+
 def _md(res: dict) -> str:
     L = []
     m = res["machine"]
@@ -275,6 +319,33 @@ def _md(res: dict) -> str:
             f"simulated each): {w1['runs_per_min']:.1f} runs/min on 1 worker, "
             f"{w2['runs_per_min']:.1f} on 2: speed-up **{sw['speedup_2_workers']:.2f}×**"
         )
+    d = res.get("d_study")
+    if d:
+        L += ["", f"## The D study, analytic (`{d['spec']}`, first {d['draws']} draws)", ""]
+        L.append(
+            "Each draw: analytic teach + build-db + replay of D + metrics, in the sweep's "
+            "persistent worker processes. Utilisation = workers' CPU / (workers × wall)."
+        )
+        L += [
+            "",
+            "| workers | wall [s] | s per draw per worker | CPU per draw [s] | utilisation | "
+            "parent CPU [s] | completed | collided | failed |",
+            "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        ]
+        for w in (1, 2):
+            x = d[f"workers_{w}"]
+            L.append(
+                f"| {w} | {x['wall_s']:.1f} | {x['s_per_draw_per_worker']:.2f} | "
+                f"{x['cpu_s_per_draw']:.2f} | {x['utilisation']:.2f} | {x['parent_cpu_s']:.1f} | "
+                f"{x['completed']} | {x['collided']} | {x['failed']} |"
+            )
+        L += [
+            "",
+            f"2-worker speed-up **{d['speedup_2_workers']:.2f}×**; the 1000-draw study on 2 "
+            f"workers: **{d['study_1000_min_2_workers']:.0f} min** at this run's 2-worker rate "
+            f"({d['study_1000_min_2_workers_cpu']:.0f} min from the CPU time per draw on two "
+            "free cores).",
+        ]
     L.append("")
     return "\n".join(L)
 
@@ -284,7 +355,8 @@ def main() -> None:
     parser.add_argument("--work", default=None, help="scratch folder (default: a temp dir)")
     parser.add_argument("--out", default=str(ROOT / "reports"), help="where benchmarks.* go")
     parser.add_argument("--sweep-runs", type=int, default=8)
-    parser.add_argument("--sweep-max-time", type=float, default=10.0)
+    parser.add_argument("--sweep-max-time", type=float, default=30.0)
+    parser.add_argument("--d-draws", type=int, default=16, help="draws of the D study sample")
     parser.add_argument("--quick", action="store_true", help="skip the sweeps")
     parser.add_argument(
         "--no-vision", action="store_true", help="skip the image-feature benchmark (issue 12)"
@@ -357,6 +429,24 @@ def main() -> None:
                     "cpu": "",
                 }
             )
+        d = bench_d_study(work, args.d_draws)
+        res["d_study"] = d
+        checks.append(
+            {
+                "check": f"D study in analytic mode, 1000 draws on 2 workers (from {d['draws']})",
+                "target": "< 30 min",
+                "wall": f"{d['study_1000_min_2_workers']:.0f} min",
+                "cpu": f"{d['study_1000_min_2_workers_cpu']:.0f} min",
+            }
+        )
+        checks.append(
+            {
+                "check": "sweep speed-up on 2 workers (the D study's draws)",
+                "target": "≥ 1.9×",
+                "wall": f"{d['speedup_2_workers']:.2f}×",
+                "cpu": f"utilisation {d['workers_2']['utilisation']:.2f}",
+            }
+        )
     res["checks"] = checks
     if not args.no_vision:
         import vision_matching  # benchmarks/vision_matching.py: issue 12's image features

@@ -7,8 +7,9 @@
    completion, collision steps, ē (target: within 0.5 px), Δ.
 2. Open loop, per step: at every pose of each rendered replay, the analytic features matched
    with the same key image of the rendered database: X, X̂ and e against the logged ones.
-3. The first ``--sweep-runs`` runs of the shipped ``random-obstacles`` sweep in both modes
-   (per run: completion, collisions, ē).
+3. The first ``--sweep-runs`` runs of the shipped sweeps ``random-obstacles`` and
+   ``paper-d-minimum`` (its 10 feature draws x 2 switch rules) in both modes (per run:
+   completion, collisions, ē; each mode teaches its own databases).
 
 Writes ``<out>/analytic-validation.json`` and ``.md``.
 """
@@ -103,14 +104,17 @@ def _open_loop(work: Path) -> dict:
     return res
 
 
-def _sweep(work: Path, runs: int) -> dict:
+SWEEPS = ("random-obstacles", "paper-d-minimum")
+
+
+def _sweep(work: Path, runs: int, name: str, workers: int) -> dict:
     from vortexnav.sweep import run_sweep
 
-    src = (ROOT / "sweeps" / "random-obstacles.toml").read_text()
+    src = (ROOT / "sweeps" / f"{name}.toml").read_text()
     src = src.replace('"../datasets/', f'"{ROOT}/datasets/')
     rows = {}
     for vision in ("rendered", "analytic"):
-        spec = work / f"random-obstacles-{vision}.toml"
+        spec = work / f"{name}-{vision}.toml"
         text = (
             src
             if vision == "rendered"
@@ -118,7 +122,9 @@ def _sweep(work: Path, runs: int) -> dict:
         )
         spec.write_text(text)
         t0 = time.perf_counter()
-        r = run_sweep(spec, work / f"sweep-{vision}", workers=2, limit=runs, progress=False)
+        r = run_sweep(
+            spec, work / f"sweep-{name}-{vision}", workers=workers, limit=runs, progress=False
+        )
         # resumed sweeps (cached runs) count only the new work: say so
         rows_cached = sum(bool(row.get("cached")) for row in r.rows)
         rows[vision] = {
@@ -127,20 +133,21 @@ def _sweep(work: Path, runs: int) -> dict:
             "rows": list(r.rows),
         }
     pairs = []
-    by_id = {row["run_id"]: row for row in rows["analytic"]["rows"]}
+    by_id = {row["run_id"].rsplit("_", 1)[0]: row for row in rows["analytic"]["rows"]}
     for ra in rows["rendered"]["rows"]:
-        rb = by_id.get(ra["run_id"])
+        rb = by_id.get(ra["run_id"].rsplit("_", 1)[0])  # the label without the identity hash
         if rb is None or ra["status"] != "ok" or rb["status"] != "ok":
             continue
         pairs.append(
             {
-                "run_id": ra["run_id"],
+                "run_id": ra["run_id"].rsplit("_", 1)[0],
                 "completed": [bool(ra["completed"]), bool(rb["completed"])],
                 "collisions": [int(ra["collisions"]), int(rb["collisions"])],
                 "e_mean_px": [float(ra["e_mean_px"]), float(rb["e_mean_px"])],
             }
         )
     return {
+        "name": name,
         "runs": runs,
         "wall_s": {k: v["wall_s"] for k, v in rows.items()},
         "cached_runs": {k: v["cached_runs"] for k, v in rows.items()},
@@ -180,31 +187,35 @@ def _md(res: dict) -> str:
             f"{o['e_abs_p50_px']:.3f} | {o['e_abs_p95_px']:.3f} | {o['e_abs_max_px']:.2f} | "
             f"{o['X_abs_p50']:.4f} | {o['X_abs_p95']:.4f} | {o['X_hat_abs_p95']:.4f} |"
         )
-    sw = res.get("sweep")
-    if sw:
+    for sw in res.get("sweeps", []):
         pairs = sw["pairs"]
         same_c = sum(p["completed"][0] == p["completed"][1] for p in pairs)
         same_k = sum((p["collisions"][0] > 0) == (p["collisions"][1] > 0) for p in pairs)
         de = [abs(p["e_mean_px"][0] - p["e_mean_px"][1]) for p in pairs]
-        L += ["", f"## The first {sw['runs']} runs of the shipped `random-obstacles` sweep", ""]
+        both = [
+            abs(p["e_mean_px"][0] - p["e_mean_px"][1])
+            for p in pairs
+            if p["completed"][0] and p["completed"][1]
+        ]
+        L += ["", f"## The first {sw['runs']} runs of the shipped `{sw['name']}` sweep", ""]
         L.append(
             f"{len(pairs)} runs in both modes: same completion in {same_c}, same collision "
             f"outcome in {same_k}; |Δē| median {np.median(de):.2f} px, max {max(de):.2f} px, "
-            f"within 0.5 px in {sum(d <= 0.5 for d in de)}. Wall time: rendered "
+            f"within 0.5 px in {sum(d <= 0.5 for d in de)} ({sum(d <= 0.5 for d in both)} of "
+            f"the {len(both)} runs both modes complete). Wall time: rendered "
             f"{sw['wall_s']['rendered']:.0f} s, analytic {sw['wall_s']['analytic']:.0f} s "
-            f"(2 workers, teaching included; runs resumed from an earlier pass: "
-            f"{sw['cached_runs']})."
+            f"(teaching included; runs resumed from an earlier pass: {sw['cached_runs']})."
         )
         L += [
             "",
-            "| run | completed (r / a) | collisions (r / a) | ē r | ē a |",
-            "| --- | :---: | :---: | ---: | ---: |",
+            "| run | completed (r / a) | collisions (r / a) | ē r | ē a | |Δē| |",
+            "| --- | :---: | :---: | ---: | ---: | ---: |",
         ]
         for p in pairs:
             L.append(
                 f"| {p['run_id']} | {p['completed'][0]} / {p['completed'][1]} | "
                 f"{p['collisions'][0]} / {p['collisions'][1]} | {p['e_mean_px'][0]:.2f} | "
-                f"{p['e_mean_px'][1]:.2f} |"
+                f"{p['e_mean_px'][1]:.2f} | {abs(p['e_mean_px'][0] - p['e_mean_px'][1]):.2f} |"
             )
     L.append("")
     return "\n".join(L)
@@ -215,6 +226,7 @@ def main() -> None:
     parser.add_argument("--work", default=None)
     parser.add_argument("--out", default=str(ROOT / "reports"))
     parser.add_argument("--sweep-runs", type=int, default=20, help="0: skip the sweep part")
+    parser.add_argument("--workers", type=int, default=1, help="sweep workers")
     parser.add_argument(
         "--reuse", action="store_true", help="reuse the A-D recordings already in --work"
     )
@@ -225,7 +237,7 @@ def main() -> None:
     res["analytic"] = _pipeline(work, "analytic", args.reuse)
     res["open_loop"] = _open_loop(work)
     if args.sweep_runs:
-        res["sweep"] = _sweep(work, args.sweep_runs)
+        res["sweeps"] = [_sweep(work, args.sweep_runs, n, args.workers) for n in SWEEPS]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "analytic-validation.json").write_text(json.dumps(res, indent=2) + "\n")

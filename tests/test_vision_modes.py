@@ -30,6 +30,10 @@ E_MEAN_TOL_PX = 0.3
 E_P50_TOL_PX = 0.3
 E_P95_TOL_PX = 1.0
 X_P95_TOL = 0.05
+# closed loop on A, each mode end to end (its own teach, database and replay): the issue's
+# tolerance (measured: rendered 12.08 px, analytic 11.84 px: 0.24 px; B-D in
+# reports/analytic-validation.md, where B-D exceed it: 0.5-0.9 px)
+E_BAR_TOL_PX = 0.5
 
 
 def test_options_validate_the_mode():
@@ -134,6 +138,29 @@ def test_analytic_agrees_with_rendered_on_the_rendered_trajectory(database, tmp_
     assert np.median(de) < E_P50_TOL_PX
     assert np.percentile(de, 95) < E_P95_TOL_PX
     assert np.percentile(dX, 95) < X_P95_TOL
+
+
+@pytest.mark.slow
+def test_analytic_pipeline_agrees_with_rendered_closed_loop_on_A(database, tmp_path):
+    """A, closed loop, each pipeline end to end: same completion, same collision steps and
+    e_mean within E_BAR_TOL_PX (the rendered pipeline's database is the session's)."""
+    from vortexnav.database import build_database
+    from vortexnav.teach import teach
+
+    world = ROOT / "datasets" / "worlds" / "paper.toml"
+    teach(world, tmp_path / "teach.mcap", progress=False, vision="analytic")
+    db = build_database(tmp_path / "teach.mcap", tmp_path / "db")
+    a = replay(
+        db.path,
+        SCEN / "A.toml",
+        tmp_path / "A-analytic.mcap",
+        options=ReplayOptions(vision="analytic", image_rate_hz=0.0),
+        progress=False,
+    )
+    r = replay(database.path, SCEN / "A.toml", tmp_path / "A.mcap", progress=False)
+    assert a.completed and r.completed
+    assert a.collisions == r.collisions == 0
+    assert abs(a.e_mean_px - r.e_mean_px) < E_BAR_TOL_PX, (a.e_mean_px, r.e_mean_px)
 
 
 def test_cli_vision_options(database, tmp_path):

@@ -14,15 +14,22 @@ The rule, per sphere (centre P, radius r; camera optical frame z forward, x righ
    Pixel coordinates follow the renderer's own convention, measured: ``RENDER_OFFSET_PX``.
 3. **Samples**: the centre and two rings (``RINGS``: 6 points at 0.5 r, 12 at 0.85 r) in the
    plane through P perpendicular to the line of sight (the visible disc), each weighted by the
-   share of the disc's area it stands for (``WEIGHTS``).
-4. **Occlusion**: a sample is hidden when it projects outside the image, when a nearer sphere
-   covers its line of sight (numpy, ray/sphere), or when an obstacle does (one pybullet
-   ``rayTestBatch`` from the optical centre to every sample of every candidate whose image
-   overlaps an obstacle's image; the others cannot be occluded by one).
+   share of the disc's area it stands for (``WEIGHTS``). Only the spheres *at risk* are
+   sampled (:func:`at_risk`: the image's bounding box leaves the image or meets an obstacle's
+   rectangle, or the angular disc overlaps a nearer sphere's); every sample lies inside the
+   tangent cone, so the others are wholly visible and need none.
+4. **Occlusion**: a sample is hidden when it projects outside the image, when its direction
+   lies in the tangent cone of a nearer sphere whose disc overlaps (numpy, one pair test per
+   frame), or when an obstacle is on its line of sight (one test per frame over the samples
+   inside an obstacle's image rectangle and beyond its distance: the slab test against the
+   drawn boxes, or one pybullet ``rayTestBatch``; see ``Simulator.analytic_features``).
 5. **Observation**: with every sample visible, the image point is the ellipse's centre and the
    pixel count its area; with some hidden, the mean of the visible samples' image points and
    the area times the visible fraction. A sphere is observed when that count is
    >= ``camera.min_pixels`` (as in rendered mode) and at least one sample is visible.
+
+Cost (issue 15): about 100 numpy operations per frame whatever the number of spheres; no
+Python loop over spheres, samples or obstacles.
 """
 
 from __future__ import annotations

@@ -60,8 +60,10 @@ SCAN_CULL_MARGIN_M = 0.1
 """Widening of an obstacle's footprint circle when the scan decides which rays may hit it [m]
 (pybullet's box shapes have their collision margin inside the box; this is far above it)."""
 ROBOT_GROUP = 2
-OCCLUSION_TESTS = ("raytest", "boxes")
-"""How :meth:`Simulator.analytic_features` tests occlusion by obstacles."""
+OCCLUSION_TESTS = ("boxes", "raytest")
+"""How :meth:`Simulator.analytic_features` tests occlusion by obstacles: ``boxes`` (the default:
+the slab test in numpy against the boxes the renderer draws) or ``raytest`` (one pybullet
+rayTestBatch against the collision boxes, which carry pybullet's collision margin)."""
 CLEARANCE_CAP_M = 10.0
 """``contact().min_clearance`` is capped here: the value when no obstacle is within 10 m (or the
 scenario has none), so it is always finite (JSON-safe)."""
@@ -671,14 +673,15 @@ class Simulator:
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=self._cid)).reshape(3, 3)
         return pos, np.column_stack((-rot[:, 1], -rot[:, 2], rot[:, 0]))
 
-    def _obstacle_rects(self, pos: np.ndarray, basis: np.ndarray) -> np.ndarray:
-        """(b', 5) rows (u0, u1, v0, v1, d), one per obstacle in front of the camera: the image
-        rectangle [px] bounding it (the whole image for one that straddles the camera's plane)
-        and its distance [m] from the optical centre (exact: the camera clamped into the box)."""
+    def _obstacle_rects(self, pos: np.ndarray, basis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rects, front): rects (b', 5) rows (u0, u1, v0, v1, d), one per obstacle in front of
+        the camera (their indices ``front`` (b',)): the image rectangle [px] bounding it (the
+        whole image for one that straddles the camera's plane) and its distance [m] from the
+        optical centre (exact: the camera clamped into the box)."""
         cam = self.world.camera
         nb = len(self.obstacles)
         if not nb:
-            return np.zeros((0, 5))
+            return np.zeros((0, 5)), np.zeros(0, dtype=int)
         c = ((self._corners_all - pos) @ basis).reshape(nb, 8, 3)
         # the camera in each box's frame, clamped into the box: the nearest point's distance
         rel = pos - self._box_centres  # (nb, 3)
@@ -694,15 +697,18 @@ class Simulator:
             (u.min(axis=1) - 1, u.max(axis=1) + 1, v.min(axis=1) - 1, v.max(axis=1) + 1, dist)
         )
         rects[straddle, :4] = (-np.inf, np.inf, -np.inf, np.inf)
-        return rects[ahead.any(axis=1)]
+        front = np.flatnonzero(ahead.any(axis=1))
+        return rects[front], front
 
-    def analytic_features(self, occlusion: str = "raytest") -> FeatureObs:
+    def analytic_features(self, occlusion: str = "boxes") -> FeatureObs:
         """Ideal features without rendering (:mod:`vortexnav.sim.analytic`): the spheres'
         image points and pixel counts from geometry, occlusion by other spheres in numpy and
-        by obstacles with ``occlusion``: ``"raytest"`` (one pybullet rayTestBatch over the
-        samples that may be hidden; the collision boxes carry pybullet's margin) or
-        ``"boxes"`` (the same segments against the boxes the renderer draws, in numpy).
-        Same fields as :meth:`extract_features`."""
+        by obstacles with ``occlusion``: ``"boxes"`` (the default: the segments to the samples
+        that may be hidden against the boxes the renderer draws, one numpy slab test per
+        frame, measured 2x cheaper than the ray test) or ``"raytest"`` (one pybullet
+        rayTestBatch per frame against the collision boxes, which carry pybullet's margin:
+        measured to change the features of 1 frame in 400 on A). Same fields as
+        :meth:`extract_features`."""
         if occlusion not in OCCLUSION_TESTS:
             raise ParameterError(f"occlusion must be one of {OCCLUSION_TESTS}, got {occlusion!r}")
         from vortexnav.sim import analytic
@@ -721,14 +727,7 @@ class Simulator:
         cand = analytic.frustum_mask(P_cam, r, tan_h, tan_v, cam.near, cam.far)
         cand &= P_cam[:, 2] > max(cam.near, 1.01 * r)  # wholly in front: an ellipse
         idx = np.flatnonzero(cand)
-        front = (
-            np.flatnonzero(
-                (((self._corners_all - pos) @ basis)[:, 2] > cam.near).reshape(-1, 8).any(axis=1)
-            )
-            if self.obstacles
-            else np.zeros(0, dtype=int)
-        )
-        rects = self._obstacle_rects(pos, basis)
+        rects, front = self._obstacle_rects(pos, basis)
 
         def blocked(pts_cam: np.ndarray, which: np.ndarray | None = None) -> np.ndarray:
             if occlusion == "boxes":  # in the optical frame: the boxes in front, as rects
