@@ -9,6 +9,7 @@ import click
 from vortexnav import resources
 from vortexnav.cli import progress_mode
 from vortexnav.cli.types import SEED, FiniteFloat, positive
+from vortexnav.nav.logger import LOG_LEVELS
 from vortexnav.nav.platform import VISION_MODES
 from vortexnav.nav.primary import PRIMARY_TASKS
 from vortexnav.nav.switching import SWITCH_RULES
@@ -276,6 +277,16 @@ def build_db(
     help="With --vision analytic: camera images rendered per second for the recording "
     "(0: none; default 2).",
 )
+@click.option(
+    "--log",
+    "log_level",
+    type=click.Choice(list(LOG_LEVELS)),
+    default="full",
+    show_default=True,
+    help="What the recording keeps: full (every topic) or light (/control with every field, "
+    "/robot/pose, /obstacles and the metadata: what evaluate and the sweep reports read; no "
+    "images, features, scan, TF, grid, vortex, key image; for sweeps and Monte-Carlo studies).",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def replay(
     db: str,
@@ -295,6 +306,7 @@ def replay(
     port: int,
     vision: str,
     image_rate: float | None,
+    log_level: str,
     force: bool,
     **topic_names: str | None,
 ) -> None:
@@ -328,6 +340,7 @@ def replay(
         safety_stop=safety_stop,
         noise=noise_spec,
         primary=primary,
+        log=log_level,
     )
     sinks = ()
     if live:

@@ -32,7 +32,7 @@ from vortexnav.errors import ConfigError, ParameterError
 from vortexnav.nav.avoidance import NoAvoidance, VortexAvoidance
 from vortexnav.nav.frontend import IdentityFrontEnd
 from vortexnav.nav.image_frontend import ImageFrontEnd
-from vortexnav.nav.logger import RunLogger
+from vortexnav.nav.logger import LOG_LEVELS, RunLogger
 from vortexnav.nav.navigator import Navigator
 from vortexnav.nav.platform import VISION_MODES, Platform, SimPlatform, StageClock
 from vortexnav.nav.primary import PRIMARY_TASKS, make_primary
@@ -76,6 +76,11 @@ class ReplayOptions:
             default. Recorded in the metadata under ``noise`` when any level is set.
         primary: the primary task, a name of :data:`vortexnav.nav.primary.PRIMARY_TASKS`:
             "paper" (s1 = [X, integral of v], law (13), the default) or the opt-in "lateral".
+        log: what the recording keeps, one of :data:`vortexnav.nav.logger.LOG_LEVELS`:
+            ``"full"`` (every topic, the default) or ``"light"`` (``/control``, poses,
+            obstacles and the metadata: what evaluation and the sweep reports read; for sweeps
+            and Monte-Carlo studies). The run itself is the same. Recorded in the metadata
+            under ``log`` when light. An analytic light replay renders no image.
     """
 
     params: Params = field(default_factory=Params)
@@ -92,6 +97,7 @@ class ReplayOptions:
     safety_stop: bool = False
     noise: NoiseSpec | None = None
     primary: str = "paper"
+    log: str = "full"
 
     def __post_init__(self) -> None:
         if self.vision not in VISION_MODES:
@@ -125,6 +131,12 @@ class ReplayOptions:
             )
         if not (math.isfinite(self.lost_timeout_s) and self.lost_timeout_s > 0):
             raise ParameterError(f"lost_timeout_s must be > 0, got {self.lost_timeout_s}")
+        if self.log not in LOG_LEVELS:
+            raise ParameterError(f"log must be one of {', '.join(LOG_LEVELS)}, got {self.log!r}")
+        if self.log == "light" and self.image_rate_hz:
+            raise ParameterError(
+                f"image_rate_hz {self.image_rate_hz} asks for images, but log 'light' keeps none"
+            )
 
 
 @dataclass(frozen=True)
@@ -293,14 +305,25 @@ def _noise_metadata(options: ReplayOptions) -> dict[str, str]:
 
 
 def _vision_metadata(options: ReplayOptions) -> dict[str, str]:
-    """``vision`` (and ``image_rate_hz``) for the metadata; nothing for the default, so the
-    paper's recordings keep their exact metadata."""
+    """``vision`` (and ``image_rate_hz``), and ``log`` when light, for the metadata; nothing
+    for the defaults, so the paper's recordings keep their exact metadata."""
+    light = {"log": options.log} if options.log != "full" else {}
     if options.vision == "rendered":
-        return {}
+        return light
+    return {"vision": options.vision, "image_rate_hz": repr(_image_rate(options))} | light
+
+
+def _image_rate(options: ReplayOptions) -> float | None:
+    """The analytic mode's image rate [Hz] (0 at the light level: no image is kept); None in
+    rendered mode."""
+    if options.vision == "rendered":
+        return None
     from vortexnav.nav.platform import DEFAULT_IMAGE_RATE_HZ
 
+    if options.log == "light":
+        return 0.0
     rate = DEFAULT_IMAGE_RATE_HZ if options.image_rate_hz is None else options.image_rate_hz
-    return {"vision": options.vision, "image_rate_hz": repr(float(rate))}
+    return float(rate)
 
 
 def obstacle_boxes(obstacles) -> list[tuple]:
@@ -363,7 +386,7 @@ def replay(
             rng=rng,
             clock=clock,
             vision=options.vision,
-            image_rate_hz=options.image_rate_hz,
+            image_rate_hz=_image_rate(options),
         ) as sim_platform,
         open_recorder(
             out,
@@ -386,6 +409,7 @@ def replay(
             db=db,
             boxes=obstacle_boxes(scn.obstacles),
             grid_geometry=(spec.cell_size, spec.lateral),
+            level=options.log,
         )
         stats = drive(
             platform, navigator, logger, times, p.dt, stop, clock=clock, on_switch=bar.update
@@ -497,7 +521,13 @@ def replay_recording(
         Progress(db.n_keys, "open loop", "key", progress) as bar,
     ):
         spec = navigator.avoidance.spec
-        logger = RunLogger([rec], dt=p.dt, db=db, grid_geometry=(spec.cell_size, spec.lateral))
+        logger = RunLogger(
+            [rec],
+            dt=p.dt,
+            db=db,
+            grid_geometry=(spec.cell_size, spec.lateral),
+            level=options.log,
+        )
         stats = drive(
             platform, navigator, logger, platform.times_ns, p.dt, clock=clock, on_switch=bar.update
         )

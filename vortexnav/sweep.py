@@ -15,6 +15,7 @@ A sweep file (TOML)::
     max_time_s = 90.0                         # optional time limit of each replay
     vision = "analytic"                       # optional: "rendered" (default) or "analytic"
     image_rate_hz = 0.0                       # optional, analytic only: replay images per s
+    log = "light"                             # optional: "full" (default) or "light" recordings
     [params]                                  # optional grids, one list per parameter
     beta = [0.3, 0.45]
     [random_obstacles]                        # optional: scenarios with random boxes on the path
@@ -59,6 +60,7 @@ import numpy as np
 from vortexnav.errors import ConfigError, OutputError, VortexnavError
 from vortexnav.io.atomic import atomic_write_text, check_not_input
 from vortexnav.io.reader import file_sha256
+from vortexnav.nav.logger import LOG_LEVELS
 from vortexnav.nav.switching import SWITCH_RULES
 from vortexnav.progress import Progress, ProgressMode
 
@@ -79,6 +81,7 @@ _TOP_KEYS = {
     "max_time_s",
     "vision",
     "image_rate_hz",
+    "log",
     "params",
     "random_obstacles",
 }
@@ -114,6 +117,7 @@ class SweepSpec:
     image_rate_hz: float | None = None
     safety_stop: tuple[bool, ...] = (False,)
     primary_tasks: tuple[str, ...] = ("paper",)
+    log: str = "full"
 
 
 @dataclass(frozen=True)
@@ -146,6 +150,7 @@ class RunTask:
     identity_sha256: str = ""  # see run_identity: everything that determines the result
     safety_stop: bool = False
     primary: str = "paper"
+    log: str = "full"  # what replay.mcap keeps (vortexnav.nav.logger.LOG_LEVELS)
 
 
 _PATH_FIELDS = ("scenario_file", "db_dir", "run_dir")  # where things are, not what they are
@@ -166,12 +171,13 @@ def run_identity(
     image_rate_hz: float | None = None,
     safety_stop: bool = False,
     primary: str = "paper",
+    log: str = "full",
 ) -> str:
     """SHA-256 over everything that determines a run's result: the scenario and world file
     contents, every controller parameter (the defaults included), the time limit, the seeds,
     the avoidance flag, the switch rule, the safety stop (when on), the vision mode and image
-    rate, the database content (its checksum, or for a taught one the world it is taught in) and
-    the package version."""
+    rate, the log level (when light: the recording differs), the database content (its
+    checksum, or for a taught one the world it is taught in) and the package version."""
     from vortexnav import __version__
 
     identity = {
@@ -192,6 +198,8 @@ def run_identity(
         identity["safety_stop"] = True
     if primary != "paper":  # likewise
         identity["primary"] = primary
+    if log != "full":  # the recording differs (the result does not): a run of its own
+        identity["log"] = log
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -334,6 +342,11 @@ def load_sweep(path: str | Path) -> SweepSpec:
             f"expected a list of {', '.join(PRIMARY_TASKS)}, got {primaries!r}",
         )
     vision, image_rate = _vision(file, data)
+    log_level = data.get("log", "full")
+    if log_level not in LOG_LEVELS:
+        raise _fail(file, "log", f"expected one of {', '.join(LOG_LEVELS)}, got {log_level!r}")
+    if log_level == "light" and image_rate:
+        raise _fail(file, "image_rate_hz", 'asks for images, but log = "light" keeps none')
     name = data.get("name", file.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise _fail(file, "name", f"expected a plain name, got {name!r}")
@@ -354,6 +367,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         image_rate,
         tuple(safety),
         tuple(primaries),
+        log_level,
     )
 
 
@@ -478,6 +492,7 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
                 image_rate_hz=spec.image_rate_hz,
                 safety_stop=safe,
                 primary=prim,
+                log=spec.log,
             )
             label = "_".join(
                 [sname, tag, f"seed{seed}", "avoid" if avoid else "noavoid"]
@@ -506,6 +521,7 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
                     ident,
                     safe,
                     prim,
+                    spec.log,
                 )
             )
     return teach_tasks, runs
@@ -640,6 +656,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
             image_rate_hz=task.image_rate_hz if task.vision == "analytic" else None,
             safety_stop=task.safety_stop,
             primary=task.primary,
+            log=task.log,
         )
         run_dir.mkdir(parents=True, exist_ok=True)
         replay(task.db_dir, scenario, mcap, options=opts, force=True, progress=False)

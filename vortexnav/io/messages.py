@@ -575,32 +575,43 @@ def control_values(values: Mapping[str, Any]) -> dict[str, bool | int | float | 
         raise ValueError("control values must be a non-empty mapping name -> number")
     out: dict[str, bool | int | float] = {}
     for key, value in values.items():
-        if not isinstance(key, str) or not key:
-            raise ValueError(f"control field names must be non-empty strings, got {key!r}")
-        v = value
-        if isinstance(v, np.ndarray) and v.ndim == 0:
-            v = v.item()
-        if isinstance(v, np.generic):
-            v = v.item()
-        if key in LABEL_FIELDS and isinstance(v, str) and v:
-            out[key] = v
-        elif isinstance(v, bool):
-            out[key] = v
-        elif isinstance(v, numbers.Integral):
-            out[key] = int(v)
-        elif isinstance(v, numbers.Real):
-            x = float(v)
-            if not math.isfinite(x):
-                raise ValueError(
-                    f"control field {key!r} is {x}: JSON cannot carry NaN/inf, never log it "
-                    "(log a finite value and a flag instead)"
-                )
-            out[key] = x
-        else:
-            raise ValueError(
-                f"control field {key!r} must be a bool, integer or real number, got {value!r}"
-            )
+        kind = type(value)  # the plain kinds first, without the slower ABC checks
+        if kind is float or kind is np.float64:
+            x = float(value)
+            if x - x == 0.0 and type(key) is str and key:  # finite (inf - inf, NaN: NaN)
+                out[key] = x
+                continue
+        elif (kind is int or kind is bool) and type(key) is str and key:
+            out[key] = value
+            continue
+        out[key] = _control_value(key, value)
     return out
+
+
+def _control_value(key: Any, value: Any) -> bool | int | float | str:
+    """One /control value converted, or the ``ValueError`` that says why it cannot be."""
+    if not isinstance(key, str) or not key:
+        raise ValueError(f"control field names must be non-empty strings, got {key!r}")
+    v = value
+    if isinstance(v, np.ndarray) and v.ndim == 0:
+        v = v.item()
+    if isinstance(v, np.generic):
+        v = v.item()
+    if key in LABEL_FIELDS and isinstance(v, str) and v:
+        return v
+    if isinstance(v, bool):
+        return v
+    if isinstance(v, numbers.Integral):
+        return int(v)
+    if isinstance(v, numbers.Real):
+        x = float(v)
+        if not math.isfinite(x):
+            raise ValueError(
+                f"control field {key!r} is {x}: JSON cannot carry NaN/inf, never log it "
+                "(log a finite value and a flag instead)"
+            )
+        return x
+    raise ValueError(f"control field {key!r} must be a bool, integer or real number, got {value!r}")
 
 
 def control_schema(values: Mapping[str, bool | int | float]) -> dict[str, Any]:
@@ -625,9 +636,9 @@ def control_schema(values: Mapping[str, bool | int | float]) -> dict[str, Any]:
 def control_encode(schema: Mapping[str, Any], values: Mapping[str, bool | int | float]) -> bytes:
     """Check converted ``values`` against ``schema`` and encode them (compact, schema order)."""
     props = schema["properties"]
-    missing = [k for k in props if k not in values]
-    extra = [k for k in values if k not in props]
-    if missing or extra:
+    if values.keys() != props.keys():
+        missing = [k for k in props if k not in values]
+        extra = [k for k in values if k not in props]
         raise ValueError(
             "control fields differ from the channel's first message: "
             + ", ".join(
@@ -639,13 +650,16 @@ def control_encode(schema: Mapping[str, Any], values: Mapping[str, bool | int | 
                 if part
             )
         )
+    ordered = {}
     for key, prop in props.items():
         v, want = values[key], prop["type"]
-        got = _JSON_TYPE[type(values[key])]
-        if got != want and not (want == "number" and got == "integer"):
-            raise ValueError(f"control field {key!r} is {want} in the schema, got {v!r}")
-    # a "number" field given an int is written as a float (3.0), so every message types alike
-    ordered = {k: float(values[k]) if props[k]["type"] == "number" else values[k] for k in props}
+        got = _JSON_TYPE[type(v)]
+        if got != want:
+            if not (want == "number" and got == "integer"):
+                raise ValueError(f"control field {key!r} is {want} in the schema, got {v!r}")
+            # a "number" field given an int is written as a float (3.0): every message alike
+            v = float(v)
+        ordered[key] = v
     return json.dumps(ordered, allow_nan=False, separators=(",", ":")).encode()
 
 

@@ -19,6 +19,14 @@ from vortexnav.nav.types import Applied, NavOutput, Observation
 
 CLEARANCE_LOG_CAP_M = 1e3  # /control min_clearance never exceeds this (JSON-safe)
 
+LOG_LEVELS = ("full", "light")
+"""What a run records. ``full`` (the default): every topic of DESIGN.md. ``light`` (for sweeps
+and Monte-Carlo studies): ``/control`` with every field, ``/robot/pose`` at every step,
+``/obstacles`` once a second and the metadata record, which is all that ``vortexnav evaluate``
+and the sweep reports read; no camera image, calibration, features, scan, TF, grid, vortex or
+key image (so such a recording cannot be replayed open loop, built into a database, or drawn as
+Fig. 4's stages)."""
+
 
 class Sink(Protocol):
     """The writing methods of :class:`vortexnav.io.writer.Recorder` the logger calls."""
@@ -98,6 +106,7 @@ class RunLogger:
         feature_decimals: round ``/camera/features`` pixels and normalized coordinates to
             these decimals (teach, whose rounded values the database holds), or None for the
             full float64 values (replay: so a recording replays open loop bit for bit).
+        level: one of :data:`LOG_LEVELS`: ``"full"`` (the default) or ``"light"``.
     """
 
     def __init__(
@@ -109,7 +118,11 @@ class RunLogger:
         boxes: Sequence = (),
         grid_geometry: tuple[float, float] | None = None,
         feature_decimals: tuple[int, int] | None = None,
+        level: str = "full",
     ) -> None:
+        if level not in LOG_LEVELS:
+            raise ValueError(f"log level must be one of {', '.join(LOG_LEVELS)}, got {level!r}")
+        self.full = level == "full"
         self.sinks = tuple(sinks)
         self.every = throttle_steps(dt)
         self.db = db
@@ -126,7 +139,13 @@ class RunLogger:
             f()
 
     def sensors(self, obs: Observation) -> None:
-        """The sensor topics of one observation: image, calibration, features, scan, TF, pose."""
+        """The sensor topics of one observation: image, calibration, features, scan, TF, pose
+        (only the pose at the light level)."""
+        if not self.full:
+            for s in self.sinks:
+                s.pose(obs.t_ns, obs.pose.x, obs.pose.y, obs.pose.theta)
+            self.flush()
+            return
         t, cam = obs.t_ns, obs.camera
         feats = obs.features
         if feats is not None:
@@ -157,10 +176,18 @@ class RunLogger:
 
     def step(self, step: int, obs: Observation, out: NavOutput, applied: Applied) -> None:
         """The navigator's topics of one step: ``/control``, ``/grid``, ``/vortex`` and the
-        throttled ``/obstacles`` and ``/key_image``."""
+        throttled ``/obstacles`` and ``/key_image`` (``/control`` and ``/obstacles`` only at the
+        light level)."""
         t, av = obs.t_ns, out.avoidance
         record = control_record(step, obs, out, applied)
         tick = step % self.every == 0
+        if not self.full:
+            for s in self.sinks:
+                s.control(t, record)
+                if tick:
+                    s.scene(t, self.boxes)
+            self.flush()
+            return
         key_jpeg = None
         if self.db is not None and (out.switched or tick):
             key_jpeg = self.db.key_image_bytes(out.next_key_index)
