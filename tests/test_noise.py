@@ -139,6 +139,10 @@ def test_noisy_replay_is_recorded_and_seeded(database, tmp_path):
     assert a.equals(b)
     assert (a.n_matched < clean.n_matched).any()  # dropout seen by the controller
     assert not np.allclose(a.omega, clean.omega)
+    from vortexnav.evaluate.recordings import load_run
+
+    names = [load_run(tmp_path / f"{n}.mcap", database).name for n in ("a", "clean")]
+    assert names == [f"{mc['scenario_name']}-noise", mc["scenario_name"]]  # evaluate tells them
 
 
 @pytest.mark.parametrize(

@@ -90,8 +90,12 @@ def load_run(recording_path: str | Path, db: Database) -> LoadedRun:
     except (KeyError, tomllib.TOMLDecodeError) as err:
         raise RecordingError(f"{recording_path}: metadata lacks the scenario ({err})") from None
     name = meta.get("scenario_name") or Path(recording_path).stem
+    if meta.get("frontend", "ideal") != "ideal":  # image features beside ideal matching
+        name += f"-{meta['frontend']}"
     if meta.get("switch_rule", "raw") != "raw":  # variants are named so, set beside the paper
         name += f"-{meta['switch_rule']}"
+    if meta.get("noise"):  # a robustness run (vortexnav.noise)
+        name += "-noise"
     if meta.get("avoidance") == "false":
         name += "-no-avoidance"
     if meta.get("actuators"):
