@@ -403,3 +403,48 @@ def test_study_report_names_the_worst_precision() -> None:
     assert "every 3rd step" in text and "load average 0.5 at the start" in text
     assert "no (features_lost)" in text
     assert text.count("\n| ") == 5  # header, rule, three runs
+
+
+def test_study_report_path_and_sift_sections() -> None:
+    from vortexnav.studies.textured import report_markdown
+
+    def run(sc, fe, completed=True, lateral=1.5):
+        path = {
+            "path_m": 50.0, "lateral_median_m": lateral, "switch_along_median_m": 0.5,
+            "final_along_m": 1.2, "final_lateral_m": 0.1, "e_step_change_median_px": 2.5,
+            "n_matched_median": 12.0, "steps_after_last_switch": 40,
+            "last_switches": [{"key": 26, "step": 9, "to_go_m": -23.0, "lateral_m": -2.9,
+                               "e_px": 23.7, "n_matched": 2}],
+        }  # fmt: skip
+        return {
+            "scenario": sc, "frontend": fe, "rule": "raw", "e_mean_px": 12.0, "delta_cm": 40.0,
+            "collisions": 0, "completed": completed,
+            "stop_reason": "completed" if completed else "features_lost",
+            "key_images_reached": 27, "steps": 700, "realtime_factor": 1.1, "path": path,
+            "precision": {"within_2px": 0.97, "median_px": 0.4} if fe == "orb" else None,
+        }  # fmt: skip
+
+    sift = {
+        "scenario": "A", "key_images": 33, "e_mean_px": 27.3, "delta_cm": 342.0, "collisions": 0,
+        "completed": True, "steps": 744, "navigate_ms_per_step": 50.0,
+        "precision": {"within_2px": 0.918, "median_px": 0.5, "p95_px": 5.7},
+        "path": {"n_matched_median": 10.0},
+    }  # fmt: skip
+    result = {
+        "world": "w.toml",
+        "key_images": {"ideal": 32, "orb": 36},
+        "precision_every": 3,
+        "workers": 1,
+        "runs": {
+            "A-orb-raw": run("A", "orb", lateral=1.8),
+            "A-ideal-raw": run("A", "ideal", lateral=-1.2),
+            "C-ideal-raw": run("C", "ideal", completed=False),
+        },
+        "sift": sift,
+    }
+    text = report_markdown(result)
+    assert "## Where the runs drove" in text and "+1.80–+1.80 m" in text
+    assert "C with ideal matching stops (features_lost) at key image 28" in text
+    assert "key 27 with -23.0 m to go" in text
+    assert "| sift | 33 | 27.3 | 342 | 0 | yes | 744 | 91.8 % | 0.50 | 10 |" in text
+    assert "| orb | 36 | 12.0 |" in text and "1 replay(s) at a time" in text

@@ -261,6 +261,9 @@ def report_markdown(result: dict) -> str:
         )
     if all("path" in r for r in runs.values()):
         lines += ["", *path_section(runs)]
+    if result.get("sift"):
+        orb_keys = result["key_images"].get("orb")
+        lines += ["", *sift_section(result["sift"], runs, orb_keys)]
     n = result["precision_every"]
     nth = {1: "every", 2: "every 2nd", 3: "every 3rd"}.get(n, f"every {n}th")
     lines += [
@@ -360,6 +363,74 @@ def path_section(runs: dict) -> list[str]:
     return L
 
 
+def run_sift(out: str | Path, work: str | Path, scenario: str = "A", every: int = 3) -> dict:
+    """SIFT once, closed loop: build-db --features sift on the study's teach recording, replay
+    ``scenario`` with the paper's rule, its precision and path; written to
+    ``out/sift-<scenario>.json`` (the report shows it beside ORB)."""
+    from vortexnav.database import build_database
+    from vortexnav.replay import ReplayOptions, replay
+    from vortexnav.studies.precision import match_precision
+
+    out, work = Path(out), Path(work)
+    c0 = time.process_time()
+    db = build_database(work / "teach.mcap", work / "db-sift", force=True, features="sift")
+    res: dict = {"key_images": db.n_keys, "build_db_cpu_s": time.process_time() - c0}
+    c0 = time.process_time()
+    rec = work / f"{scenario}-sift-raw.mcap"
+    scn = resources.shipped(f"datasets/scenarios/textured/{scenario}.toml")
+    r = replay(db.path, scn, rec, options=ReplayOptions(), force=True, progress=False)
+    res.update(
+        scenario=scenario,
+        steps=r.steps,
+        completed=r.completed,
+        stop_reason=r.stop_reason,
+        e_mean_px=r.e_mean_px,
+        delta_cm=r.delta_cm,
+        collisions=r.collisions,
+        key_images_reached=r.key_images_reached,
+        replay_cpu_s=time.process_time() - c0,
+        navigate_ms_per_step=1e3 * r.timings_s.get("navigate", 0.0) / r.steps,
+    )
+    res["precision"] = match_precision(rec, db.path, every=every).to_dict()
+    res["path"] = path_analysis(rec, db.path, taught_path(work / "teach.mcap"))
+    (out / f"sift-{scenario}.json").write_text(json.dumps(res, indent=1) + "\n")
+    return res
+
+
+def sift_section(sift: dict, runs: dict, orb_keys: int | None = None) -> list[str]:
+    """SIFT's one closed-loop run beside ORB's on the same scenario."""
+    orb = runs.get(f"{sift['scenario']}-orb-raw")
+    pr = sift["precision"]
+    L = [
+        f"## SIFT, once (scenario {sift['scenario']}, paper's rule)",
+        "",
+        "| front-end | key images | ē [px] | Δ [cm] | collisions | completed | steps | "
+        "inliers within 2 px | median error [px] | matched points |",
+        "| --- | ---: | ---: | ---: | ---: | :---: | ---: | ---: | ---: | ---: |",
+        f"| sift | {sift['key_images']} | {sift['e_mean_px']:.1f} | {sift['delta_cm']:.0f} | "
+        f"{sift['collisions']} | {'yes' if sift['completed'] else 'no'} | {sift['steps']} | "
+        f"{100 * pr['within_2px']:.1f} % | {pr['median_px']:.2f} | "
+        f"{sift['path']['n_matched_median']:.0f} |",
+    ]
+    if orb:
+        po = orb.get("precision") or {}
+        L.append(
+            f"| orb | {orb_keys or '–'} | {orb['e_mean_px']:.1f} | {orb['delta_cm']:.0f} | "
+            f"{orb['collisions']} | {'yes' if orb['completed'] else 'no'} | {orb['steps']} | "
+            f"{_fmt(100 * po['within_2px'] if po else None, '.1f')} % | "
+            f"{_fmt(po.get('median_px'), '.2f')} | "
+            f"{_fmt(orb['path']['n_matched_median'] if 'path' in orb else None, '.0f')} |"
+        )
+    L += [
+        "",
+        f"SIFT's navigate stage took {sift['navigate_ms_per_step']:.0f} ms a step on the loaded "
+        "machine (detection dominates; see `benchmarks/vision_matching.py`). The matcher's "
+        "forward-backward and second checks were tuned on ORB; SIFT's inliers keep a longer "
+        f"tail (95th percentile {pr['p95_px']:.1f} px), below the 95 % target.",
+    ]
+    return L
+
+
 def refresh_report(out: str | Path, work: str | Path) -> dict:
     """Recompute the path analysis of ``out/metrics.json``'s runs from the recordings in
     ``work`` and rewrite the report (no replay)."""
@@ -368,6 +439,8 @@ def refresh_report(out: str | Path, work: str | Path) -> dict:
     taught = taught_path(work / "teach.mcap")
     for name, r in result["runs"].items():
         r["path"] = path_analysis(work / f"{name}.mcap", work / f"db-{r['frontend']}", taught)
+    for f in sorted(out.glob("sift-*.json")):
+        result["sift"] = json.loads(f.read_text())
     (out / "metrics.json").write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
     (out / "report.md").write_text(report_markdown(result))
     return result
@@ -386,9 +459,12 @@ def main() -> None:  # pragma: no cover - the study's entry point
     ap.add_argument(
         "--refresh", action="store_true", help="only recompute the path analysis and the report"
     )
+    ap.add_argument("--sift", action="store_true", help="also run SIFT once on scenario A")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    if args.refresh:
+    if args.sift:
+        run_sift(args.out, args.work)
+    if args.refresh or args.sift:
         refresh_report(args.out, args.work)
         return
     run_study(
