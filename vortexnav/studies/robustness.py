@@ -331,8 +331,10 @@ def report_markdown(result: dict) -> str:
         "`python -m vortexnav.studies.robustness --spec datasets/studies/robustness.toml` "
         "(`vortexnav.noise` models, seeded by the run's seed). Success: the last key image "
         "reached with no collision step. `ideal`: the paper's ideal matching, paper world, "
-        "analytic vision; `orb`: ORB image features, textured world, rendered. "
-        f"{result['runs']} runs.",
+        "analytic vision; `orb`: ORB image features, textured world, rendered. ē: the mean of "
+        "the runs' ē at that level, failed runs included (a run that loses its features has "
+        f"a large ē). {result['runs']} runs; the runs per level are in the table (few: a rate "
+        "of 50 % is one run of two).",
         "",
         "![robustness curves](robustness.png)",
         "",
