@@ -4,6 +4,7 @@ recorder, errors reach the caller, and nothing half-written is left under the ta
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
 import signal
 import threading
@@ -21,7 +22,9 @@ from vortexnav.io.background import (
 from vortexnav.io.reader import Recording
 from vortexnav.io.writer import Recorder
 
-pytestmark = pytest.mark.skipif(not background_available(), reason="needs fork, one thread")
+pytestmark = pytest.mark.skipif(
+    "fork" not in multiprocessing.get_all_start_methods(), reason="needs fork"
+)
 
 TF = [
     ("world", "base_link", np.array([1.0, 2.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0])),
@@ -134,15 +137,19 @@ def test_a_dead_child_is_an_output_error_and_nothing_is_left(tmp_path):
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
-def test_open_recorder_writes_inline_with_sinks_or_threads(tmp_path):
-    with open_recorder(tmp_path / "a.mcap") as rec:
+def test_open_recorder_writes_inline_with_sinks_or_threads(tmp_path, monkeypatch):
+    with open_recorder(tmp_path / "a.mcap") as rec:  # threads left by earlier tests count
+        assert isinstance(rec, BackgroundRecorder) == background_available()
+    monkeypatch.setattr(threading, "active_count", lambda: 1)
+    with open_recorder(tmp_path / "a2.mcap") as rec:
         assert isinstance(rec, BackgroundRecorder)
+    monkeypatch.undo()
     with open_recorder(tmp_path / "b.mcap", background=False) as rec:
         assert type(rec) is Recorder
     with open_recorder(tmp_path / "c.mcap", sinks=[_NullSink()]) as rec:
         assert type(rec) is Recorder
     stop = threading.Event()
-    t = threading.Thread(target=stop.wait)
+    t = threading.Thread(target=stop.wait)  # a second thread, whatever ran before
     t.start()
     try:
         with open_recorder(tmp_path / "d.mcap", background=True) as rec:
@@ -160,10 +167,15 @@ class _NullSink:
         pass
 
 
-def test_a_replay_written_in_the_background_is_byte_identical(database, tmp_path):
+def test_a_replay_written_in_the_background_is_byte_identical(database, tmp_path, monkeypatch):
     from pathlib import Path
 
+    import vortexnav.io.background as bg
     from vortexnav.replay import ReplayOptions, replay
+
+    monkeypatch.setattr(bg, "background_available", lambda: True)  # whatever ran before
+    made = []
+    monkeypatch.setattr(bg.BackgroundRecorder, "flush", _spy(bg.BackgroundRecorder.flush, made))
 
     scenario = Path(__file__).resolve().parent.parent / "datasets" / "scenarios" / "A.toml"
     opts = ReplayOptions(max_time_s=1.0)
@@ -174,4 +186,13 @@ def test_a_replay_written_in_the_background_is_byte_identical(database, tmp_path
             database.path, scenario, out, options=opts, progress=False, background=background
         )
     assert runs[True].steps == runs[False].steps == 30
+    assert len(made) >= 2 * 30  # the background run went through the child (two batches a step)
     assert (tmp_path / "True.mcap").read_bytes() == (tmp_path / "False.mcap").read_bytes()
+
+
+def _spy(method, calls: list):
+    def wrapped(self):
+        calls.append(1)
+        return method(self)
+
+    return wrapped
