@@ -97,5 +97,20 @@ def reproduce(
                 bar.update(1)
         bar.set_postfix_str("evaluate")
         result = evaluate(outs, db.path, out, force=True, progress=inner)
+        _append_comparison(out)
         bar.update(1)
     return ReproduceResult(out, work, result)
+
+
+def _append_comparison(out: Path) -> None:
+    """The opt-in configurations' claims beside the reference's, when their committed reports
+    sit beside ``out`` (``reports/<name>/``; see :mod:`vortexnav.evaluate.compare`)."""
+    from vortexnav.evaluate.compare import render_comparison
+    from vortexnav.io.atomic import atomic_write_text
+
+    lines = render_comparison(out)
+    if lines:
+        report = out / "report.md"
+        atomic_write_text(
+            report, report.read_text(encoding="utf-8") + "\n" + "\n".join(lines) + "\n"
+        )

@@ -1,0 +1,217 @@
+"""What the paper leaves open, measured (issue 14): one configuration = a world variant of the
+shipped world (feature distances, count, height; camera FOV; the loop's direction), the
+scenario table of ``make_paper_scenarios.py`` (or ``section5/``'s) with optional changes, and
+the key-image spacing. Teaches, builds the database, replays A-D with the paper's controller
+and parameters, checks the Section V claims and prints one line; ``--table`` collects every
+configuration run so far into ``reports/claims/exploration.md``.
+
+    python datasets/scenarios/section5/explore.py far --outside 300,10,40 --inside 80,5,20
+    python datasets/scenarios/section5/explore.py cw --cw
+    python datasets/scenarios/section5/explore.py base --base '{"gray": [31.0, -0.3, 0.0]}'
+    python datasets/scenarios/section5/explore.py --table
+
+Everything goes to ``runs/explore/<tag>/`` (not committed); the shipped world and scenarios
+are not touched. ``--base`` changes a box of every scenario ({box: [s, lateral, yaw]}, lateral
+left > 0, yaw to the path [deg]); ``--override`` one scenario's ({"C": {"purple": {"yaw": -120}}}).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import hashlib
+import importlib.util
+import io
+import json
+import re
+import shutil
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[2]
+RUNS = ROOT / "runs" / "explore"
+
+
+def _module(name: str, path: Path):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def world_text(args) -> str:
+    """The shipped world's TOML with the variant's features, FOV and loop direction."""
+    text = (ROOT / "datasets" / "worlds" / "paper.toml").read_text()
+    oc, o0, o1 = args.outside.split(",")
+    ic, i0, i1 = args.inside.split(",")
+    h0, h1 = args.height.split(",")
+    subs = {
+        r"^outside = .*$": f"outside = {{ count = {oc}, distance_m = [{o0}, {o1}] }}",
+        r"^inside = .*$": f"inside = {{ count = {ic}, distance_m = [{i0}, {i1}] }}",
+        r"^height_m = .*$": f"height_m = [{h0}, {h1}]",
+        r"^hfov_deg = [0-9.]+": f"hfov_deg = {args.hfov}",
+        r"^seed = .*$": f"seed = {args.fseed}",
+    }
+    for pattern, repl in subs.items():
+        text = re.sub(pattern, repl, text, flags=re.M)
+    if args.cw:  # the same loop driven clockwise: same start, the other points reversed
+        m = re.search(r"control_points = \[\n(.*?)\n\]", text, flags=re.S)
+        rows = [r for r in m.group(1).split("\n") if r.strip()]
+        text = text[: m.start(1)] + "\n".join([rows[0], *rows[1:][::-1]]) + text[m.end(1) :]
+    return text
+
+
+def run(args) -> dict:
+    from vortexnav.database import SelectionRule, build_database, load_database
+    from vortexnav.evaluate import load_claims
+    from vortexnav.evaluate.recordings import claims_of, load_run, metrics_of
+    from vortexnav.replay import ReplayOptions, replay
+    from vortexnav.teach import teach
+    from vortexnav.world import load_world
+
+    out = RUNS / args.tag
+    out.mkdir(parents=True, exist_ok=True)
+    wfile, text = out / "world.toml", world_text(args)
+    if wfile.is_file() and wfile.read_text() != text:  # a tag names one world
+        shutil.rmtree(out)
+        out.mkdir(parents=True)
+    wfile.write_text(text)
+    mps = _module("mps", ROOT / "datasets" / "scenarios" / "make_paper_scenarios.py")
+    if args.scen == "section5":
+        mps = _module("s5", HERE / "make_section5_scenarios.py").mps
+    for box, (s, lat, yaw) in json.loads(args.base or "{}").items():
+        mps.BASE[box] = (s, lat, yaw, *mps.BASE[box][3:])
+    for sc, changes in json.loads(args.override or "{}").items():
+        d = dict(mps.SCENARIOS[sc][1])
+        for box, kv in changes.items():
+            d[box] = {**d.get(box, {}), **kv}
+        mps.SCENARIOS[sc] = (mps.SCENARIOS[sc][0], d)
+    key = hashlib.sha256((args.scen + args.base + args.override).encode()).hexdigest()[:6]
+    scen = args.scen if not (args.base or args.override) else f"{args.scen}-{key}"
+    t0 = time.process_time()
+    teach_f = out / f"teach-{args.vision}.mcap"
+    if not teach_f.is_file():
+        teach(wfile, teach_f, vision=args.vision, progress=False)
+    db = out / f"db-{args.spacing:.3f}-{args.vision}"
+    if not (db / "database.json").is_file():
+        build_database(teach_f, db, rule=SelectionRule(spacing_m=args.spacing), force=True)
+    path = load_world(wfile).path
+    sdir = out / f"scen-{scen}-{args.vision}"
+    sdir.mkdir(exist_ok=True)
+    table = load_claims(ROOT / "datasets" / "claims" / "section5.toml")
+    dbo = load_database(db)
+    rows, fails = {}, []
+    for name in args.only:
+        sf = sdir / f"{name}.toml"
+        if not sf.is_file():
+            purple = None
+            if name == "D":  # the wall re-placed from replays (the reference generator's rule)
+                with contextlib.redirect_stdout(io.StringIO()):
+                    purple = mps.refine_d(path, db, out_dir=sdir, world_rel="../world.toml")
+            sf.write_text(mps.scenario_text(path, name, purple, "../world.toml"))
+        rec = out / f"{name}-{scen}-{args.spacing:.3f}-{args.vision}.mcap"
+        if not rec.is_file():
+            opts = ReplayOptions(vision=args.vision)
+            replay(db, sf, rec, options=opts, force=True, progress=False)
+        lrun = load_run(rec, dbo)
+        m = metrics_of(lrun, dbo)
+        res = claims_of(lrun, m, table)
+        rows[name] = {
+            "held": sum(r.held is True for r in res),
+            "total": len(res),
+            "e_mean_px": m.e_mean_px,
+            "delta_cm": m.delta_cm,
+            "ok": bool(m.completed and not m.collisions),
+            "min_matched": int(lrun.control["n_matched"][lrun.control["n_matched"] > 0].min()),
+        }
+        fails += [f"{r.claim.id}: {r.ours}" for r in res if r.held is not True]
+    summary = {
+        "tag": args.tag,
+        "world": {k: getattr(args, k) for k in ("outside", "inside", "height", "hfov", "cw")},
+        "scenarios": scen,
+        "base": args.base,
+        "override": args.override,
+        "spacing_m": args.spacing,
+        "vision": args.vision,
+        "runs": rows,
+        "held": sum(r["held"] for r in rows.values()),
+        "total": sum(r["total"] for r in rows.values()),
+        "failed": fails,
+        "cpu_s": time.process_time() - t0,
+    }
+    name = f"summary-{scen}-{args.spacing:.3f}-{args.vision}.json"
+    (out / name).write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def line(s: dict) -> str:
+    runs = " | ".join(
+        f"{k} {r['held']}/{r['total']} ē {r['e_mean_px']:.1f} Δ {r['delta_cm']:.0f}"
+        + ("" if r["ok"] else " LOST")
+        for k, r in s["runs"].items()
+    )
+    head = f"{s['tag']} {s['scenarios']} spacing {s['spacing_m']:.3f} m {s['vision']}"
+    return f"{head}: {s['held']}/{s['total']} | {runs}"
+
+
+def table() -> None:
+    rows = [
+        "| tag | world (outside, inside: count, m; height m; FOV; loop) | scenarios | spacing [m] "
+        "| vision | claims held | A | B | C | D |",
+        "| --- | --- | --- | ---: | --- | ---: | --- | --- | --- | --- |",
+    ]
+    for f in sorted(RUNS.glob("*/summary-*.json")):
+        s = json.loads(f.read_text())
+        w = s["world"]
+        loop = "clockwise" if w["cw"] else "counter-clockwise"
+        sc = s["scenarios"] + "".join(f" {x}" for x in (s["base"], s["override"]) if x)
+        cells = [
+            f"{r['held']}/{r['total']}, ē {r['e_mean_px']:.1f}, Δ {r['delta_cm']:.0f}, "
+            f"≥{r['min_matched']} pts" + ("" if r["ok"] else ", **lost**")
+            if r
+            else "—"
+            for r in (s["runs"].get(k) for k in "ABCD")
+        ]
+        rows.append(
+            f"| {s['tag']} | {w['outside']}; {w['inside']}; {w['height']}; {w['hfov']:g}°; {loop} "
+            f"| {sc} | {s['spacing_m']:.3f} | {s['vision']} | {s['held']}/{s['total']} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    out = ROOT / "reports" / "claims" / "exploration.md"
+    head = (ROOT / "reports" / "claims" / "exploration-head.md").read_text()
+    out.write_text(head + "\n" + "\n".join(rows) + "\n")
+    print(f"wrote {out}")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("tag", nargs="?")
+    p.add_argument("--table", action="store_true", help="collect the summaries into a table")
+    p.add_argument("--outside", default="300,6,25", help="count,min,max distance [m]")
+    p.add_argument("--inside", default="80,3,20", help="count,min,max distance [m]")
+    p.add_argument("--height", default="0.4,1.3", help="min,max sphere height [m]")
+    p.add_argument("--hfov", type=float, default=100.0, help="horizontal FOV [deg]")
+    p.add_argument("--fseed", type=int, default=7, help="the features' seed")
+    p.add_argument("--cw", action="store_true", help="drive the loop clockwise")
+    p.add_argument("--scen", default="ref", choices=("ref", "section5"))
+    p.add_argument("--spacing", type=float, default=60 / 32, help="key-image spacing [m]")
+    p.add_argument("--vision", default="rendered", choices=("rendered", "analytic"))
+    p.add_argument("--base", default="", help='{"box": [s, lateral, yaw]}, every scenario')
+    p.add_argument("--override", default="", help='{"C": {"purple": {"yaw": -120}}}')
+    p.add_argument("--only", default="ABCD")
+    args = p.parse_args()
+    if args.table:
+        table()
+        return
+    s = run(args)
+    print(line(s), f"cpu {s['cpu_s']:.0f} s")
+    for f in s["failed"]:
+        print("   ", f)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,49 @@
+"""The reference's claims beside the opt-in configurations' (vortexnav.evaluate.compare), on
+hand-written report folders whose counts are known."""
+
+from __future__ import annotations
+
+import json
+
+from vortexnav.evaluate.compare import render_comparison
+
+
+def _report(folder, held: dict[str, list[bool]], metrics: dict[str, tuple[float, float]]):
+    folder.mkdir(parents=True)
+    claims = [
+        {"id": f"{sc}-{i}", "scenario": sc, "paper": "p|q", "ours": f"{sc} {i}", "held": h}
+        for sc, hs in held.items()
+        for i, h in enumerate(hs)
+    ]
+    (folder / "claims.json").write_text(json.dumps({"claims": claims}))
+    runs = {n: {"e_mean_px": e, "delta_cm": d} for n, (e, d) in metrics.items()}
+    (folder / "metrics.json").write_text(json.dumps({"runs": runs}))
+
+
+def test_counts_goal_and_best_configuration(tmp_path):
+    ref = tmp_path / "paper"
+    _report(ref, {"A": [True, False], "C": [False]}, {"A": (12.0, 10.0), "C": (9.0, 30.0)})
+    _report(tmp_path / "one", {"A": [True, True], "C": [False]}, {"A": (11.0, 61.0)})
+    _report(tmp_path / "two", {"A": [True, True], "C": [True]}, {"A-actuators": (10.5, 20.0)})
+    (tmp_path / "claims").mkdir()
+    (tmp_path / "claims" / "conflicts.md").write_text("### Conflicts\n\n- x breaks y\n")
+    lines = render_comparison(ref, (("one", "first"), ("two", "second"), ("absent", "none")))
+    text = "\n".join(lines)
+    # A: 12 > 9 + 2 px; C: 9 <= 8 + 2 and 30 <= 60 cm
+    assert (
+        "| reference (`reports/paper`) | the paper's method on the shipped world "
+        "| 1 / 2 | — | 0 / 1 | — | 1 / 3 | C |" in text
+    )
+    assert "| [one](../one/report.md) | first | 2 / 2 | — | 0 / 1 | — | 2 / 3 | none |" in text
+    assert "| [two](../two/report.md) | second | 2 / 2 | — | 1 / 1 | — | 3 / 3 | A |" in text
+    assert "absent" not in text
+    assert "### Conflicts\n\n- x breaks y\n" in text
+    # claim by claim beside the best one ("two"), the paper's | escaped
+    assert "[two](../two/report.md): second" in text
+    assert "| C-0 | p\\|q | C 0 | no | C 0 | yes |" in text
+
+
+def test_nothing_beside_the_reference_adds_nothing(tmp_path):
+    _report(tmp_path / "paper", {"A": [True]}, {"A": (9.0, 1.0)})
+    assert render_comparison(tmp_path / "paper", (("one", "x"),)) == []
+    assert render_comparison(tmp_path / "missing", (("paper", "x"),)) == []

@@ -1,0 +1,123 @@
+"""The reference's Section V claims beside those of the opt-in gap-closing configurations
+(issue 14): a section appended to the reference report by ``vortexnav reproduce`` when the
+configurations' committed reports sit beside it (``reports/<name>/claims.json``).
+
+Only reads reports (``claims.json``, ``metrics.json``); the configurations are made by their own
+scripts (``datasets/scenarios/section5/``, ``sparse/``), never by ``reproduce``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+from vortexnav.evaluate.metrics import PAPER_RESULTS, paper_scenario
+
+__all__ = ["CONFIGURATIONS", "render_comparison"]
+
+# folder under reports/ -> what it changes (all opt-in; the reference is reports/paper)
+CONFIGURATIONS: tuple[tuple[str, str], ...] = (
+    ("section5", "scenarios re-placed from the text (timings, on-path boxes)"),
+    ("keyspacing-48", "key images every 1.25 m (N = 48)"),
+    ("keyspacing-64", "key images every 0.94 m (N = 61)"),
+    ("sparse", "a third of the features (127 spheres)"),
+    ("actuators", "rate and acceleration limits after law (13)"),
+    ("rotated", "C's purple at −120° to the path (≡ +60°, symmetric box) instead of −30°"),
+    ("rotated-48", "C's purple at −120° and key images every 1.25 m (N = 48)"),
+)
+
+
+# the measured conflicts between claims (markdown, under reports/), embedded when present
+CONFLICTS = "claims/conflicts.md"
+
+
+def _load(folder: Path) -> tuple[list[dict], dict] | None:
+    try:
+        claims = json.loads((folder / "claims.json").read_text(encoding="utf-8"))["claims"]
+        runs = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))["runs"]
+    except (OSError, ValueError, KeyError):
+        return None
+    return claims, runs
+
+
+def _goal(runs: dict, margin_px: float = 2.0, delta_max_cm: float = 60.0) -> str:
+    """Scenarios with ē ≤ paper + margin and Δ ≤ the limit, e.g. "A, B" ("none")."""
+    ok = []
+    for name, m in sorted(runs.items()):
+        sc = paper_scenario(name)
+        if sc is None or m.get("e_mean_px") is None or m.get("delta_cm") is None:
+            continue
+        if m["e_mean_px"] <= PAPER_RESULTS[sc][0] + margin_px and m["delta_cm"] <= delta_max_cm:
+            ok.append(sc)
+    return ", ".join(ok) or "none"
+
+
+def _counts(claims: list[dict]) -> dict[str, tuple[int, int]]:
+    out: dict[str, tuple[int, int]] = {}
+    for row in claims:
+        held, total = out.get(row["scenario"], (0, 0))
+        out[row["scenario"]] = (held + (row["held"] is True), total + 1)
+    return out
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _word(held: bool | None) -> str:
+    return "yes" if held is True else "no" if held is False else "undecided"
+
+
+def render_comparison(
+    reference: Path, configurations: Sequence[tuple[str, str]] = CONFIGURATIONS
+) -> list[str]:
+    """Markdown lines: the claim counts of the reference (folder ``reference``) and of every
+    configuration found beside it, the conflicts between claims (``reports/`` + CONFLICTS, when
+    there), then claim by claim the reference beside the configuration that holds the most
+    claims. Empty when no configuration is there."""
+    ref = _load(reference)
+    found = [(n, d, r) for n, d in configurations if (r := _load(reference.parent / n))]
+    if ref is None or not found:
+        return []
+    rows = [("reference (`reports/paper`)", "the paper's method on the shipped world", ref)]
+    rows += [(f"[{n}](../{n}/report.md)", d, r) for n, d, r in found]
+    lines = [
+        "## Before and after: the opt-in configurations",
+        "",
+        "The same claims checked on the configurations that close gaps by what the paper "
+        "leaves open (each made by its own script, reported in its own folder; the paper's "
+        "controller and parameters everywhere). The goal column lists the scenarios with "
+        "ē ≤ paper + 2 px and Δ ≤ 60 cm.",
+        "",
+        "| configuration | what changes | A | B | C | D | claims held | ē and Δ goal met in |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | --- |",
+    ]
+    for label, what, (claims, runs) in rows:
+        c = _counts(claims)
+        cells = [f"{c[s][0]} / {c[s][1]}" if s in c else "—" for s in "ABCD"]
+        held = sum(h for h, _ in c.values())
+        total = sum(t for _, t in c.values())
+        lines.append(
+            f"| {label} | {what} | {' | '.join(cells)} | {held} / {total} | {_goal(runs)} |"
+        )
+    conflicts = reference.parent / CONFLICTS
+    if conflicts.is_file():
+        lines += ["", *conflicts.read_text(encoding="utf-8").rstrip("\n").split("\n")]
+    best = max(found, key=lambda f: sum(r["held"] is True for r in f[2][0]))
+    by_id = {r["id"]: r for r in best[2][0]}
+    lines += [
+        "",
+        f"Claim by claim, the reference beside the configuration holding the most claims "
+        f"([{best[0]}](../{best[0]}/report.md): {best[1]}):",
+        "",
+        f"| claim | paper (Section V) | reference | holds | {best[0]} | holds |",
+        "| --- | --- | --- | :---: | --- | :---: |",
+    ]
+    for r in ref[0]:
+        b = by_id.get(r["id"])
+        lines.append(
+            f"| {r['id']} | {_cell(r['paper'])} | {_cell(r['ours'])} | {_word(r['held'])} | "
+            + (f"{_cell(b['ours'])} | {_word(b['held'])} |" if b else "— | — |")
+        )
+    return lines
