@@ -354,13 +354,17 @@ def replay(
             :class:`vortexnav.io.live.LiveSink`).
         background: write the recording from a child process, off the step
             (:mod:`vortexnav.io.background`; the same bytes); None: when it is available and
-            there are no ``sinks`` (not in pool workers).
+            there are no ``sinks`` (not in pool workers), and the log level is full (a light
+            recording is too little work to be worth a second process: it is written inline,
+            as in a sweep's worker).
     """
     from vortexnav.database import load_database
     from vortexnav.io.background import open_recorder
     from vortexnav.world import load_scenario
 
     options = options or ReplayOptions()
+    if background is None and options.log == "light":
+        background = False
     p = options.params
     scn = load_scenario(scenario) if isinstance(scenario, str | Path) else scenario
     db = load_database(db_path)
