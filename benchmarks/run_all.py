@@ -88,16 +88,18 @@ def _vision_supported() -> bool:
     return "vision" in {f.name for f in fields(ReplayOptions)}
 
 
-def bench_replay(work: Path, vision: str, image_rate_hz: float | None = None) -> dict:
+def bench_replay(
+    work: Path, vision: str, image_rate_hz: float | None = None, log: str = "full"
+) -> dict:
     from vortexnav.replay import ReplayOptions, replay
 
-    kwargs = {}
+    kwargs = {"log": log} if log != "full" else {}
     if vision != "rendered" or _vision_supported():
         kwargs["vision"] = vision
         if image_rate_hz is not None:
             kwargs["image_rate_hz"] = image_rate_hz
     opts = ReplayOptions(**kwargs)
-    out = work / f"A-{vision}.mcap"
+    out = work / f"A-{vision}{'' if log == 'full' else '-' + log}.mcap"
     c0 = _children_cpu()
     with _Timer() as t:
         r = replay(work / "db", SCEN_A, out, options=opts, force=True, progress=False)
@@ -106,6 +108,7 @@ def bench_replay(work: Path, vision: str, image_rate_hz: float | None = None) ->
     return {
         "vision": vision,
         "image_rate_hz": image_rate_hz,
+        "log": log,
         "steps": r.steps,
         "completed": r.completed,
         "e_mean_px": r.e_mean_px,
@@ -286,6 +289,7 @@ def _md(res: dict) -> str:
                 if r.get("image_rate_hz") is not None
                 else ""
             )
+            + (f", log `{r['log']}`" if r.get("log", "full") != "full" else "")
         )
         L.append("")
         L.append(
@@ -379,6 +383,7 @@ def main() -> None:
     if analytic:
         replays.append(bench_replay(work, "analytic", image_rate_hz=0.0))
         replays.append(bench_replay(work, "analytic", image_rate_hz=2.0))
+        replays.append(bench_replay(work, "analytic", log="light"))  # a sweep's replay
     res["replays"] = replays
     poses = _poses(Path(replays[0]["recording"]))
     loops = {
@@ -409,8 +414,13 @@ def main() -> None:
     for r in replays[1:]:
         checks.append(
             {
-                "check": f"analytic replay of A (images {r['image_rate_hz']:g} Hz), "
-                "real-time factor",
+                "check": "analytic replay of A ("
+                + (
+                    "log light: a sweep's replay"
+                    if r.get("log") == "light"
+                    else f"images {r['image_rate_hz']:g} Hz"
+                )
+                + "), real-time factor",
                 "target": "≥ 20×",
                 "wall": f"{r['real_time_factor']:.2f}×",
                 "cpu": f"{r['real_time_factor_cpu']:.2f}×",
