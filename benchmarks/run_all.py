@@ -204,11 +204,13 @@ def bench_sweep(work: Path, runs: int, max_time: float, vision: str) -> dict:
         with _Timer() as t:
             r = run_sweep(spec, dest, engine="local", workers=workers, progress=False)
         ok = sum(row["status"] == "ok" for row in r.rows)
+        cpu = _children_cpu() - c0
         out[f"workers_{workers}"] = {
             "ok": ok,
             "wall_s": t.wall,
             "runs_per_min": 60 * runs / t.wall,
-            "children_cpu_s": _children_cpu() - c0,
+            "children_cpu_s": cpu,
+            "utilisation": cpu / (workers * t.wall),
         }
     out["speedup_2_workers"] = out["workers_2"]["runs_per_min"] / out["workers_1"]["runs_per_min"]
     return out
@@ -436,7 +438,7 @@ def main() -> None:
                     "check": f"sweep speed-up on 2 workers (`{vision}`)",
                     "target": "≥ 1.9×",
                     "wall": f"{sw['speedup_2_workers']:.2f}×",
-                    "cpu": "",
+                    "cpu": f"utilisation {sw['workers_2']['utilisation']:.2f}",
                 }
             )
         d = bench_d_study(work, args.d_draws)
