@@ -228,6 +228,9 @@ def main() -> None:
     parser.add_argument("--sweep-runs", type=int, default=20, help="0: skip the sweep part")
     parser.add_argument("--workers", type=int, default=1, help="sweep workers")
     parser.add_argument(
+        "--sweeps", default=",".join(SWEEPS), help="comma-separated shipped sweeps to compare"
+    )
+    parser.add_argument(
         "--reuse", action="store_true", help="reuse the A-D recordings already in --work"
     )
     args = parser.parse_args()
@@ -237,7 +240,8 @@ def main() -> None:
     res["analytic"] = _pipeline(work, "analytic", args.reuse)
     res["open_loop"] = _open_loop(work)
     if args.sweep_runs:
-        res["sweeps"] = [_sweep(work, args.sweep_runs, n, args.workers) for n in SWEEPS]
+        names = [n for n in args.sweeps.split(",") if n]
+        res["sweeps"] = [_sweep(work, args.sweep_runs, n, args.workers) for n in names]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "analytic-validation.json").write_text(json.dumps(res, indent=2) + "\n")

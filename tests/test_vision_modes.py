@@ -31,8 +31,8 @@ E_P50_TOL_PX = 0.3
 E_P95_TOL_PX = 1.0
 X_P95_TOL = 0.05
 # closed loop on A, each mode end to end (its own teach, database and replay): the issue's
-# tolerance (measured: rendered 12.08 px, analytic 11.84 px: 0.24 px; B-D in
-# reports/analytic-validation.md, where B-D exceed it: 0.5-0.9 px)
+# tolerance (measured: rendered 12.08 px, analytic 12.39 px: 0.31 px; B-D in
+# reports/analytic-validation.md, where B-D exceed it: 0.53-0.85 px)
 E_BAR_TOL_PX = 0.5
 
 
