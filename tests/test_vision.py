@@ -448,3 +448,22 @@ def test_study_report_path_and_sift_sections() -> None:
     assert "key 27 with -23.0 m to go" in text
     assert "| sift | 33 | 27.3 | 342 | 0 | yes | 744 | 91.8 % | 0.50 | 10 |" in text
     assert "| orb | 36 | 12.0 |" in text and "1 replay(s) at a time" in text
+
+
+def test_photometric_refinement_survives_a_brightness_change() -> None:
+    """Lucas-Kanade assumes equal brightness: at half the brightness most refined pairs fail
+    its checks; with refine_photometric the current image is first scaled to the key image's
+    mean and spread, and the pairs stay (and stay on the known shift)."""
+    from vortexnav.noise import NoiseSpec, noisy_image
+
+    img = _scene()
+    dark = noisy_image(_shifted(img, 6.0, 2.0), NoiseSpec(brightness_gain=0.5), None)
+    plain = ImageMatcher(INTR)
+    photo = ImageMatcher(INTR, matcher=MatchSpec(refine_photometric=True))
+    key = plain.keypoints(img)
+    a = plain.match_image(dark, key, img).error.n_matched
+    m = photo.match_image(dark, key, img)
+    assert m.error.n_matched >= max(20, 2 * a)
+    d = m.pairs.uv_px - m.pairs.key_uv_px
+    assert np.median(np.hypot(d[:, 0] - 6.0, d[:, 1] - 2.0)) < 0.5
+    assert MatchSpec().to_dict() == MatchSpec(refine_photometric=False).to_dict()  # old dbs

@@ -37,6 +37,12 @@
    (0.5 px) gives 96.4 % (D), the second check alone (1 px) 95.6 % (D); a tighter first check
    (0.5 px) 94.0 % and a lower ratio (0.7) 94.2 % (D) do not help: the wrong pairs are
    refined ones, not descriptor ones.
+5. Brightness (``refine_photometric``, opt-in): Lucas-Kanade assumes the patch keeps its
+   brightness. On 28 textured-world teach frames against the frame 20 earlier, with the
+   current frame's brightness scaled by 0.75 / 0.5 (``vortexnav.noise``): 42 / 1 checked pairs
+   (89 unscaled), 102 / 85 without the refinement, 81 / 68 with the current image first scaled
+   to the key image's mean and standard deviation (86 unscaled). Off by default, so the
+   committed databases and reports keep their matches; closed-loop effect not yet measured.
 
 The result is a pair list in pixels, from which :func:`vortexnav.core.matching.pairs_error`
 computes X, X^ and e exactly as the paper defines them.
@@ -63,8 +69,10 @@ class MatchSpec:
     confidence: of the fundamental-matrix estimate; refine_px, refine_max_px: the
     Lucas-Kanade window [px] (0: no refinement) and the largest move it may make [px];
     fb_max_px: forward-backward check of the refinement [px] (0: off); recheck_px: threshold
-    of the second geometric check on the refined pairs [px] (0: off). See the module
-    docstring for the measurements behind the defaults."""
+    of the second geometric check on the refined pairs [px] (0: off); refine_photometric
+    (opt-in): scale the current image to the key image's mean and standard deviation before
+    the refinement (Lucas-Kanade assumes equal brightness). See the module docstring for the
+    measurements behind the defaults."""
 
     ratio: float = 0.8
     ransac_px: float = 1.0
@@ -74,6 +82,7 @@ class MatchSpec:
     refine_max_px: float = 2.0
     fb_max_px: float = 1.0
     recheck_px: float = 0.7
+    refine_photometric: bool = False
 
     def __post_init__(self) -> None:
         if self.method not in ("ransac", "magsac"):
@@ -98,6 +107,7 @@ class MatchSpec:
             "refine_max_px": self.refine_max_px,
             "fb_max_px": self.fb_max_px,
             "recheck_px": self.recheck_px,
+            **({"refine_photometric": True} if self.refine_photometric else {}),
         }
 
 
@@ -217,6 +227,11 @@ class Matcher:
         import cv2
 
         w = int(self.spec.refine_px)
+        if self.spec.refine_photometric:
+            c = cur_gray.astype(np.float32)
+            k_mean, k_std = float(key_gray.mean()), float(key_gray.std())
+            c = (c - c.mean()) * (k_std / max(float(c.std()), 1e-6)) + k_mean
+            cur_gray = np.clip(np.rint(c), 0, 255).astype(np.uint8)
         p0 = np.ascontiguousarray(b, dtype=np.float32).reshape(-1, 1, 2)
         p1 = np.ascontiguousarray(a, dtype=np.float32).reshape(-1, 1, 2).copy()
         crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
