@@ -217,7 +217,8 @@ def run_study(
         if file.is_file():
             rows.append(json.loads(file.read_text()))
     result = summarise(curves, rows)
-    result["load_average"] = [load_start, os.getloadavg()[0]]
+    if todo:  # the load while this call ran its runs (none: a report of cached runs)
+        result["load_average"] = [load_start, os.getloadavg()[0]]
     write_outputs(out, result, rows)
     return result
 
@@ -274,7 +275,14 @@ def summarise(curves: list[Curve], rows: list[dict]) -> dict:
                 "first_level_below_90": below,
             }
         )
-    return {"curves": out, "runs": len(rows)}
+    cpu = {
+        fe: {
+            "runs": sum(r["front_end"] == fe for r in rows),
+            "cpu_s": sum(r["cpu_s"] for r in rows if r["front_end"] == fe),
+        }
+        for fe in sorted({r["front_end"] for r in rows})
+    }
+    return {"curves": out, "runs": len(rows), "cpu": cpu}
 
 
 def plot_curve(ax_rate, ax_e, curve: dict) -> None:
@@ -360,6 +368,16 @@ def report_markdown(result: dict) -> str:
             f"{len(c['seeds'])} seed{'s' if len(c['seeds']) > 1 else ''}): "
             + (f"at {b:g}" if b is not None else "not within the levels run")
         )
+    if result.get("cpu"):
+        L += [
+            "",
+            "CPU time of the replays: "
+            + "; ".join(
+                f"{fe} {c['runs']} runs, {c['cpu_s']:.0f} s ({c['cpu_s'] / c['runs']:.1f} s a run)"
+                for fe, c in result["cpu"].items()
+            )
+            + ".",
+        ]
     la = result.get("load_average")
     if la:
         L += ["", f"Load average (1 min) at the start {la[0]:.1f}, at the end {la[1]:.1f}."]
