@@ -278,7 +278,7 @@ def summarise(curves: list[Curve], rows: list[dict]) -> dict:
     cpu = {
         fe: {
             "runs": sum(r["front_end"] == fe for r in rows),
-            "cpu_s": sum(r["cpu_s"] for r in rows if r["front_end"] == fe),
+            "cpu_s": sum(r.get("cpu_s", 0.0) for r in rows if r["front_end"] == fe),
         }
         for fe in sorted({r["front_end"] for r in rows})
     }
