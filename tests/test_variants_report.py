@@ -64,3 +64,23 @@ def test_summary_counts_success_as_completed_without_collision():
     assert method_name("raw", True, "lateral") == "lateral+safety-stop"
     assert method_name("relocalise", True) == "relocalise+safety-stop"
     assert "| paper | 3 | 1 (33 %)" in markdown({"x": summarize(pd.DataFrame(rows))})
+
+
+def test_layout_check_on_a_straight_path():
+    import numpy as np
+
+    from vortexnav.variants_report import layout_check
+
+    x = np.arange(-50.0, 50.0, 0.1)  # a long straight path along +x (the ends barely matter)
+    path = np.column_stack([x, np.zeros_like(x)])
+    hw = 0.3
+    assert layout_check(path, [((0.0, 0.2), (1.0, 0.4), 0.0)], hw) == (True, True)  # on it
+    assert layout_check(path, [((0.0, 2.0), (1.0, 0.4), 0.0)], hw) == (False, True)  # beside
+    wall = ((0.0, 0.0), (0.3, 9.0), 0.0)  # across, wider than the +-4 m looked at
+    assert layout_check(path, [wall], hw) == (True, False)
+    gate = [((0.0, 2.45), (0.3, 4.5), 0.0), ((0.0, -2.45), (0.3, 4.5), 0.0)]  # 0.4 m gap
+    assert layout_check(path, gate, hw) == (True, False)  # narrower than the robot
+    wide = [((0.0, 2.6), (0.3, 4.5), 0.0), ((0.0, -2.6), (0.3, 4.5), 0.0)]  # a 0.7 m gap
+    assert layout_check(path, wide, hw) == (False, False)  # < 2 (0.3 + 0.1) = 0.8 m
+    wider = [((0.0, 2.7), (0.3, 4.5), 0.0), ((0.0, -2.7), (0.3, 4.5), 0.0)]  # a 0.9 m gap
+    assert layout_check(path, wider, hw) == (False, True)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
+import numpy as np
 import pandas as pd
 
 Z95 = 1.959963984540054  # the 97.5 % quantile of the standard normal
@@ -129,3 +130,46 @@ def per_run(results: pd.DataFrame, columns: Sequence[str]) -> pd.DataFrame:
     df = results.copy()
     df["method"] = methods_of(df)
     return df[["method", *columns]]
+
+
+def layout_check(
+    path_xy: np.ndarray,
+    boxes: Sequence[tuple[tuple[float, float], tuple[float, float], float]],
+    half_width: float,
+    margin: float = 0.1,
+    reach: float = 4.0,
+) -> tuple[bool, bool]:
+    """(blocks, passable) of an obstacle layout, by geometry on the taught path.
+
+    Args:
+        path_xy: (n, 2) taught path samples [m] (closed loop, in order).
+        boxes: ((cx, cy), (sx, sy), yaw) of each box footprint [m, rad].
+        half_width: half the robot body's width [m].
+
+    blocks: some box comes within ``half_width`` of the path (a robot replaying the taught path
+    exactly, without avoidance, touches it). passable: at every path sample the normal line
+    within +-``reach`` has a free run at least 2 (half_width + margin) wide, so a way around
+    exists within the reach (a heuristic for isolated boxes, not a path planner: a pocket
+    open backwards passes it); impassable layouts are the safety stop's case.
+    """
+    p = np.asarray(path_xy, dtype=float)
+    t = np.roll(p, -1, axis=0) - np.roll(p, 1, axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    normal = np.column_stack([-t[:, 1], t[:, 0]])
+    offs = np.arange(-reach, reach + 1e-9, 0.02)
+    pts = p[:, None, :] + offs[None, :, None] * normal[:, None, :]  # (n, m, 2)
+    inside = np.zeros(pts.shape[:2], dtype=bool)
+    for (cx, cy), (sx, sy), yaw in boxes:
+        d = pts - np.array([cx, cy])
+        c, s = np.cos(yaw), np.sin(yaw)
+        u, v = d[..., 0] * c + d[..., 1] * s, -d[..., 0] * s + d[..., 1] * c
+        inside |= (np.abs(u) <= sx / 2) & (np.abs(v) <= sy / 2)
+    blocks = bool(inside[:, np.abs(offs) <= half_width].any())
+    need = int(np.ceil(2 * (half_width + margin) / 0.02))
+    free = ~inside
+    run = np.zeros(free.shape[0], dtype=int)
+    best = np.zeros(free.shape[0], dtype=int)
+    for j in range(free.shape[1]):
+        run = np.where(free[:, j], run + 1, 0)
+        best = np.maximum(best, run)
+    return blocks, bool((best >= need).all())

@@ -1,10 +1,13 @@
-"""Write reports/variants/comparison.md (+ one plot per study) from the variant sweeps' results.
+"""Write reports/variants/comparison-tables.md (+ plots per study) from the variant sweeps.
 
     vortexnav sweep --spec sweeps/variants-abcd.toml --out runs/variants-abcd
     vortexnav sweep --spec sweeps/variants-d-10.toml --out runs/variants-d-10
     python reports/variants/make_comparison.py runs/variants-abcd runs/variants-d-10
 
-Each sweep's results.csv is copied to reports/variants/<sweep name>/results.csv.
+Each sweep's results.csv is copied to reports/variants/<name>/results.csv (the name is the
+sweep folder's), with ``success.png`` (success per method, 95 % Wilson intervals) and
+``failures.png`` (a top view: where each failed run lost its way, i.e. its pose when it reached
+its last key image, and where it ended).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from vortexnav.variants_report import markdown, per_run, summarize
+from vortexnav.variants_report import HOME_CM, markdown, methods_of, per_run, summarize
 
 HERE = Path(__file__).resolve().parent
 
@@ -37,6 +40,47 @@ def plot_success(ax, table: pd.DataFrame, title: str) -> None:
     ax.grid(axis="x", alpha=0.3)
 
 
+def failure_locations(sweep: Path, results: pd.DataFrame) -> pd.DataFrame:
+    """One row per unsuccessful run: method, run id, where it reached its last key image
+    (x_lost, y_lost) and its final position (x_end, y_end) [m], read from its recording."""
+    from vortexnav.io.reader import Recording
+
+    df = results.copy()
+    df["method"] = methods_of(df)
+    ok = df["status"].eq("ok") & df["completed"].astype(str).str.lower().eq("true")
+    ok &= pd.to_numeric(df["collisions"], errors="coerce").fillna(0).eq(0)
+    ok &= pd.to_numeric(df["delta_cm"], errors="coerce") <= HOME_CM
+    rows = []
+    for r in df[~ok].itertuples():
+        mcap = sweep / "runs" / r.run_id / "replay.mcap"
+        if not mcap.is_file():
+            continue
+        c = Recording.open(mcap).control_frame()
+        sw = c[c["switched"].astype(bool)]
+        lost = sw.iloc[-1] if len(sw) else c.iloc[0]
+        end = c.iloc[-1]
+        rows.append((r.method, r.run_id, lost.x, lost.y, end.x, end.y))
+    return pd.DataFrame(rows, columns=["method", "run_id", "x_lost", "y_lost", "x_end", "y_end"])
+
+
+def plot_failures(ax, path_xy, fails: pd.DataFrame, methods: list[str], title: str) -> None:
+    """Top view: the taught path, and per method where its failed runs lost their way (filled)
+    and ended (hollow)."""
+    ax.plot(path_xy[:, 0], path_xy[:, 1], "k-", lw=1, label="taught path")
+    markers = "osD^v<>"
+    for i, m in enumerate(methods):
+        f = fails[fails["method"] == m]
+        color = f"C{i}"
+        ax.scatter(f.x_lost, f.y_lost, marker=markers[i % 7], color=color, label=f"{m}: lost "
+                   f"({len(f)})")  # fmt: skip
+        ax.scatter(f.x_end, f.y_end, marker=markers[i % 7], facecolors="none", edgecolors=color)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title + " (filled: last key image reached; hollow: end)")
+    ax.legend(fontsize=7, loc="best")
+
+
 def table_md(df: pd.DataFrame) -> str:
     """A plain markdown table (floats to 0.1)."""
 
@@ -49,6 +93,10 @@ def table_md(df: pd.DataFrame) -> str:
 
 
 def main(sweeps: list[str]) -> None:
+    from vortexnav import resources
+    from vortexnav.world import load_world
+
+    path_xy = load_world(resources.default_world()).path.points
     studies, per = {}, {}
     for d in map(Path, sweeps):
         name = d.name
@@ -61,6 +109,12 @@ def main(sweeps: list[str]) -> None:
         plot_success(ax, table, name)
         fig.tight_layout()
         fig.savefig(HERE / name / "success.png", dpi=110)
+        plt.close(fig)
+        fails = failure_locations(d, results)
+        fig, ax = plt.subplots(figsize=(7, 5))
+        plot_failures(ax, path_xy, fails, list(table["method"]), name)
+        fig.tight_layout()
+        fig.savefig(HERE / name / "failures.png", dpi=110)
         plt.close(fig)
         per[name] = per_run(
             results,
