@@ -81,6 +81,22 @@ def plot_failures(ax, path_xy, fails: pd.DataFrame, methods: list[str], title: s
     ax.legend(fontsize=7, loc="best")
 
 
+def layouts(sweep: Path, path_xy, half_width: float) -> pd.DataFrame:
+    """Per random layout of a sweep (its scenarios/ folder): blocks, passable
+    (:func:`vortexnav.variants_report.layout_check`)."""
+    import math
+    import tomllib
+
+    from vortexnav.variants_report import layout_check
+
+    rows = []
+    for f in sorted((sweep / "scenarios").glob("*.toml")):
+        obs = tomllib.loads(f.read_text())["obstacles"]
+        boxes = [(o["center"], o["size"][:2], math.radians(o["yaw_deg"])) for o in obs]
+        rows.append((f.stem, *layout_check(path_xy, boxes, half_width)))
+    return pd.DataFrame(rows, columns=["scenario", "blocks", "passable"])
+
+
 def table_md(df: pd.DataFrame) -> str:
     """A plain markdown table (floats to 0.1)."""
 
@@ -96,8 +112,10 @@ def main(sweeps: list[str]) -> None:
     from vortexnav import resources
     from vortexnav.world import load_world
 
-    path_xy = load_world(resources.default_world()).path.points
-    studies, per = {}, {}
+    world = load_world(resources.default_world())
+    path_xy = world.path.points
+    half_width = world.robot.body_size[1] / 2
+    studies, per, checks = {}, {}, {}
     for d in map(Path, sweeps):
         name = d.name
         results = pd.read_csv(d / "results.csv")
@@ -110,6 +128,10 @@ def main(sweeps: list[str]) -> None:
         fig.tight_layout()
         fig.savefig(HERE / name / "success.png", dpi=110)
         plt.close(fig)
+        if (d / "scenarios").is_dir():
+            lay = layouts(d, path_xy, half_width)
+            lay = lay[lay.scenario.isin(set(results.scenario))]
+            checks[name] = (len(lay), int(lay.blocks.sum()), int(lay.passable.sum()))
         fails = failure_locations(d, results)
         fig, ax = plt.subplots(figsize=(7, 5))
         plot_failures(ax, path_xy, fails, list(table["method"]), name)
@@ -131,6 +153,13 @@ def main(sweeps: list[str]) -> None:
             ],
         )
     text = ["<!-- written by make_comparison.py -->", markdown(studies)]
+    for name, (n, blocks, passable) in checks.items():
+        text += [
+            f"{name}: {n} layouts, {blocks} block the taught path (a box within the robot's "
+            f"half width {half_width:g} m of it), {passable} passable (a free way at least "
+            f"{2 * half_width + 0.2:g} m wide beside the boxes within 4 m of the path).",
+            "",
+        ]
     for name, df in per.items():
         text += [f"#### {name}: every run", "", table_md(df), ""]
     (HERE / "comparison-tables.md").write_text("\n".join(text) + "\n")
