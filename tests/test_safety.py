@@ -170,14 +170,19 @@ def test_safety_stop_on_the_gate_collides_with_nothing(database, tmp_path):
 
 
 def test_sweep_safety_stop_axis_names_and_identifies_each_run(tmp_path):
-    """The shipped A-D variants sweep plans 4 methods per scenario, each with its own run id
-    and identity; the paper's runs keep the identity they have without the axis."""
+    """The shipped A-D variants sweep with the safety-stop axis plans 4 methods per scenario
+    (2 rules x with/without), each with its own run id and identity; the paper's runs keep the
+    identity they have without the axis."""
     import dataclasses
 
     from vortexnav import resources
     from vortexnav.sweep import load_sweep, plan
 
-    spec = load_sweep(resources.resolve("sweeps/variants-abcd.toml"))
+    spec = dataclasses.replace(
+        load_sweep(resources.resolve("sweeps/variants-abcd.toml")),
+        primary_tasks=("paper",),
+        safety_stop=(False, True),
+    )
     _, runs = plan(spec, tmp_path)
     assert len(runs) == 16 and len({r.identity_sha256 for r in runs}) == 16
     assert sum(r.safety_stop for r in runs) == 8
