@@ -10,16 +10,23 @@ import pytest
 
 from vortexnav.errors import ConfigError, ParameterError
 from vortexnav.resources import shipped
-from vortexnav.studies.robustness import Curve, load_curves, run_study, runs_of, summarise
+from vortexnav.studies.robustness import (
+    FRONT_ENDS,
+    Curve,
+    load_curves,
+    run_study,
+    runs_of,
+    summarise,
+)
 
 
 def test_shipped_sweep_loads_and_shares_clean_runs():
     curves = load_curves(shipped("datasets/studies/robustness.toml"))
-    assert {c.front_end for c in curves} == {"ideal", "orb"}
+    assert {"ideal", "orb"} <= {c.front_end for c in curves} <= set(FRONT_ENDS)
     runs = runs_of(curves)
     names = [r.name for r in runs]
     assert len(names) == len(set(names))
-    for fe in ("ideal", "orb"):
+    for fe in {c.front_end for c in curves}:
         cs = [c for c in curves if c.front_end == fe]
         clean = {(c.scenarios, c.seeds) for c in cs}
         assert len(clean) == 1  # one clean set per front-end

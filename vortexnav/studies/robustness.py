@@ -39,7 +39,10 @@ FRONT_ENDS = {
     # front-end: (world, scenario folder, vision mode)
     "ideal": ("datasets/worlds/paper.toml", "datasets/scenarios", "analytic"),
     "orb": ("datasets/worlds/textured.toml", "datasets/scenarios/textured", "rendered"),
+    "orb-photometric": ("datasets/worlds/textured.toml", "datasets/scenarios/textured", "rendered"),
 }
+VISION = {"orb-photometric": {"matcher": {"refine_photometric": True}}}
+"""build-db vision settings of a front-end beyond its detector kind (the opt-in variants)."""
 SUCCESS_THRESHOLD = 0.9
 
 
@@ -169,7 +172,10 @@ def _databases(work: Path, front_ends: set[str], reuse_db: dict[str, str]) -> di
             teach(world, teach_file, force=True, progress=False)
         db = work / f"db-{fe}"
         if not (db / "database.json").is_file():
-            build_database(teach_file, db, force=True, features=fe, progress=False)
+            kind = fe.split("-")[0]
+            build_database(
+                teach_file, db, force=True, features=kind, vision=VISION.get(fe), progress=False
+            )
         dbs[fe] = str(db)
     return dbs
 
