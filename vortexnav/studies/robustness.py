@@ -255,7 +255,8 @@ def summarise(curves: list[Curve], rows: list[dict]) -> dict:
                     "success_rate": sum(r["success"] for r in sel) / len(sel) if sel else None,
                     "e_mean_px": sum(es) / len(es) if es else None,
                     "failed": sorted(
-                        f"{r['scenario']}/s{r['seed']} ({r['stop_reason']}"
+                        f"{r['scenario']}/s{r['seed']} ({r['stop_reason']}, "
+                        f"{r.get('key_images_reached', '?')} key images"
                         + (f", {r['collisions']} collision steps)" if r["collisions"] else ")")
                         for r in sel
                         if not r["success"]
