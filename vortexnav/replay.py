@@ -331,6 +331,26 @@ def obstacle_boxes(obstacles) -> list[tuple]:
     return [(o.name, o.center, o.size, o.yaw, o.color) for o in obstacles]
 
 
+def wrap_platform(
+    platform: Platform, options: ReplayOptions, rng: np.random.Generator, range_max: float
+) -> Platform:
+    """The platform the navigator drives: ``platform`` with the opt-in sensor noise
+    (:class:`NoisyPlatform`, on what is observed) inside the opt-in actuator limits
+    (:class:`ActuatedPlatform`, on what is commanded); each wrapper only when asked for.
+
+    Args:
+        platform: the simulator's (or a recording's) platform.
+        options: the run's options (``noise``, ``actuators``).
+        rng: the run's random generator (the noise draws from it).
+        range_max: the scanner's range [m].
+    """
+    if options.noise is not None and options.noise.active:  # opt-in: noisy sensors
+        platform = NoisyPlatform(platform, options.noise, rng, range_max)
+    if options.actuators is not None:  # opt-in: limits between law (13) and the robot
+        platform = ActuatedPlatform(platform, options.actuators)
+    return platform
+
+
 def replay(
     db_path: str | Path,
     scenario,
@@ -401,11 +421,7 @@ def replay(
         ) as rec,
         Progress(db.n_keys, f"replay {scn.name}", "key", progress) as bar,
     ):
-        platform = sim_platform
-        if options.noise is not None and options.noise.active:  # opt-in: noisy sensors
-            platform = NoisyPlatform(platform, options.noise, rng, scn.world.scanner.range_m)
-        if options.actuators is not None:  # opt-in: limits between law (13) and the robot
-            platform = ActuatedPlatform(sim_platform, options.actuators)
+        platform = wrap_platform(sim_platform, options, rng, scn.world.scanner.range_m)
         spec = navigator.avoidance.spec
         logger = RunLogger(
             [rec],
