@@ -348,8 +348,8 @@ def report_markdown(result: dict) -> str:
         "reached with no collision step. `ideal`: the paper's ideal matching, paper world, "
         "analytic vision; `orb`: ORB image features, textured world, rendered. ē: the mean of "
         "the runs' ē at that level, failed runs included (a run that loses its features has "
-        f"a large ē). {result['runs']} runs; the runs per level are in the table (few: a rate "
-        "of 50 % is one run of two).",
+        f"a large ē). {result['runs']} runs; the runs per level are in the table (a rate over "
+        "n runs moves in steps of 1/n).",
         "",
         "![robustness curves](robustness.png)",
         "",
