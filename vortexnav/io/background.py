@@ -43,14 +43,13 @@ import signal
 import threading
 from collections.abc import Iterable
 from pathlib import Path
-from types import TracebackType
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from vortexnav.errors import OutputError
 from vortexnav.io.atomic import atomic_output, check_output_path
-from vortexnav.io.writer import Recorder, check_writer_options
+from vortexnav.io.writer import Recorder, RecorderLifecycle, check_writer_options
 
 __all__ = ["BackgroundRecorder", "background_available", "open_recorder"]
 
@@ -121,7 +120,7 @@ def open_recorder(
     return Recorder(path, sinks=sinks, **kwargs)
 
 
-class BackgroundRecorder:
+class BackgroundRecorder(RecorderLifecycle):
     """A :class:`~vortexnav.io.writer.Recorder` writing from a child process (module docstring).
 
     Args: as :class:`Recorder` (``path``, ``force``, ``chunk_size``, ``compression``,
@@ -180,24 +179,6 @@ class BackgroundRecorder:
 
     # ------------------------------------------------------------------ life cycle
 
-    def __enter__(self) -> BackgroundRecorder:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc is None:
-            self.close()
-        else:
-            self.abort(exc)
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
-
     def flush(self) -> None:
         """Send the queued calls to the child; raise the child's error, if it has sent one."""
         self._check_open()
@@ -225,12 +206,6 @@ class BackgroundRecorder:
         self._closed = True
         self._output.__exit__(None, None, None)
         return self.path
-
-    def abort(self, exc: BaseException | None = None) -> None:
-        """Discard the recording: stop the child and delete the temporary file."""
-        if self._closed:
-            return
-        self._fail(exc if exc is not None else RuntimeError("recording aborted"))
 
     def _fail(self, exc: BaseException) -> None:
         self._closed = True

@@ -29,7 +29,7 @@ import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, Any, Self
 
 import numpy as np
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
@@ -62,7 +62,45 @@ def _library() -> str:
     return f"vortexnav/{__version__}; {LIBRARY_IDENTIFIER}"
 
 
-class Recorder:
+class RecorderLifecycle:
+    """What every recorder does with its life cycle, on top of its own :meth:`close` and
+    ``_fail`` (which marks it closed and removes the temporary file): a context manager that
+    closes on success and aborts on an exception, ``closed``, and :meth:`abort`."""
+
+    _closed: bool
+
+    def close(self) -> Path:  # pragma: no cover - every recorder defines it
+        raise NotImplementedError
+
+    def _fail(self, exc: BaseException) -> None:  # pragma: no cover - likewise
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc is None:
+            self.close()
+        else:
+            self.abort(exc)
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def abort(self, exc: BaseException | None = None) -> None:
+        """Discard the recording: delete the temporary file; the target is untouched."""
+        if self._closed:
+            return
+        self._fail(exc if exc is not None else RuntimeError("recording aborted"))
+
+
+class Recorder(RecorderLifecycle):
     """Writes one MCAP recording. Use as a context manager, or call :meth:`close`.
 
     Args:
@@ -130,24 +168,6 @@ class Recorder:
 
     # ------------------------------------------------------------------ life cycle
 
-    def __enter__(self) -> Recorder:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc is None:
-            self.close()
-        else:
-            self.abort(exc)
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
-
     def close(self) -> Path:
         """Write the summary, close, and rename the temporary file to :attr:`path`."""
         if self._closed:
@@ -168,12 +188,6 @@ class Recorder:
         :class:`~vortexnav.io.background.BackgroundRecorder`, which sends its messages in
         batches)."""
         self._check_open()
-
-    def abort(self, exc: BaseException | None = None) -> None:
-        """Discard the recording: close and delete the temporary file; the target is untouched."""
-        if self._closed:
-            return
-        self._fail(exc if exc is not None else RuntimeError("recording aborted"))
 
     def _fail(self, exc: BaseException) -> None:
         self._closed = True
