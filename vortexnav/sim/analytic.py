@@ -71,17 +71,26 @@ def frustum_mask(
     )
 
 
-def ellipse_of_sphere(P_cam: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+def _cone(P_cam: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """(c (n, 3), k (n,)): the unit vector to each sphere's centre and cos^2 of its angular
+    radius, k = 1 - (r / |P|)^2 (shared by :func:`ellipse_of_sphere` and
+    :func:`ellipse_half_extents`)."""
+    d = np.linalg.norm(P_cam, axis=1)
+    return P_cam / d[:, None], 1.0 - (radius / d) ** 2
+
+
+def ellipse_of_sphere(
+    P_cam: np.ndarray, radius: float, cone: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Centre (n, 2) and area (n,) of the image of each sphere in NORMALIZED coordinates.
 
     The tangent cone (q . c)^2 = k |q|^2, q = (X, Y, 1), is the conic
     q^T (c c^T - k I) q = 0; its centre solves the 2x2 linear part, its area is
     pi / sqrt(det A) * (-det M / det A) with A the 2x2 block and M the 3x3 matrix.
     Requires |P| > radius and the sphere in front of the camera (the conic an ellipse).
+    ``cone``: :func:`_cone` of the same arguments, when already computed.
     """
-    d = np.linalg.norm(P_cam, axis=1)
-    c = P_cam / d[:, None]
-    k = 1.0 - (radius / d) ** 2  # cos^2 of the angular radius
+    c, k = _cone(P_cam, radius) if cone is None else cone
     cx, cy, cz = c[:, 0], c[:, 1], c[:, 2]
     den = k - cx**2 - cy**2
     X0 = cx * cz / den
@@ -101,13 +110,13 @@ def ellipse_of_sphere(P_cam: np.ndarray, radius: float) -> tuple[np.ndarray, np.
     return np.column_stack((X0, Y0)), area
 
 
-def ellipse_half_extents(P_cam: np.ndarray, radius: float) -> np.ndarray:
+def ellipse_half_extents(
+    P_cam: np.ndarray, radius: float, cone: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
     """(n, 2) half width and half height of the image of each sphere, NORMALIZED coordinates:
     with the conic of :func:`ellipse_of_sphere` written (q - q0)^T A (q - q0) = -F', the half
     extents are sqrt(-F' (A^-1)_11) and sqrt(-F' (A^-1)_22)."""
-    d = np.linalg.norm(P_cam, axis=1)
-    c = P_cam / d[:, None]
-    k = 1.0 - (radius / d) ** 2
+    c, k = _cone(P_cam, radius) if cone is None else cone
     cx, cy, cz = c[:, 0], c[:, 1], c[:, 2]
     a11, a22, a12 = cx * cx - k, cy * cy - k, cx * cy
     detA = a11 * a22 - a12 * a12
@@ -136,11 +145,17 @@ _RING_SIN = np.concatenate(
 (e2) axes: the centre, then each ring (the second ring turned by half a step)."""
 
 
-def disc_samples(P_cam: np.ndarray, radius: float) -> np.ndarray:
+def _norms(P: np.ndarray) -> np.ndarray:
+    """(n,) |P| of each row, as every function of this module computes it (einsum, sqrt)."""
+    return np.sqrt(np.einsum("ij,ij->i", P, P))
+
+
+def disc_samples(P_cam: np.ndarray, radius: float, view: np.ndarray | None = None) -> np.ndarray:
     """(n, N_SAMPLES, 3) points of each sphere's visible disc: the centre and the ``RINGS``,
     in the plane through the centre perpendicular to the line of sight (e1 horizontal in the
-    image, e2 = view x e1)."""
-    view = P_cam / np.sqrt(np.einsum("ij,ij->i", P_cam, P_cam))[:, None]
+    image, e2 = view x e1). ``view``: the unit vectors P_cam / |P_cam|, when already computed."""
+    if view is None:
+        view = P_cam / _norms(P_cam)[:, None]
     vx, vy, vz = view[:, 0], view[:, 1], view[:, 2]
     h = np.sqrt(vx * vx + vz * vz)
     e1 = np.column_stack((vz / h, np.zeros(len(view)), -vx / h))  # (0, 1, 0) x view, unit
@@ -150,18 +165,37 @@ def disc_samples(P_cam: np.ndarray, radius: float) -> np.ndarray:
     )
 
 
-def overlap_pairs(P_cam: np.ndarray, radius: float, occluders: np.ndarray | None = None):
+def overlap_pairs(
+    P_cam: np.ndarray,
+    radius: float,
+    occluders: np.ndarray | None = None,
+    d: np.ndarray | None = None,
+):
     """(i, j) index arrays: occluder j (of ``occluders`` (m, 3), default P_cam) is nearer than
     sphere i (of P_cam (n, 3)) and their angular discs overlap: cos(angle) > cos(a_i + a_j),
-    a = asin(r / d) the angular radius. Sorted by i."""
+    a = asin(r / d) the angular radius. Sorted by i. ``d``: :func:`_norms` of P_cam, when
+    already computed (only without ``occluders``).
+
+    The exact test runs only on the pairs that pass a conservative one, cos(angle) >
+    cos(a_i + a_max) (a_max the largest occluder's angular radius, less a 1e-9 margin far above
+    the rounding): the same pairs as testing all of them, at a fraction of the cost."""
     occ = P_cam if occluders is None else occluders
-    d = np.sqrt(np.einsum("ij,ij->i", P_cam, P_cam))
-    d_o = np.sqrt(np.einsum("ij,ij->i", occ, occ))
-    s, s_o = np.minimum(1.0, radius / d), np.minimum(1.0, radius / d_o)
-    c, c_o = np.sqrt(1.0 - s * s), np.sqrt(1.0 - s_o * s_o)
+    if d is None or occluders is not None:
+        d = _norms(P_cam)
+    d_o = d if occluders is None else _norms(occ)
+    s = np.minimum(1.0, radius / d)
+    c = np.sqrt(1.0 - s * s)
+    s_o, c_o = (s, c) if occluders is None else (np.minimum(1.0, radius / d_o), None)
+    if c_o is None:
+        c_o = np.sqrt(1.0 - s_o * s_o)
     cos_ang = (P_cam / d[:, None]) @ (occ / d_o[:, None]).T
-    pair = (cos_ang > np.outer(c, c_o) - np.outer(s, s_o)) & (d_o[None, :] < d[:, None])
-    return np.nonzero(pair)
+    if not cos_ang.size:
+        return np.nonzero(np.zeros(cos_ang.shape, dtype=bool))
+    m = int(np.argmax(s_o))
+    bound = c * c_o[m] - s * s_o[m] - 1e-9  # <= cos(a_i + a_j) for every j
+    i, j = np.nonzero(cos_ang > bound[:, None])
+    pair = (cos_ang[i, j] > c[i] * c_o[j] - s[i] * s_o[j]) & (d_o[j] < d[i])
+    return i[pair], j[pair]
 
 
 def overlapped_by_nearer(P_cam: np.ndarray, radius: float) -> np.ndarray:
@@ -185,21 +219,36 @@ def hidden_by_spheres(
     return _hidden_by_pairs(samples, i, occ[j], radius)
 
 
-def _hidden_by_pairs(samples: np.ndarray, i: np.ndarray, P_occ: np.ndarray, radius: float):
-    """(n, S) bool: sample s of sphere i[p] is hidden by the sphere centred P_occ[p] (p pairs):
-    its direction q lies in that sphere's tangent cone, (q . c)^2 > (1 - r^2 / d^2) |q|^2 with
-    q . c > 0 (c the unit vector to the occluder, d its distance), and the occluder's centre
-    projects on the ray nearer than the sample, (q . c) d < |q|^2."""
+def _hidden_by_pairs(
+    samples: np.ndarray,
+    i: np.ndarray,
+    P_occ: np.ndarray,
+    radius: float,
+    q2: np.ndarray | None = None,
+    d: np.ndarray | None = None,
+    unit: np.ndarray | None = None,
+):
+    """(n, S) bool: sample s of sphere i[p] is hidden by the sphere centred P_occ[p] (p pairs,
+    sorted by i): its direction q lies in that sphere's tangent cone, (q . c)^2 > (1 - r^2 / d^2)
+    |q|^2 with q . c > 0 (c the unit vector to the occluder, d its distance), and the
+    occluder's centre projects on the ray nearer than the sample, (q . c) d < |q|^2.
+    Precomputed, when at hand: ``q2`` (n, S) |q|^2 of the samples, ``d`` (p,) and ``unit``
+    (p, 3) the occluders' distances and unit vectors (:func:`_norms`, P_occ / d)."""
     n, s, _ = samples.shape
     if not len(i):
         return np.zeros((n, s), dtype=bool)
-    d = np.sqrt(np.einsum("ij,ij->i", P_occ, P_occ))
+    if d is None:
+        d = _norms(P_occ)
+    if unit is None:
+        unit = P_occ / d[:, None]
     smp = samples[i]  # (p, S, 3)
-    q2 = np.einsum("psk,psk->ps", smp, smp)
-    t = np.einsum("psk,pk->ps", smp, P_occ / d[:, None])  # q . c
+    q2 = np.einsum("psk,psk->ps", smp, smp) if q2 is None else q2[i]
+    t = np.einsum("psk,pk->ps", smp, unit)  # q . c
     hit = (t > 0) & (t * t > (1.0 - (radius / d) ** 2)[:, None] * q2) & (t * d[:, None] < q2)
-    flat = (i[:, None] * s + np.arange(s)[None, :])[hit]
-    return (np.bincount(flat, minlength=n * s) > 0).reshape(n, s)
+    first = np.flatnonzero(np.concatenate(([True], i[1:] != i[:-1])))
+    out = np.zeros((n, s), dtype=bool)
+    out[i[first]] = np.logical_or.reduceat(hit, first, axis=0)
+    return out
 
 
 def in_rects(uv: np.ndarray, depth: np.ndarray, rects) -> np.ndarray:
@@ -225,21 +274,29 @@ def hidden_by_boxes(
     """(m,) bool: the segment from ``origin`` (3,) to each of ``points`` (m, 3) crosses one of
     the boxes (centres (b, 3), rotations frame -> box (b, 3, 3), half extents (b, 3), all in
     the points' frame): the slab test, exact for the boxes the renderer draws, vectorised over
-    the boxes. ``which`` (b, m) bool: test point i against box k only where set (default all)."""
-    o = np.einsum("bij,bj->bi", to_box, origin - centres)  # the origin in each box's frame
-    d = np.einsum("bij,mj->bmi", to_box, points - origin)  # (b, m, 3) segment directions
-    o3, h3 = o[:, None, :], half[:, None, :]
+    the (box, point) pairs. ``which`` (b, m) bool: test point i against box k only where set
+    (default all)."""
+    m = len(points)
+    if which is None:
+        which = np.ones((len(centres), m), dtype=bool)
+    bk, mk = np.nonzero(which)
+    o = np.einsum("bij,bj->bi", to_box, origin - centres)[bk]  # the origin in each box's frame
+    rot = to_box[bk]
+    d = np.einsum("pij,pj->pi", rot, (points - origin)[mk])  # (p, 3) segment directions
+    h = half[bk]
     with np.errstate(divide="ignore", invalid="ignore"):
-        t1 = (-h3 - o3) / d
-        t2 = (h3 - o3) / d
+        t1 = (-h - o) / d
+        t2 = (h - o) / d
     zero = d == 0
-    inside = np.broadcast_to(np.abs(o3) <= h3, d.shape)
-    lo = np.where(zero, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2)).max(axis=2)
-    hi = np.where(zero, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2)).min(axis=2)
+    if zero.any():  # parallel to a slab: inside it throughout (-inf, inf), or never (inf, inf)
+        t1 = np.where(zero, np.where(np.abs(o) <= h, -np.inf, np.inf), t1)
+        t2 = np.where(zero, np.inf, t2)
+    lo = np.minimum(t1, t2).max(axis=1)
+    hi = np.maximum(t1, t2).min(axis=1)
     hit = (lo <= hi) & (hi >= 0.0) & (lo <= 1.0)
-    if which is not None:
-        hit &= which
-    return hit.any(axis=0)
+    out = np.zeros(m, dtype=bool)
+    out[mk[hit]] = True
+    return out
 
 
 def at_risk(
@@ -249,27 +306,34 @@ def at_risk(
     uv0: np.ndarray,
     rects: Sequence[tuple[float, float, float, float, float]] = (),
     overlapped: np.ndarray | None = None,
+    cone: tuple[np.ndarray, np.ndarray] | None = None,
+    d: np.ndarray | None = None,
 ) -> np.ndarray:
     """(n,) bool: the spheres (centres P_cam (n, 3), image centres uv0 (n, 2) [px]) of which a
     sample may be hidden: the image's bounding box (one pixel of margin) leaves the image or
     meets an obstacle's rectangle nearer than the sphere's far side, its disc overlaps a nearer
     sphere's (``overlapped``, default :func:`overlapped_by_nearer`), or it reaches the near
     plane. Every sample lies inside the tangent cone (its angular offset atan(0.85 r / d) <
-    asin(r / d)), hence inside the image's bounding box: the others are wholly visible."""
+    asin(r / d)), hence inside the image's bounding box: the others are wholly visible.
+    ``cone`` (:func:`_cone`) and ``d`` (:func:`_norms`): precomputed, when at hand."""
     cam = camera
-    half = ellipse_half_extents(P_cam, radius) * (cam.fx, cam.fy) + 1.0
+    half = ellipse_half_extents(P_cam, radius, cone) * (cam.fx, cam.fy) + 1.0
     lo, hi = uv0 - half, uv0 + half
     risk = (lo[:, 0] < -0.5) | (hi[:, 0] >= cam.width - 0.5)
     risk |= (lo[:, 1] < -0.5) | (hi[:, 1] >= cam.height - 0.5)
     risk |= P_cam[:, 2] - radius <= cam.near
     if len(rects):
         r = np.asarray(rects, dtype=float)  # (b, 5)
-        far_side = np.sqrt(np.einsum("ij,ij->i", P_cam, P_cam)) + radius
+        far_side = (_norms(P_cam) if d is None else d) + radius
         meets = (hi[:, None, 0] >= r[None, :, 0]) & (lo[:, None, 0] <= r[None, :, 1])
         meets &= (hi[:, None, 1] >= r[None, :, 2]) & (lo[:, None, 1] <= r[None, :, 3])
         risk |= (meets & (far_side[:, None] > r[None, :, 4])).any(axis=1)
     risk |= overlapped_by_nearer(P_cam, radius) if overlapped is None else overlapped
     return risk
+
+
+_WHOLE = float(np.ones(N_SAMPLES) @ WEIGHTS)
+"""The visible share of a disc with every sample visible (the sum of ``WEIGHTS``)."""
 
 
 def analytic_features(
@@ -295,6 +359,10 @@ def analytic_features(
 
     Returns:
         (keep (n,) bool, uv (n, 2) [px], n_pixels (n,)) for the candidates.
+
+    Each per-sphere quantity (distance, unit vector, cone) is computed once per frame and
+    shared by the steps below, with the same operations as each step alone (bit-identical
+    results, ``tests/test_analytic_digest.py``).
     """
     n = len(P_cam)
     if n == 0:
@@ -302,29 +370,35 @@ def analytic_features(
     cam = camera
     fx, fy = cam.fx, cam.fy
     cx, cy = cam.cx + RENDER_OFFSET_PX[0], cam.cy + RENDER_OFFSET_PX[1]
-    centre, area_n = ellipse_of_sphere(P_cam, radius)
+    cone = _cone(P_cam, radius)
+    centre, area_n = ellipse_of_sphere(P_cam, radius, cone)
     uv = np.column_stack((fx * centre[:, 0] + cx, fy * centre[:, 1] + cy))
-    frac = np.full(n, np.ones(N_SAMPLES) @ WEIGHTS)  # visible share of each disc
+    frac = np.full(n, _WHOLE)  # visible share of each disc
     n_vis = np.full(n, N_SAMPLES)
-    pi, pj = overlap_pairs(P_cam, radius)  # one pair test for the whole frame
+    d = _norms(P_cam)
+    pi, pj = overlap_pairs(P_cam, radius, d=d)  # one pair test for the whole frame
     if prune:
         overlapped = np.bincount(pi, minlength=n) > 0
-        idx = np.flatnonzero(at_risk(P_cam, radius, cam, uv, rects, overlapped))
+        idx = np.flatnonzero(at_risk(P_cam, radius, cam, uv, rects, overlapped, cone, d))
     else:
         idx = np.arange(n)
     if len(idx):
         local = np.full(n, -1)
         local[idx] = np.arange(len(idx))
-        samples = disc_samples(P_cam[idx], radius)
+        unit = P_cam / d[:, None]
+        samples = disc_samples(P_cam[idx], radius, unit[idx])
+        q2 = np.einsum("nsk,nsk->ns", samples, samples)
         z = samples[:, :, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             su = fx * samples[:, :, 0] / z + cx
             sv = fy * samples[:, :, 1] / z + cy
         inside = (z > cam.near) & (su >= -0.5) & (su < cam.width - 0.5)
         inside &= (sv >= -0.5) & (sv < cam.height - 0.5)
-        visible = inside & ~_hidden_by_pairs(samples, local[pi], P_cam[pj], radius)
+        visible = inside & ~_hidden_by_pairs(
+            samples, local[pi], P_cam[pj], radius, q2, d[pj], unit[pj]
+        )
         if len(rects):
-            dist = np.sqrt(np.einsum("nsk,nsk->ns", samples, samples)).ravel()
+            dist = np.sqrt(q2).ravel()
             which = in_rects(np.column_stack((su.ravel(), sv.ravel())), dist, rects)
             rays = visible & which.any(axis=0).reshape(len(idx), -1)
             if rays.any():
