@@ -7,13 +7,22 @@ times are exact integers, strictly increasing, and the same on every machine.
 from __future__ import annotations
 
 from fractions import Fraction
+from functools import lru_cache
+
+
+@lru_cache(maxsize=16)
+def _period(dt: float) -> tuple[int, int]:
+    """(numerator, denominator) of dt as the nearest fraction with a denominator <= 10^6 (kept:
+    ``limit_denominator`` costs ~50 us, once per step otherwise)."""
+    frac = Fraction(dt).limit_denominator(1_000_000)
+    return frac.numerator, frac.denominator
 
 
 def step_time_ns(step: int, dt: float) -> int:
     """Simulated time of step ``step`` [ns] for a control period ``dt`` [s]:
     floor(step * dt * 1e9), with dt as an exact fraction (see the module docstring)."""
-    frac = Fraction(dt).limit_denominator(1_000_000)
-    return step * 1_000_000_000 * frac.numerator // frac.denominator
+    num, den = _period(dt)
+    return step * 1_000_000_000 * num // den
 
 
 def rate_hz(dt: float) -> str:

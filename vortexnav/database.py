@@ -269,8 +269,8 @@ def build_database(
             Foxglove-schema MCAP; no ``vortexnav`` metadata needed); None: detected.
         progress: see :mod:`vortexnav.progress` (frames read).
     """
-    from vortexnav.io.atomic import atomic_output_dir, check_output_path
-    from vortexnav.io.reader import Recording, file_sha256
+    from vortexnav.io.atomic import check_output_path
+    from vortexnav.io.reader import Recording
     from vortexnav.progress import Progress
     from vortexnav.vision.features import FRONTENDS
 
@@ -316,6 +316,38 @@ def build_database(
             for frame in read_frames(recording, features=True):
                 frames.append(frame)
                 bar.update(1)
+    return _write_database(recording_path, out, frames, camera, meta, rule, features, vision, force)
+
+
+def build_database_from_frames(
+    recording_path: str | Path,
+    frames: list[Frame],
+    camera: dict,
+    meta: dict,
+    out: str | Path,
+    *,
+    rule: SelectionRule | None = None,
+    force: bool = False,
+) -> Database:
+    """An ideal-feature database from the frames of a teach drive kept in memory
+    (:func:`vortexnav.teach.teach` with ``frames=``), for the sweeps that teach every feature
+    draw: no recording to read back. The frames are the ones :func:`read_frames` would read from
+    that drive's full recording, so the key images are the same; ``recording_path`` (the
+    drive's recording, e.g. a light one) gives ``source_sha256``, ``meta`` its teach metadata
+    (``world_sha256``), ``camera`` the intrinsics {width, height, fx, fy, cx, cy}."""
+    from vortexnav.io.atomic import check_output_path
+
+    check_output_path(out, force, directory=True, inputs=[recording_path])
+    rule = SelectionRule() if rule is None else rule
+    return _write_database(recording_path, out, frames, camera, meta, rule, "ideal", None, force)
+
+
+def _write_database(recording_path, out, frames, camera, meta, rule, features, vision, force):
+    """Select the key images of ``frames`` and write the database folder (atomically)."""
+    from vortexnav.io.atomic import atomic_output_dir
+    from vortexnav.io.reader import file_sha256
+
+    ideal = features == "ideal"
     if len(frames) < 2:
         raise RecordingError(f"{recording_path}: /camera/image: {len(frames)} frame(s), need >= 2")
     extra: dict = {}

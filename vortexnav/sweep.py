@@ -529,8 +529,8 @@ def plan(spec: SweepSpec, out: Path) -> tuple[list[TeachTask], list[RunTask]]:
 
 def _prepare_teach(task: TeachTask, world_src: str) -> dict:
     """Worker: teach and build the database for one feature seed (skipped when present)."""
-    from vortexnav.database import build_database, load_database
-    from vortexnav.teach import teach
+    from vortexnav.database import load_database
+    from vortexnav.teach import teach_database
 
     wdir = Path(task.teach_file).parent
     wdir.mkdir(parents=True, exist_ok=True)
@@ -551,8 +551,9 @@ def _prepare_teach(task: TeachTask, world_src: str) -> dict:
         log.warning("database %s: taught in another world; teaching again", task.db_dir)
     except VortexnavError:
         pass
-    teach(task.world_file, task.teach_file, progress=False, force=True, vision=task.vision)
-    build_database(task.teach_file, task.db_dir, force=True)
+    # a light teach recording and the database built from the drive's frames in memory: the
+    # key images of teach + build-db on a full recording, for half of their CPU time
+    teach_database(task.world_file, task.teach_file, task.db_dir, vision=task.vision, force=True)
     return {"db_dir": task.db_dir, "status": "ok"}
 
 

@@ -40,12 +40,40 @@ def pure_pursuit(x: float, y: float, theta: float, target_xy: np.ndarray, v: flo
     return 2.0 * v * math.sin(eta) / dist
 
 
+def recorded_frame(obs):
+    """The :class:`vortexnav.database.Frame` that :func:`vortexnav.database.read_frames` reads
+    back from the teach recording of observation ``obs``: the features rounded as the logger
+    records them (``TEACH_FEATURE_DECIMALS``; JSON floats read back exactly), the heading
+    through the pose message's quaternion (theta = 2 atan2(q_z, q_w)), the image's JPEG bytes as
+    the recorder stores them. Equal to the read-back frame bit for bit
+    (tests/test_teach_memory.py)."""
+    from vortexnav.database import Frame
+    from vortexnav.io import messages
+
+    f = obs.features
+    uv = np.asarray(f.uv, dtype=float).round(TEACH_FEATURE_DECIMALS[0]).reshape(-1, 2)
+    XY = np.asarray(f.XY, dtype=float).round(TEACH_FEATURE_DECIMALS[1]).reshape(-1, 2)
+    ids = np.asarray([int(i) for i in f.ids], dtype=np.int64).reshape(-1)
+    jpeg = obs.image_jpeg
+    if jpeg is None:
+        jpeg = messages.compressed_image(obs.t_ns, obs.image).data
+    pose = messages.pose_in_frame(obs.t_ns, obs.pose.x, obs.pose.y, obs.pose.theta).pose
+    q = pose.orientation
+    theta = 2.0 * np.arctan2(q.z, q.w)
+    xy_theta = (pose.position.x, pose.position.y, float(theta))
+    return Frame(obs.t_ns, ids, uv, XY, bytes(jpeg), xy_theta)
+
+
 @dataclass(frozen=True)
 class TeachResult:
     path: Path
     steps: int
     length_m: float
     duration_s: float
+    metadata: dict | None = None
+    """the recording's ``vortexnav`` metadata record"""
+    camera: dict | None = None
+    """the recorded calibration as build-db reads it: width, height, fx, fy, cx, cy"""
 
 
 def teach(
@@ -59,6 +87,8 @@ def teach(
     force: bool = False,
     progress: ProgressMode | bool | None = None,
     vision: str = "rendered",
+    log_level: str = "full",
+    frames: list | None = None,
 ) -> TeachResult:
     """Drive the closed taught path of a world once and record it to ``out`` (MCAP).
 
@@ -74,9 +104,15 @@ def teach(
         vision: ``"rendered"`` (the default) or ``"analytic"`` (features from geometry, images
             rendered at ``DEFAULT_IMAGE_RATE_HZ`` and held in between: for the sweeps that
             re-teach per feature draw; see :class:`vortexnav.nav.platform.SimPlatform`).
+        log_level: ``"full"`` (the default: every sensor topic) or ``"light"`` (``/robot/pose``
+            and the metadata only: the recording of a drive whose database is built from
+            ``frames``, as the sweeps do; ``vortexnav build-db`` cannot read it).
+        frames: a list to append, per step, the :class:`vortexnav.database.Frame` that
+            :func:`vortexnav.database.read_frames` would read back from the full recording
+            (:func:`recorded_frame`), for :func:`vortexnav.database.build_database_from_frames`.
     """
     from vortexnav.io.writer import Recorder
-    from vortexnav.nav.logger import RunLogger
+    from vortexnav.nav.logger import LOG_LEVELS, RunLogger
     from vortexnav.nav.platform import SimPlatform
     from vortexnav.world import load_world
 
@@ -86,6 +122,8 @@ def teach(
         raise ParameterError(f"lookahead_m must be > 0, got {lookahead_m}")
     if not (math.isfinite(dt) and dt > 0):
         raise ParameterError(f"dt must be > 0, got {dt}")
+    if log_level not in LOG_LEVELS:
+        raise ParameterError(f"log_level must be one of {', '.join(LOG_LEVELS)}, got {log_level!r}")
     if v_hat * dt > lookahead_m:  # the follower must not overrun its look-ahead in one step
         raise ParameterError(f"v_hat must be <= {lookahead_m / dt:g} m/s, got {v_hat}")
     world = load_world(world_path)
@@ -106,6 +144,8 @@ def teach(
     }
     if vision != "rendered":
         meta["vision"] = vision
+    if log_level != "full":
+        meta["log"] = log_level
     travelled = 0.0
     s_prev = 0.0
     steps = 0
@@ -114,10 +154,12 @@ def teach(
         Recorder(out, force=force, inputs=(world_path,)) as rec,
         Progress(expected, "teach", "step", progress) as bar,
     ):
-        logger = RunLogger([rec], dt=dt, feature_decimals=TEACH_FEATURE_DECIMALS)
+        logger = RunLogger([rec], dt=dt, feature_decimals=TEACH_FEATURE_DECIMALS, level=log_level)
         for step in range(max_steps):
             obs = platform.observe(step_time_ns(step, dt))
             logger.sensors(obs)
+            if frames is not None:
+                frames.append(recorded_frame(obs))
             steps = step + 1
             bar.update(1)
             s_now, _ = path.project(np.array([obs.pose.x, obs.pose.y]))
@@ -133,4 +175,38 @@ def teach(
         meta["steps"] = str(steps)
         logger.metadata("vortexnav", meta)
     log.info("teach: %d steps, %.1f m, written to %s", steps, path.length, out)
-    return TeachResult(Path(out), steps, path.length, steps * dt)
+    cam = world.camera
+    camera = {
+        "width": int(cam.width),
+        "height": int(cam.height),
+        "fx": float(cam.fx),
+        "fy": float(cam.fy),
+        "cx": float(cam.cx),
+        "cy": float(cam.cy),
+    }
+    return TeachResult(Path(out), steps, path.length, steps * dt, dict(meta), camera)
+
+
+def teach_database(
+    world_path: str | Path,
+    teach_file: str | Path,
+    db_dir: str | Path,
+    *,
+    vision: str = "rendered",
+    force: bool = False,
+):
+    """Teach a world with a light recording and build its ideal-feature database from the
+    drive's frames in memory (the sweeps' teach of each feature draw): the key images of
+    ``teach`` + ``build_database`` on a full recording, without writing and reading back its
+    sensor topics. ``teach_file`` holds ``/robot/pose`` and the metadata. Returns the
+    :class:`vortexnav.database.Database`."""
+    from vortexnav.database import build_database_from_frames
+
+    frames: list = []
+    tr = teach(
+        world_path, teach_file, progress=False, force=force, vision=vision, log_level="light",
+        frames=frames,
+    )  # fmt: skip
+    return build_database_from_frames(
+        teach_file, frames, tr.camera, tr.metadata, db_dir, force=force
+    )
