@@ -25,6 +25,7 @@ CONFIGURATIONS: tuple[tuple[str, str], ...] = (
     ("actuators", "rate and acceleration limits after law (13)"),
     ("rotated", "C's purple at −120° to the path (≡ +60°, symmetric box) instead of −30°"),
     ("rotated-48", "C's purple at −120° and key images every 1.25 m (N = 48)"),
+    ("draw1-44", "another draw of the features (seed 1) and key images every 1.375 m (N = 44)"),
 )
 
 

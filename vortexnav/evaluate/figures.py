@@ -108,7 +108,7 @@ def plot_paths(
     colors: Mapping[str, str] | None = None,
     title: str | None = None,
     margin_m: float | None = 5.0,
-    legend: bool = True,
+    legend: bool | str = True,
 ) -> Axes:
     """Fig. 3: top view (world frame, metres) of the taught and replayed paths.
 
@@ -129,7 +129,9 @@ def plot_paths(
         title: axes title.
         margin_m: show the box around the taught and replayed paths with this margin [m]
             (farther features are cut off); None shows everything.
-        legend: draw the legend.
+        legend: draw the legend: True in the middle of the loop (where no path runs), "outside"
+            right of the axes (where it hides no feature), False none (a figure legend, see
+            :func:`figure_legend`).
     """
     palette = {**run_colors(list(runs)), **(dict(colors) if colors else {})}
     taught = np.asarray(taught_xy, dtype=float).reshape(-1, 2)
@@ -223,9 +225,28 @@ def plot_paths(
     ax.grid(True, linewidth=0.3, alpha=0.5)
     if title:
         ax.set_title(title)
-    if legend:
+    if legend == "outside":
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, framealpha=0.85)
+    elif legend:
         ax.legend(loc="center", fontsize=6.5, framealpha=0.85)
     return ax
+
+
+def figure_legend(fig: Figure, axes: Sequence[Axes], *, ncol: int = 4) -> None:
+    """One legend below every panel of ``fig``, the entries of ``axes`` once each (so a legend
+    hides no feature or path of any panel)."""
+    seen: dict[str, Any] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(label, handle)
+    fig.legend(
+        list(seen.values()),
+        list(seen),
+        loc="lower center",
+        ncol=ncol,
+        fontsize=8,
+        frameon=False,
+    )
 
 
 def plot_activation(
@@ -527,14 +548,19 @@ def standard_figures(
             scanner=scanner,
             colors=palette,
             title=f"Scenario {name}",
+            legend=False,
         )
     for ax in list(axes.flat)[len(names) :]:
         ax.set_visible(False)
-    fig.tight_layout()
+    ncol = 6 if len(names) > 1 else 4
+    figure_legend(fig, list(axes.flat)[: len(names)], ncol=ncol)
+    n_entries = 6 + 2 * len(names)  # features .. start, then a replay and its end per run
+    legend_in = 0.2 * math.ceil(n_entries / ncol) + 0.15  # the legend's height [in]
+    fig.tight_layout(rect=(0.0, legend_in / fig.get_figheight(), 1.0, 1.0))
     save_figure(fig, out_dir, "paths")
     written.append("paths.png")
 
-    fig = Figure(figsize=(8.0, 6.5))
+    fig = Figure(figsize=(10.0, 6.5))
     ax = fig.subplots()
     shared = obstacles if not isinstance(obstacles, Mapping) else None
     plot_paths(
@@ -546,8 +572,10 @@ def standard_figures(
         key_poses=key_poses,
         scanner=scanner,
         title="Taught and replayed paths",
+        legend="outside",
     )
-    fig.tight_layout()
+    # the legend right of the axes (tight_layout would count it in the axes and crop the left)
+    fig.subplots_adjust(left=0.07, right=0.74, bottom=0.08, top=0.93)
     save_figure(fig, out_dir, "paths_all")
     written.append("paths_all.png")
 
