@@ -79,6 +79,53 @@ def test_the_same_calls_give_the_same_bytes(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bg.mcap", "plain.mcap"]
 
 
+def test_more_frames_than_slots_between_flushes_do_not_block(tmp_path):
+    """The child frees only the slots of frames it was sent: when the ring is full, the queued
+    frames go to it first (else the parent would wait for ever)."""
+    frames = [frame(k) for k in range(3 * IMAGE_SLOTS)]
+    with BackgroundRecorder(tmp_path / "bg.mcap") as rec:
+        for k, f in enumerate(frames):
+            rec.image(k, f)  # no flush at all
+    with Recorder(tmp_path / "plain.mcap") as rec:
+        for k, f in enumerate(frames):
+            rec.image(k, f)
+    assert (tmp_path / "bg.mcap").read_bytes() == (tmp_path / "plain.mcap").read_bytes()
+
+
+def test_calls_go_to_the_child_in_batches_of_several_steps(tmp_path, monkeypatch):
+    """One pipe write per ``SEND_FRAMES`` frames when the child keeps up (a step here takes
+    5 ms, as a render would: the child has encoded the frames by the next batch)."""
+    import time
+
+    import vortexnav.io.background as bg
+
+    sent = []
+    monkeypatch.setattr(
+        bg.BackgroundRecorder, "_send", _spy_send(bg.BackgroundRecorder._send, sent)
+    )
+    steps = 6 * bg.SEND_FRAMES
+    with BackgroundRecorder(tmp_path / "bg.mcap") as rec:
+        for k in range(steps):
+            rec.image(k, frame(k))
+            rec.pose(k, 0.1 * k, 0.0, 0.0)
+            rec.flush()
+            time.sleep(0.005)
+    assert len(sent) == steps // bg.SEND_FRAMES + 1  # the batches and the close
+    with Recorder(tmp_path / "plain.mcap") as rec:
+        for k in range(steps):
+            rec.image(k, frame(k))
+            rec.pose(k, 0.1 * k, 0.0, 0.0)
+    assert (tmp_path / "bg.mcap").read_bytes() == (tmp_path / "plain.mcap").read_bytes()
+
+
+def _spy_send(method, calls: list):
+    def wrapped(self, data):
+        calls.append(len(data))
+        return method(self, data)
+
+    return wrapped
+
+
 def test_an_error_in_the_child_is_raised_in_the_parent_and_nothing_is_left(tmp_path):
     out = tmp_path / "r.mcap"
     with pytest.raises(ValueError, match="'v' is nan"), BackgroundRecorder(out) as rec:

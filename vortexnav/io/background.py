@@ -9,7 +9,9 @@ compression run on the other core while the simulator renders the next frame. A 
 do: pybullet holds the GIL while it renders, so a writer thread's Python work would wait for it.
 
 The bytes are those of :class:`Recorder`, since the same code writes them from the same calls in
-the same order (tested: byte-identical files). What stays as it was:
+the same order (tested: byte-identical files). The calls go in batches of about four steps
+(``SEND_FRAMES`` frames or ``SEND_CALLS`` calls): one pickle, one pipe write and one wake-up of
+the child per batch, which is what the parent pays for the recording. What stays as it was:
 
 - **All or nothing.** The parent owns the atomic output (``.<name>.<parent pid>-*.partial``, see
   :mod:`vortexnav.io.atomic`); the child writes that file and never renames it. A clean
@@ -18,8 +20,8 @@ the same order (tested: byte-identical files). What stays as it was:
   child reads the end of its pipe and exits without finishing the file, which is left as the
   stale ``.partial`` of a dead writer (removed by the next write of the same target).
 - **Errors.** An error in the child (a NaN in ``/control``, a time going back on a topic) is
-  raised in the parent, with its type and message, at the next :meth:`flush` or at
-  :meth:`close`: a few calls after the one that caused it, never lost. Later calls raise it
+  raised in the parent, with its type and message, at a later :meth:`flush` or at
+  :meth:`close`: a few steps after the one that caused it, never lost. Later calls raise it
   again.
 - **Bounded queue.** Camera frames (uint8 arrays) travel through a ring of ``IMAGE_SLOTS``
   shared-memory slots, not through the pipe (a copy into shared memory costs a tenth of a pipe
@@ -57,8 +59,13 @@ _CLOSE = b"close"
 _PIPE_BYTES = 1 << 20  # asked for the data pipe (Linux F_SETPIPE_SZ); the default is 64 KiB
 _F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
 _JOIN_S = 30.0
-IMAGE_SLOTS = 6
+IMAGE_SLOTS = 12
 """Frames in flight between the parent and the child at most."""
+SEND_FRAMES = 4
+"""A batch goes to the child once it holds this many camera frames (four steps of a rendered
+replay: one pipe write and one wake-up of the child per four steps instead of two per step)..."""
+SEND_CALLS = 48
+"""... or this many calls (about four steps of a run without images)."""
 IMAGE_SLOT_BYTES = 1 << 20
 """The largest frame that goes through shared memory (larger ones are pickled)."""
 
@@ -143,6 +150,7 @@ class BackgroundRecorder(RecorderLifecycle):
         self._closed = False
         self._error: BaseException | None = None
         self._batch: list[tuple[str, tuple, dict]] = []
+        self._batch_frames = 0
         self._proc = None
         self._next_slot = 0
         try:
@@ -180,13 +188,21 @@ class BackgroundRecorder(RecorderLifecycle):
     # ------------------------------------------------------------------ life cycle
 
     def flush(self) -> None:
-        """Send the queued calls to the child; raise the child's error, if it has sent one."""
+        """The end of a batch of calls (the run logger calls it after each batch of a step):
+        send the queued calls to the child once they hold ``SEND_FRAMES`` frames or
+        ``SEND_CALLS`` calls, and raise the child's error, if it has sent one."""
         self._check_open()
+        if self._batch_frames >= SEND_FRAMES or len(self._batch) >= SEND_CALLS:
+            self._send_batch()
+
+    def _send_batch(self) -> None:
+        """Send every queued call to the child now (after raising its error, if any)."""
         if self._poller.poll(0):
             self._take_reply()
         if self._batch:
             data = pickle.dumps(self._batch, protocol=pickle.HIGHEST_PROTOCOL)
             self._batch = []
+            self._batch_frames = 0
             self._send(data)
 
     def close(self) -> Path:
@@ -195,7 +211,8 @@ class BackgroundRecorder(RecorderLifecycle):
         if self._closed:
             return self.path
         try:
-            self.flush()
+            self._check_open()
+            self._send_batch()
             self._send(_CLOSE)
             while self._take_reply() != "closed":
                 pass
@@ -276,15 +293,20 @@ class BackgroundRecorder(RecorderLifecycle):
             )
             view[...] = rgb
             rgb = _Shared(slot, rgb.shape)
+            self._batch_frames += 1
         self._batch.append(("image", (t_ns, rgb), kwargs))
 
     def _take_slot(self) -> int:
-        """The next slot of the ring, once the child has freed it (slots are freed in order)."""
-        while not self._free.acquire(timeout=1.0):
-            if self._replies.poll():
-                self._take_reply()
-            if not self._proc.is_alive():
-                raise self._died()
+        """The next slot of the ring, once the child has freed it (slots are freed in order;
+        the queued frames are sent first if every slot is taken, else the child could not free
+        one)."""
+        if not self._free.acquire(block=False):
+            self._send_batch()  # the child frees only the slots of frames it has been sent
+            while not self._free.acquire(timeout=1.0):
+                if self._replies.poll():
+                    self._take_reply()
+                if not self._proc.is_alive():
+                    raise self._died()
         slot = self._next_slot
         self._next_slot = (slot + 1) % IMAGE_SLOTS
         return slot

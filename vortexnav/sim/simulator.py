@@ -577,11 +577,11 @@ class Simulator:
         pos, quat = self._camera_link()
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
         rgba, seg = self._render(pos, rot)
-        ground = rgba[seg == self._ground]
-        colours = np.unique(ground, axis=0)
+        ground = rgba[seg == self._ground]  # (n, 4) uint8
+        colours = np.unique(ground.view(np.uint32).ravel())  # one uint32 per RGBA: a 1-D sort
         if len(colours) == 1:
-            self._ground_rgb = colours[0][:3].copy()
-            self._ground_rgba32 = colours[0].view(np.uint32)[0]
+            self._ground_rgba32 = colours[0]
+            self._ground_rgb = colours[:1].view(np.uint8)[:3].copy()
             p.changeVisualShape(
                 self._ground, -1, rgbaColor=[*GROUND_COLOR[:3], 0.0], physicsClientId=cid
             )
