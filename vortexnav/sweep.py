@@ -801,11 +801,61 @@ def _children_cpu_s() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def _schedule(ex, spec, teach_tasks, runs, world_src, progress) -> list[dict]:
+def _timed(fn, *args):
+    """Worker: ``fn(*args)`` and where and when it ran: (result, span), span = (pid, start,
+    end [s, epoch], CPU [s] of the call). The parent turns the spans into the timeline summary
+    of :func:`task_timeline` (worker start-up, gaps, tail)."""
+    w0, c0 = time.time(), time.process_time()
+    result = fn(*args)
+    return result, (os.getpid(), w0, time.time(), time.process_time() - c0)
+
+
+def task_timeline(spans: list[tuple[int, float, float, float]], t0: float, t1: float) -> dict:
+    """Where a sweep's workers spent its elapsed time, from the tasks' spans (:func:`_timed`)
+    and the engine's start ``t0`` and the last result's arrival ``t1`` [s, epoch]:
+
+    - ``startup_s``: from the engine's start to each worker's first task, mean over workers
+      (interpreter start, imports, the first task's transfer);
+    - ``gaps_s``: time between a worker's tasks, summed over workers (waiting for the parent);
+    - ``tail_s``: from the first worker to run out of tasks to the end of the last task (a
+      worker idle while the last ones run: the batch's tail);
+    - ``busy_s``: the tasks' wall time summed over workers; ``task_cpu_s`` their CPU time;
+    - ``utilisation``: busy / (workers x (t1 - t0)).
+
+    Times of one machine's clock: with a remote Dask cluster they compare clocks of several.
+    """
+    by_pid: dict[int, list[tuple[float, float]]] = {}
+    for pid, a, b, _ in spans:
+        by_pid.setdefault(pid, []).append((a, b))
+    if not by_pid:
+        return {}
+    firsts, lasts, gaps, busy = [], [], 0.0, 0.0
+    for items in by_pid.values():
+        items.sort()
+        firsts.append(items[0][0])
+        lasts.append(items[-1][1])
+        busy += sum(b - a for a, b in items)
+        gaps += sum(max(0.0, n[0] - p[1]) for p, n in itertools.pairwise(items))
+    n = len(by_pid)
+    return {
+        "tasks": len(spans),
+        "workers_seen": n,
+        "startup_s": sum(f - t0 for f in firsts) / n,
+        "gaps_s": gaps,
+        "tail_s": max(lasts) - min(lasts),
+        "busy_s": busy,
+        "task_cpu_s": sum(c for *_, c in spans),
+        "utilisation": busy / (n * (t1 - t0)) if t1 > t0 else None,
+    }
+
+
+def _schedule(ex, spec, teach_tasks, runs, world_src, progress, workers=None, spans=None):
     """Run the teach tasks and the replays on ``ex`` with no barrier between them: each feature
     draw is one task that teaches it and replays its first run (:func:`_teach_and_run`); its
     other runs are submitted as soon as it is taught; runs of a given database start at once.
-    The parent only collects rows (metrics are computed and written by the workers)."""
+    The parent only collects rows (metrics are computed and written by the workers) and each
+    task's span (appended to ``spans``); once fewer tasks are left than the ``workers`` (a core
+    is free: the batch's tail), it imports what the report will need, off the critical path."""
     world_of = {t.db_dir: t.world_file for t in teach_tasks}
     if spec.db is not None:
         world_of[str(spec.db)] = str(spec.world)
@@ -813,32 +863,41 @@ def _schedule(ex, spec, teach_tasks, runs, world_src, progress) -> list[dict]:
     for r in runs:
         by_db.setdefault(r.db_dir, []).append(r)
     rows: list[dict] = []
+    spans = [] if spans is None else spans
     pending: dict[cf.Future, str] = {}
     for t in teach_tasks:
         mine = by_db.get(t.db_dir, [])
-        pending[ex.submit(_teach_and_run, t, world_src, mine[0] if mine else None)] = t.db_dir
+        first = mine[0] if mine else None
+        pending[ex.submit(_timed, _teach_and_run, t, world_src, first)] = t.db_dir
     taught = {t.db_dir for t in teach_tasks}
     for db_dir, mine in by_db.items():
         if db_dir not in taught:
             for r in mine:
-                pending[ex.submit(run_task, r, world_of[db_dir])] = ""
+                pending[ex.submit(_timed, run_task, r, world_of[db_dir])] = ""
+    warmed = workers is None
     with Progress(len(runs), f"sweep {spec.name}", "run", progress) as bar:
         while pending:
             done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for f in done:
                 db_dir = pending.pop(f)
-                result = f.result()  # a teach that fails ends the sweep, as before
+                result, span = f.result()  # a teach that fails ends the sweep, as before
+                spans.append(span)
                 if db_dir:  # a teach (and its first run)
                     _, row = result
                     rest = by_db.get(db_dir, [])[1:]
                     for r in rest:
-                        pending[ex.submit(run_task, r, world_of[db_dir])] = ""
+                        pending[ex.submit(_timed, run_task, r, world_of[db_dir])] = ""
                     if not row:
                         continue
                 else:
                     row = result
                 rows.append(row)
                 bar.update(1)
+            if not warmed and len(pending) < workers:
+                from vortexnav.sweep_report import prepare_report
+
+                prepare_report()
+                warmed = True
     return rows
 
 
@@ -868,7 +927,8 @@ def run_sweep(
         teach_tasks = [t for t in teach_tasks if t.db_dir in needed]
     world_src = spec.world.read_text(encoding="utf-8")
     n_workers = workers or os.cpu_count() or 1
-    t0, cpu0 = time.perf_counter(), _children_cpu_s()
+    spans: list = []
+    t0, cpu0, epoch0 = time.perf_counter(), _children_cpu_s(), time.time()
     with make_executor(engine, workers, address, connect_timeout_s) as ex:
         # nothing is written before the engine is up
         try:
@@ -879,7 +939,10 @@ def run_sweep(
             file = Path(r.scenario_file)
             if out in file.parents and (not file.is_file() or file.read_text() != r.scenario_text):
                 atomic_write_text(file, r.scenario_text)
-        rows = _schedule(ex, spec, teach_tasks, runs, world_src, progress)
+        rows = _schedule(
+            ex, spec, teach_tasks, runs, world_src, progress, None if address else n_workers, spans
+        )
+        epoch1 = time.time()
     elapsed = time.perf_counter() - t0
     cpu = _children_cpu_s() - cpu0 if engine == "local" else None
     rows.sort(key=lambda r: r["run_id"])
@@ -891,6 +954,7 @@ def run_sweep(
         "runs": len(rows),
         "runs_replayed": sum(not r.get("cached") for r in rows),
         "teaches": len(teach_tasks),
+        "timeline": task_timeline(spans, epoch0, epoch1),
     }
     result = SweepResult(out, tuple(rows), timing)
     from vortexnav.sweep_report import write_sweep_outputs

@@ -16,6 +16,19 @@ __all__ = ["plot_distribution", "summarize", "timing_text", "write_sweep_outputs
 log = logging.getLogger(__name__)
 
 
+def prepare_report() -> None:
+    """Import what :func:`write_sweep_outputs` needs (matplotlib, pyarrow when installed): the
+    sweep calls it in its tail, while a core is free, so the report starts at once."""
+    import matplotlib.figure  # noqa: F401
+
+    import vortexnav.evaluate.figures  # noqa: F401
+
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        pass
+
+
 def write_sweep_outputs(result, spec) -> Path:
     """results.csv (+ results.parquet), summary.md, distributions.png under result.out."""
     from matplotlib.figure import Figure
@@ -81,5 +94,13 @@ def timing_text(timing: dict) -> str:
     if cpu is not None and timing["runs_replayed"]:
         line += (
             f"; workers' CPU {cpu:.0f} s ({cpu / timing['runs_replayed']:.2f} s per run replayed)"
+        )
+    tl = timing.get("timeline") or {}
+    if tl:
+        line += (
+            f". Timeline of the {tl['tasks']} tasks on {tl['workers_seen']} worker(s): start-up "
+            f"{tl['startup_s']:.1f} s per worker, gaps between tasks {tl['gaps_s']:.1f} s, tail "
+            f"(a worker out of tasks while the last run) {tl['tail_s']:.1f} s"
+            + (f", utilisation {tl['utilisation']:.2f}" if tl.get("utilisation") else "")
         )
     return f"## Timing\n\n{line}."

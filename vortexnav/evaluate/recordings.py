@@ -11,6 +11,7 @@ import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -29,13 +30,14 @@ from vortexnav.evaluate import (
     load_claims,
     metrics_table,
     paper_scenario,
-    standard_figures,
     write_claims,
     write_metrics,
     write_report,
 )
 from vortexnav.evaluate.behaviour import RunBehaviour, SensorGeometry, activation_spans
-from vortexnav.evaluate.stages import Stage, stage_steps
+
+if TYPE_CHECKING:  # the stages (Fig. 4) and the figures import matplotlib: only when drawn
+    from vortexnav.evaluate.stages import Stage
 
 __all__ = [
     "EvaluationResult",
@@ -165,6 +167,7 @@ def read_stages(run: LoadedRun, steps: Sequence[int], n_keys: int) -> list[Stage
     the core's vortex field, as the replay did)."""
     from vortexnav.core.grid import GridSpec
     from vortexnav.core.vortex import vortex_field
+    from vortexnav.evaluate import stages
     from vortexnav.io.messages import decode_grid
     from vortexnav.io.reader import Recording, decode_jpeg
 
@@ -198,7 +201,7 @@ def read_stages(run: LoadedRun, steps: Sequence[int], n_keys: int) -> list[Stage
         row = control.iloc[s]
         mu = grids[t].astype(float)
         out.append(
-            Stage(
+            stages.Stage(
                 step=s,
                 image=decode_jpeg(images[t]),
                 key_image=decode_jpeg(keys[t]),
@@ -232,6 +235,8 @@ def _fig4_stages(
     )
     if obstacle is None:
         return None
+    from vortexnav.evaluate.stages import stage_steps
+
     try:
         return name, read_stages(run, stage_steps(b, obstacle, len(run.control)), n_keys), obstacle
     except RecordingError as err:  # an old or partial recording: no Fig. 4, said so
@@ -317,6 +322,10 @@ def evaluate(
     first = next(iter(runs.values()))
     world = first.scenario.world
     bar.set_postfix_str("figures")
+    # here, not at the top: matplotlib costs a sweep worker's start-up ~0.4 s, and workers only
+    # compute metrics
+    from vortexnav.evaluate.figures import standard_figures
+
     with bar, atomic_output_dir(out, force=force) as tmp:
         figures = standard_figures(
             tmp,
