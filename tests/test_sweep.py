@@ -92,3 +92,19 @@ def test_failing_run_is_recorded_not_fatal(database, tmp_path):
     r = run_sweep(broken, tmp_path / "out", engine="local", workers=1, progress=False)
     df = r.to_pandas()
     assert (df.status == "failed").all() and df.error.str.contains("database").all()
+
+
+def test_task_timeline_finds_start_up_gaps_and_tail():
+    from vortexnav.sweep import task_timeline
+
+    # worker 1: tasks 1-3 s and 3.5-6 s; worker 2: 2-5 s; engine up at 0, last result at 6
+    spans = [(1, 1.0, 3.0, 1.5), (2, 2.0, 5.0, 2.5), (1, 3.5, 6.0, 2.0)]
+    tl = task_timeline(spans, 0.0, 6.0)
+    assert tl["tasks"] == 3 and tl["workers_seen"] == 2
+    assert tl["startup_s"] == pytest.approx(1.5)  # (1 + 2) / 2
+    assert tl["gaps_s"] == pytest.approx(0.5)
+    assert tl["tail_s"] == pytest.approx(1.0)  # worker 2 idle from 5 to 6
+    assert tl["busy_s"] == pytest.approx(7.5)
+    assert tl["task_cpu_s"] == pytest.approx(6.0)
+    assert tl["utilisation"] == pytest.approx(7.5 / 12)
+    assert task_timeline([], 0.0, 1.0) == {}

@@ -35,7 +35,9 @@ two workers on two cores have no core to spare.
 
 from __future__ import annotations
 
+import copyreg
 import fcntl
+import io
 import mmap
 import multiprocessing
 import os
@@ -94,6 +96,31 @@ FORWARDED = (
     "attachment",
     "write_proto",
 )
+
+
+def _array(data: bytes, dtype: str, shape: tuple[int, ...]) -> np.ndarray:
+    """The child's copy of a pickled array (read-only: the recorder only reads it)."""
+    return np.frombuffer(data, dtype).reshape(shape)
+
+
+def _reduce_array(a: np.ndarray):
+    if a.dtype.hasobject or a.dtype.fields is not None:
+        return a.__reduce__()
+    return _array, (a.tobytes(), a.dtype.str, a.shape)
+
+
+class _BatchPickler(pickle.Pickler):
+    """A pickler whose arrays travel as their bytes, dtype and shape: half the time of
+    numpy's own reduction for the small arrays of a step (a scan, a grid, the transforms)."""
+
+    dispatch_table = copyreg.dispatch_table.copy()
+    dispatch_table[np.ndarray] = _reduce_array
+
+
+def _dumps(batch: list) -> bytes:
+    buf = io.BytesIO()
+    _BatchPickler(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(batch)
+    return buf.getvalue()
 
 
 def background_available() -> bool:
@@ -200,7 +227,7 @@ class BackgroundRecorder(RecorderLifecycle):
         if self._poller.poll(0):
             self._take_reply()
         if self._batch:
-            data = pickle.dumps(self._batch, protocol=pickle.HIGHEST_PROTOCOL)
+            data = _dumps(self._batch)
             self._batch = []
             self._batch_frames = 0
             self._send(data)

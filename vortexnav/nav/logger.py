@@ -154,7 +154,7 @@ class RunLogger:
             if self.feature_decimals is not None:
                 uv, XY = uv.round(self.feature_decimals[0]), XY.round(self.feature_decimals[1])
             features = {
-                "ids": [int(i) for i in feats.ids],
+                "ids": np.asarray(feats.ids, dtype=np.int64).tolist(),
                 "uv_px": uv.ravel().tolist(),
                 "XY": XY.ravel().tolist(),
             }
