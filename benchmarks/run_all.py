@@ -91,6 +91,7 @@ def _vision_supported() -> bool:
 def bench_replay(
     work: Path, vision: str, image_rate_hz: float | None = None, log: str = "full"
 ) -> dict:
+    import vortexnav.replay as replay_mod
     from vortexnav.replay import ReplayOptions, replay
 
     kwargs = {"log": log} if log != "full" else {}
@@ -100,12 +101,30 @@ def bench_replay(
             kwargs["image_rate_hz"] = image_rate_hz
     opts = ReplayOptions(**kwargs)
     out = work / f"A-{vision}{'' if log == 'full' else '-' + log}.mcap"
+    loop = _Timer()
+    drive = replay_mod.drive
+
+    def timed_drive(*a, **k):  # the replay's loop alone (its steps), inside the whole call
+        with loop:
+            return drive(*a, **k)
+
+    replay_mod.drive = timed_drive
     c0 = _children_cpu()
-    with _Timer() as t:
-        r = replay(work / "db", SCEN_A, out, options=opts, force=True, progress=False)
-    t.cpu += _children_cpu() - c0  # the background writer, when there is one
+    try:
+        with _Timer() as t:
+            r = replay(work / "db", SCEN_A, out, options=opts, force=True, progress=False)
+    finally:
+        replay_mod.drive = drive
+    child = _children_cpu() - c0  # the background writer, when there is one
+    main_cpu = t.cpu
+    t.cpu += child
     sim_s = r.steps / RATE_HZ
     return {
+        "loop_ms_per_step": 1000 * loop.wall / r.steps,
+        "loop_cpu_ms_per_step": 1000 * loop.cpu / r.steps,
+        "main_cpu_ms_per_step": 1000 * main_cpu / r.steps,
+        "writer_child_cpu_ms_per_step": 1000 * child / r.steps,
+        "setup_close_s": t.wall - loop.wall,
         "vision": vision,
         "image_rate_hz": image_rate_hz,
         "log": log,
@@ -142,7 +161,9 @@ def bench_render_only(poses: np.ndarray, *, fast: bool) -> dict:
     kw = {"fast_render": fast} if "fast_render" in inspect.signature(Simulator).parameters else {}
     if not fast and not kw:
         return {}
-    with Simulator(scn.world, scn.obstacles, **kw) as sim:
+    with _Timer() as t_setup:  # the scene's set-up, as a replay builds it
+        sim = Simulator(scn.world, scn.obstacles, **kw)
+    with sim:
         t_feat = 0.0
         with _Timer() as t:
             for x, y, th, phi in poses:
@@ -162,6 +183,10 @@ def bench_render_only(poses: np.ndarray, *, fast: bool) -> dict:
         "cpu_ms_per_step": 1000 * t.cpu / n,
         "real_time_factor": n / RATE_HZ / t.wall,
         "features_ms_per_step": 1000 * t_feat / len(poses[::5]),
+        "setup_s": t_setup.wall,
+        "setup_cpu_s": t_setup.cpu,
+        "whole_ms_per_step": 1000 * (t_setup.wall + t.wall) / n,
+        "whole_cpu_ms_per_step": 1000 * (t_setup.cpu + t.cpu) / n,
     }
 
 
@@ -211,6 +236,8 @@ def bench_sweep(work: Path, runs: int, max_time: float, vision: str) -> dict:
             "runs_per_min": 60 * runs / t.wall,
             "children_cpu_s": cpu,
             "utilisation": cpu / (workers * t.wall),
+            "elapsed_s": r.timing.get("elapsed_s"),
+            "timeline": r.timing.get("timeline", {}),
         }
     out["speedup_2_workers"] = out["workers_2"]["runs_per_min"] / out["workers_1"]["runs_per_min"]
     return out
@@ -253,6 +280,22 @@ def bench_d_study(work: Path, draws: int) -> dict:
     return out
 
 
+def _timeline_md(w1: dict, w2: dict, runs: int) -> str:
+    """Where the 2-worker run lost time against half the 1-worker one (the sweep's task
+    timeline): start-up, the tail, and the runs' own CPU time on one and on two busy cores."""
+    t1, t2 = w1.get("timeline") or {}, w2.get("timeline") or {}
+    if not (t1 and t2):
+        return ""
+    c1, c2 = t1["task_cpu_s"] / t1["tasks"], t2["task_cpu_s"] / t2["tasks"]
+    outside = w2["wall_s"] - w2["elapsed_s"]
+    return (
+        f"; {runs} runs of one length, {runs // 2} per worker (no tail but the workers' "
+        f"staggered start): start-up {t1['startup_s']:.2f} / {t2['startup_s']:.2f} s, tail "
+        f"{t2['tail_s']:.2f} s, outside the engine (plan, report) {outside:.2f} s; a run's "
+        f"CPU {c1:.2f} s alone, {c2:.2f} s with both cores busy ({100 * (c2 / c1 - 1):+.1f} %)"
+    )
+
+
 def _md(res: dict) -> str:
     L = []
     m = res["machine"]
@@ -283,6 +326,23 @@ def _md(res: dict) -> str:
                 f"{d.get('real_time_factor', float('nan')):.2f}× |"
             )
     L.append("")
+    ro = res["loops"].get("render only, fast path (capture)")
+    rr = res["replays"][0] if res["replays"] else {}
+    if ro and "loop_ms_per_step" in rr:
+        L.append(
+            "The ratio replay step / render-only step compares the loops: the replay's "
+            f"`drive` loop ({rr['loop_ms_per_step']:.2f} ms/step wall, "
+            f"{rr['loop_cpu_ms_per_step']:.2f} ms CPU of the main process) against the "
+            "capture loop over the same poses with the same camera "
+            f"({ro['ms_per_step']:.2f} ms/step). The whole calls add their set-up: the "
+            f"replay's {rr['setup_close_s']:.2f} s (database, simulator, recorder, closing) "
+            f"against the render-only loop's {ro['setup_s']:.2f} s (the simulator). The "
+            f"background writer's own CPU is {rr['writer_child_cpu_ms_per_step']:.2f} ms/step "
+            "on the other core (in the replay's CPU column above, not in the ratios). The "
+            "definition of the 04:07 UTC run (the replay's whole call over the bare capture "
+            f"loop) gives {rr['ms_per_step'] / ro['ms_per_step']:.2f} here."
+        )
+        L.append("")
     for r in res["replays"]:
         L.append(
             f"### Replay of A, vision `{r['vision']}`"
@@ -324,6 +384,7 @@ def _md(res: dict) -> str:
             f"- sweep (`{sw['vision']}`, {sw['runs']} replays of A, {sw['max_time_s']:g} s "
             f"simulated each): {w1['runs_per_min']:.1f} runs/min on 1 worker, "
             f"{w2['runs_per_min']:.1f} on 2: speed-up **{sw['speedup_2_workers']:.2f}×**"
+            + _timeline_md(w1, w2, sw["runs"])
         )
     d = res.get("d_study")
     if d:
@@ -407,10 +468,17 @@ def main() -> None:
             "cpu": f"{rendered['real_time_factor_cpu']:.2f}×",
         },
         {
-            "check": "replay step / render-only step",
+            "check": "replay step / render-only step (the loops; CPU: the main process)",
             "target": "≤ 1.25",
-            "wall": f"{rendered['ms_per_step'] / ro['ms_per_step']:.2f}",
-            "cpu": f"{rendered['cpu_ms_per_step'] / ro['cpu_ms_per_step']:.2f}",
+            "wall": f"{rendered['loop_ms_per_step'] / ro['ms_per_step']:.2f}",
+            "cpu": f"{rendered['loop_cpu_ms_per_step'] / ro['cpu_ms_per_step']:.2f}",
+        },
+        {
+            "check": "replay / render only, whole calls (each with its scene set-up; CPU: the "
+            "main process)",
+            "target": "≤ 1.25",
+            "wall": f"{rendered['ms_per_step'] / ro['whole_ms_per_step']:.2f}",
+            "cpu": f"{rendered['main_cpu_ms_per_step'] / ro['whole_cpu_ms_per_step']:.2f}",
         },
     ]
     for r in replays[1:]:
