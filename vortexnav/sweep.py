@@ -854,8 +854,9 @@ def _schedule(ex, spec, teach_tasks, runs, world_src, progress, workers=None, sp
     draw is one task that teaches it and replays its first run (:func:`_teach_and_run`); its
     other runs are submitted as soon as it is taught; runs of a given database start at once.
     The parent only collects rows (metrics are computed and written by the workers) and each
-    task's span (appended to ``spans``); once fewer tasks are left than the ``workers`` (a core
-    is free: the batch's tail), it imports what the report will need, off the critical path."""
+    task's span (appended to ``spans``); once a core is free (fewer ``workers`` than cores, or
+    fewer tasks left than workers: the batch's tail), it imports what the report will need,
+    off the critical path."""
     world_of = {t.db_dir: t.world_file for t in teach_tasks}
     if spec.db is not None:
         world_of[str(spec.db)] = str(spec.world)
@@ -875,8 +876,14 @@ def _schedule(ex, spec, teach_tasks, runs, world_src, progress, workers=None, sp
             for r in mine:
                 pending[ex.submit(_timed, run_task, r, world_of[db_dir])] = ""
     warmed = workers is None
+    spare = workers is not None and workers < (os.cpu_count() or 1)  # a core for the parent
     with Progress(len(runs), f"sweep {spec.name}", "run", progress) as bar:
         while pending:
+            if not warmed and (spare or len(pending) < workers):
+                from vortexnav.sweep_report import prepare_report
+
+                prepare_report()
+                warmed = True
             done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for f in done:
                 db_dir = pending.pop(f)
@@ -893,11 +900,6 @@ def _schedule(ex, spec, teach_tasks, runs, world_src, progress, workers=None, sp
                     row = result
                 rows.append(row)
                 bar.update(1)
-            if not warmed and len(pending) < workers:
-                from vortexnav.sweep_report import prepare_report
-
-                prepare_report()
-                warmed = True
     return rows
 
 
