@@ -556,7 +556,7 @@ def standard_figures(
     figure_legend(fig, list(axes.flat)[: len(names)], ncol=ncol)
     n_entries = 6 + 2 * len(names)  # features .. start, then a replay and its end per run
     legend_in = 0.2 * math.ceil(n_entries / ncol) + 0.15  # the legend's height [in]
-    fig.tight_layout(rect=(0.0, legend_in / fig.get_figheight(), 1.0, 1.0))
+    fig.tight_layout(rect=(0.0, legend_in / fig.get_figheight(), 1.0, 1.0), h_pad=2.0)
     save_figure(fig, out_dir, "paths")
     written.append("paths.png")
 
@@ -586,7 +586,7 @@ def standard_figures(
             taught_xy=taught_xy,
             obstacles=_per_run(obstacles, run) or (),
             title=f"Scenario {run}: the robot overtakes the {obstacle} obstacle "
-            "(current and key image; grid μ with the field f; top view)",
+            "(current and key image; grid μ with the field f; top view: f red, camera axis blue)",
             **(
                 {
                     "scanner_range_m": scanner["range_m"],

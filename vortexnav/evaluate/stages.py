@@ -98,10 +98,12 @@ def plot_stage(
     scanner_range_m: float = 3.0,
     scanner_mount_m: float = 0.5,
     view_m: float = 6.0,
+    delta_m: float = 0.7,
 ) -> Sequence[Axes]:
     """Draw one stage on four axes: current image, key image, grid μ with f (robot frame:
     x' right, z' forward, R at the origin), top view (world) with the robot, its scanner reach,
-    the replayed path so far and f."""
+    the replayed path so far, f (red) and the camera's optical axis (blue, from the optical
+    centre C, ``delta_m`` ahead of R, at θ + φ: the pan the text describes)."""
     ax_img, ax_key, ax_grid, ax_top = axes
     ax_img.imshow(stage.image)
     ax_img.set_title(f"current image\ne = {stage.e_px:.0f} px", fontsize=7)
@@ -141,10 +143,21 @@ def plot_stage(
     fx, fz = float(stage.f[0]), float(stage.f[1])
     c, s = math.cos(th), math.sin(th)
     _field_arrow(ax_top, (x, y), (fz * c + fx * s, fz * s - fx * c), 2.0)
+    cx, cy = x + delta_m * c, y + delta_m * s
+    pan = th + float(stage.phi)
+    ax_top.plot(
+        [cx, cx + 3.0 * math.cos(pan)],
+        [cy, cy + 3.0 * math.sin(pan)],
+        color="royalblue",
+        linewidth=1.2,
+        zorder=6,
+    )
     ax_top.set_xlim(x - view_m, x + view_m)
     ax_top.set_ylim(y - view_m, y + view_m)
     ax_top.set_aspect("equal", adjustable="box")
     ax_top.tick_params(labelsize=6)
+    ax_top.set_xlabel("x [m]", fontsize=7)
+    ax_top.set_ylabel("y [m]", fontsize=7)
     ax_top.set_title(f"iteration {stage.step}, φ = {stage.phi:+.2f} rad", fontsize=7)
     return axes
 
@@ -164,12 +177,12 @@ def stages_figure(
         3,
         2 * n,
         height_ratios=[1.0, 1.35, 1.9],
-        hspace=0.28,
+        hspace=0.4,
         wspace=0.12,
         left=0.04,
         right=0.99,
         top=0.9,
-        bottom=0.04,
+        bottom=0.06,
     )
     for i, st in enumerate(stages):
         axes = [

@@ -159,7 +159,8 @@ def line(s: dict) -> str:
 
 def table() -> None:
     rows = [
-        "| tag | world (outside, inside: count, m; height m; FOV; loop) | scenarios | spacing [m] "
+        "| tag | world (outside, inside: count, m; height m; FOV; loop; features' seed) "
+        "| scenarios | spacing [m] "
         "| vision | claims held | A | B | C | D |",
         "| --- | --- | --- | ---: | --- | ---: | --- | --- | --- | --- |",
     ]
@@ -167,6 +168,7 @@ def table() -> None:
         s = json.loads(f.read_text())
         w = s["world"]
         loop = "clockwise" if w["cw"] else "counter-clockwise"
+        seed = re.search(r"^seed = (\d+)", (f.parent / "world.toml").read_text(), flags=re.M)
         sc = s["scenarios"] + "".join(f" {x}" for x in (s["base"], s["override"]) if x)
         cells = [
             f"{r['held']}/{r['total']}, ē {r['e_mean_px']:.1f}, Δ {r['delta_cm']:.0f}, "
@@ -176,7 +178,8 @@ def table() -> None:
             for r in (s["runs"].get(k) for k in "ABCD")
         ]
         rows.append(
-            f"| {s['tag']} | {w['outside']}; {w['inside']}; {w['height']}; {w['hfov']:g}°; {loop} "
+            f"| {s['tag']} | {w['outside']}; {w['inside']}; {w['height']}; {w['hfov']:g}°; {loop}; "
+            f"{seed.group(1)} "
             f"| {sc} | {s['spacing_m']:.3f} | {s['vision']} | {s['held']}/{s['total']} | "
             + " | ".join(cells)
             + " |"
