@@ -225,3 +225,60 @@ def test_with_no_mapped_features_the_law_is_the_papers():
     cmd, extra = task.command(obs, 1, None, err, av, 0.0, Params())
     assert not extra["lateral_valid"] and extra["lateral_sigma"] == 0.0
     assert tuple(cmd) == tuple(closed_form_law(0.05, -0.02, 0.1, 0.1, 0.0, Params(), H=0.3))
+
+
+def test_the_last_key_is_reached_only_at_its_normal_line():
+    """Revision 2 (home): at the last key image a valid pose alone decides, so the image test
+    cannot end the run early; elsewhere, or without a valid pose, the task defers (None)."""
+    from vortexnav.nav.primary import LateralTask, PaperTask
+
+    rng = np.random.default_rng(5)
+    db, pts = _straight_db(rng)
+    task = LateralTask(db, Params())
+    last = len(db.keys) - 1
+    before = (last * 1.9 - 2.2, -0.2, 0.0)  # 2.2 m before home (the revision-1 failures)
+    assert task.decides(_observation(pts, before, 0.0, 1), last, False) is False
+    assert task.decides(_observation(pts, before, 0.0, 2), last - 1, True) is None
+    after = (last * 1.9 + 0.05, -0.2, 0.0)
+    assert task.decides(_observation(pts, after, 0.0, 3), last, False) is True
+    assert task.decides(_observation(pts[:0], after, 0.0, 4), last, False) is None  # no pose
+    assert PaperTask().decides(_observation(pts, after, 0.0, 5), last, False) is None
+
+
+def test_a_navigator_with_the_lateral_task_ignores_the_image_test_at_the_last_key():
+    from types import SimpleNamespace
+
+    from vortexnav.nav.navigator import Navigator
+    from vortexnav.nav.primary import LateralTask
+    from vortexnav.nav.switching import Decision
+
+    rng = np.random.default_rng(5)
+    db, pts = _straight_db(rng)
+    last = len(db.keys) - 1
+
+    class Always:  # a switching rule whose image test always fires
+        name, summary = "always", "always reached"
+
+        def update(self, step):
+            return Decision(True)
+
+        def reset(self):
+            pass
+
+    nav = Navigator(db, Params(), switch_rule=Always(), primary=LateralTask(db, Params()))
+    nav.key_index = last
+    scan = SimpleNamespace(points_robot=np.zeros((0, 2)))
+
+    def obs(pose, t):
+        o = _observation(pts, pose, 0.0, t)
+        return SimpleNamespace(features=o.features, phi=0.0, t_ns=t, scan=scan)
+
+    class Front:
+        def match(self, ob, key):
+            from vortexnav.nav.types import ImageError
+
+            return SimpleNamespace(error=lambda: ImageError(0.0, 0.0, 5.0, 10), info={})
+
+    nav.frontend = Front()
+    assert not nav.step(obs((last * 1.9 - 2.2, -0.2, 0.0), 1)).done
+    assert nav.step(obs((last * 1.9 + 0.05, -0.2, 0.0), 2)).done

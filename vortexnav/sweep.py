@@ -175,7 +175,8 @@ def run_identity(
 ) -> str:
     """SHA-256 over everything that determines a run's result: the scenario and world file
     contents, every controller parameter (the defaults included), the time limit, the seeds,
-    the avoidance flag, the switch rule, the safety stop (when on), the vision mode and image
+    the avoidance flag, the switch rule, the safety stop (when on), the primary task and its
+    revision (when not the paper's), the vision mode and image
     rate, the log level (when light: the recording differs), the database content (its
     checksum, or for a taught one the world it is taught in) and the package version."""
     from vortexnav import __version__
@@ -198,6 +199,11 @@ def run_identity(
         identity["safety_stop"] = True
     if primary != "paper":  # likewise
         identity["primary"] = primary
+        from vortexnav.nav.primary import PRIMARY_TASKS
+
+        revision = getattr(PRIMARY_TASKS.get(primary), "revision", 1)
+        if revision > 1:  # a changed variant is a new run (its old results are not reused)
+            identity["primary_revision"] = revision
     if log != "full":  # the recording differs (the result does not): a run of its own
         identity["log"] = log
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)

@@ -35,8 +35,10 @@ class Navigator:
             v_hat in law (13) down to 0 when the way is not free; None (the paper) by default.
         primary: an opt-in primary task (:mod:`vortexnav.nav.primary`, e.g. ``LateralTask``)
             computing the command instead of law (13), whose ``passed(obs, index)`` may also
-            declare the key image reached; None (the paper's s1 = [X, integral of v] with
-            law (13), and the switching rule alone) by default.
+            declare the key image reached, and whose ``decides(obs, index, has_next)``, when
+            not None, alone decides it (the switching rule's test is then ignored); None (the
+            paper's s1 = [X, integral of v] with law (13), and the switching rule alone) by
+            default.
     """
 
     def __init__(
@@ -85,12 +87,12 @@ class Navigator:
         decision = self.switch_rule.update(
             SwitchStep(matches, error, has_next, error_next, error_at, p.dt)
         )
-        if (
-            self.primary is not None
-            and not (decision.reached or decision.fallback)
-            and self.primary.passed(obs, index)
-        ):
-            decision = Decision(True)  # the primary task's own test (lateral: pose past key)
+        if self.primary is not None:
+            own = self.primary.decides(obs, index, has_next)
+            if own is not None:  # the primary task's test alone (lateral: home at the last key)
+                decision = Decision(own)
+            elif not (decision.reached or decision.fallback) and self.primary.passed(obs, index):
+                decision = Decision(True)  # the primary task's own test (lateral: pose past key)
         av = self.avoidance.update(obs.scan.points_robot)
         law_params, extra = p, dict(matches.info)
         if self.safety is not None:

@@ -45,6 +45,7 @@ class PaperTask:
     """Section IV-A: s1 = [X, integral of v], law (13)."""
 
     name: ClassVar[str] = "paper"
+    revision: ClassVar[int] = 1
     summary: ClassVar[str] = "the paper: s1 = [X, integral of v], law (13)"
 
     def __init__(self, db=None, params=None) -> None:
@@ -52,6 +53,9 @@ class PaperTask:
 
     def passed(self, obs: Observation, index: int) -> bool:
         return False
+
+    def decides(self, obs: Observation, index: int, has_next: bool) -> bool | None:
+        return None
 
     def command(
         self,
@@ -76,7 +80,9 @@ class LateralTask:
     at the last estimate, or at the key pose), and the offset l and heading dtheta to the key's
     line (through the key pose along its heading). The key image is also reached (besides the
     switching rule's test) once the pose crosses the line through the key normal to it
-    (:meth:`passed`), as the visual-memory controllers switch. With no valid pose
+    (:meth:`passed`), as the visual-memory controllers switch; the last key image is reached
+    only so while the pose is valid (:meth:`decides`: home at the last key pose). With no
+    valid pose
     (fewer than 4 mapped points, residual above ``MAX_RMS``, a pose more than ``MAX_JUMP_M``
     from the key) sigma = dtheta = 0, which is law (13) exactly. Logs ``lateral_sigma``,
     ``lateral_dtheta``, ``lateral_valid``, ``lateral_n`` in ``/control`` (the recording's
@@ -84,6 +90,9 @@ class LateralTask:
     """
 
     name: ClassVar[str] = "lateral"
+    #: 2: the last key image is reached at its normal line only (:meth:`decides`); 1 (before)
+    #: let the switching rule's image test end the run there too. Part of a run's identity.
+    revision: ClassVar[int] = 2
     summary: ClassVar[str] = (
         "s1 = [X - k sigma, integral of v], sigma the offset from the key's line over z, "
         f"by resection against the neighbouring key images (k = {LATERAL_GAIN:g})"
@@ -160,6 +169,25 @@ class LateralTask:
         pose, _ = self._pose(obs, index)
         if pose is None:
             return False
+        return key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2] > 0.0
+
+    def decides(self, obs: Observation, index: int, has_next: bool) -> bool | None:
+        """Home at the last key pose: at the last key image (``has_next`` false) with a valid
+        resected pose, the key image is reached exactly when :meth:`passed` (the pose crosses
+        the key's normal line), and the switching rule's image test does not count; None
+        (the rule's test or :meth:`passed`) otherwise.
+
+        Why: the last key image is where the run ends and where Delta is measured. While the
+        lateral term turns the robot back onto the key's line, e falls slowly on the final
+        straight and a heading correction can make it rise by a few hundredths of a pixel
+        just under tau, 2.2 m before the key (3 of 250 two-box layouts in revision 1 ended
+        2.2-2.3 m from home that way). At any other key image an early switch only hands
+        over to the next key image, so the paper's test is kept there."""
+        if has_next:
+            return None
+        pose, _ = self._pose(obs, index)
+        if pose is None:
+            return None
         return key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2] > 0.0
 
     def command(
