@@ -25,6 +25,13 @@ A sweep file (TOML)::
     size_y = [0.4, 1.0]
     offset_m = [-0.3, 0.3]                    # lateral offset of the centre from the path [m]
     seed = 0
+    # kind = "boxes"                          # or "wall", "slalom", "gate": vortexnav.layouts
+    # prefix = "random"                       # scenario names: random-0000, random-0001, ...
+    # start = 0                               # the first layout (a study split into jobs)
+
+``[[random_obstacles]]`` (an array of such tables) gives several groups of layouts, each with
+its own kind, seed and ``prefix`` (distinct prefixes), e.g. walls, slaloms and gates in one
+study (``sweeps/variants-random-1000.toml``). A group's layouts depend only on its own table.
 
 Each replay is one task that writes ``<out>/runs/<run_id>/replay.mcap`` and ``metrics.json``.
 Re-running a sweep skips the runs whose metrics file exists and whose recording still has the
@@ -55,11 +62,10 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from vortexnav.errors import ConfigError, OutputError, VortexnavError
 from vortexnav.io.atomic import atomic_write_text, check_not_input
 from vortexnav.io.reader import file_sha256
+from vortexnav.layouts import KINDS, RandomObstacles, layout_boxes, scenario_text
 from vortexnav.nav.logger import LOG_LEVELS
 from vortexnav.nav.switching import SWITCH_RULES
 from vortexnav.progress import Progress, ProgressMode
@@ -85,18 +91,21 @@ _TOP_KEYS = {
     "params",
     "random_obstacles",
 }
-_RANDOM_KEYS = {"count", "boxes", "size_x", "size_y", "size_z", "offset_m", "seed"}
-
-
-@dataclass(frozen=True)
-class RandomObstacles:
-    count: int = 0
-    boxes: int = 1
-    size_x: tuple[float, float] = (0.8, 2.0)
-    size_y: tuple[float, float] = (0.4, 1.0)
-    size_z: tuple[float, float] = (1.0, 1.0)
-    offset_m: tuple[float, float] = (-0.3, 0.3)
-    seed: int = 0
+_RANDOM_KEYS = {
+    "count",
+    "boxes",
+    "boxes_max",
+    "size_x",
+    "size_y",
+    "size_z",
+    "offset_m",
+    "spacing_m",
+    "gap_m",
+    "seed",
+    "kind",
+    "prefix",
+    "start",
+}
 
 
 @dataclass(frozen=True)
@@ -110,7 +119,7 @@ class SweepSpec:
     avoidance: tuple[bool, ...] = (True,)
     max_time_s: float | None = None
     params: tuple[tuple[str, tuple[float, ...]], ...] = ()
-    random_obstacles: RandomObstacles = RandomObstacles()
+    random_obstacles: tuple[RandomObstacles, ...] = ()  # groups of random layouts
     db: Path | None = None
     switch_rules: tuple[str, ...] = ("raw",)
     vision: str = "rendered"
@@ -235,6 +244,40 @@ def _band(file: Path, key: str, value: Any) -> tuple[float, float]:
     return float(value[0]), float(value[1])
 
 
+def _random_group(file: Path, where: str, raw: dict) -> RandomObstacles:
+    """One ``[random_obstacles]`` table (unknown keys are errors)."""
+    bad = set(raw) - _RANDOM_KEYS
+    if bad:
+        raise _fail(file, f"{where}.{sorted(bad)[0]}", "unknown key")
+    kw: dict[str, Any] = {}
+    for key in ("count", "boxes", "boxes_max", "seed", "start"):
+        if key in raw:
+            v = raw[key]
+            if not isinstance(v, int) or isinstance(v, bool) or v < (key in ("count", "boxes")):
+                raise _fail(file, f"{where}.{key}", f"bad integer {v!r}")
+            kw[key] = v
+    for key in ("size_x", "size_y", "size_z", "offset_m", "spacing_m", "gap_m"):
+        if key in raw:
+            kw[key] = _band(file, f"{where}.{key}", raw[key])
+            if key != "offset_m" and kw[key][0] <= 0:
+                raise _fail(file, f"{where}.{key}", "sizes must be > 0")
+    if "kind" in raw and raw["kind"] not in KINDS:
+        raise _fail(
+            file, f"{where}.kind", f"expected one of {', '.join(KINDS)}, got {raw['kind']!r}"
+        )
+    if "prefix" in raw and not (
+        isinstance(raw["prefix"], str) and re.fullmatch(r"[A-Za-z0-9_.]+", raw["prefix"])
+    ):
+        raise _fail(file, f"{where}.prefix", f"expected a plain name, got {raw['prefix']!r}")
+    kw.update({k: raw[k] for k in ("kind", "prefix") if k in raw})
+    ro = RandomObstacles(**kw)
+    if ro.kind == "boxes" and ro.boxes > 5:
+        raise _fail(file, f"{where}.boxes", "at most 5 (one per fifth of the loop)")
+    if ro.kind == "slalom" and ro.boxes < 2:
+        raise _fail(file, f"{where}.boxes", "a slalom needs at least 2 boxes")
+    return ro
+
+
 def load_sweep(path: str | Path) -> SweepSpec:
     """Read and validate a sweep file (unknown keys are errors)."""
     file = Path(path)
@@ -295,27 +338,19 @@ def load_sweep(path: str | Path) -> SweepSpec:
             except VortexnavError as err:
                 raise _fail(file, f"params.{key}", str(err)) from None
         params.append((key, tuple(float(v) for v in values)))
-    ro = RandomObstacles()
+    ro: tuple[RandomObstacles, ...] = ()
     if "random_obstacles" in data:
         raw = data["random_obstacles"]
-        if not isinstance(raw, dict):
-            raise _fail(file, "random_obstacles", "expected a table")
-        bad = set(raw) - _RANDOM_KEYS
-        if bad:
-            raise _fail(file, f"random_obstacles.{sorted(bad)[0]}", "unknown key")
-        kw: dict[str, Any] = {}
-        for key in ("count", "boxes", "seed"):
-            if key in raw:
-                v = raw[key]
-                if not isinstance(v, int) or isinstance(v, bool) or v < (key != "seed"):
-                    raise _fail(file, f"random_obstacles.{key}", f"bad integer {v!r}")
-                kw[key] = v
-        for key in ("size_x", "size_y", "size_z", "offset_m"):
-            if key in raw:
-                kw[key] = _band(file, f"random_obstacles.{key}", raw[key])
-                if key != "offset_m" and kw[key][0] <= 0:
-                    raise _fail(file, f"random_obstacles.{key}", "sizes must be > 0")
-        ro = RandomObstacles(**kw)
+        if isinstance(raw, dict):
+            ro = (_random_group(file, "random_obstacles", raw),)
+        elif isinstance(raw, list) and raw and all(isinstance(g, dict) for g in raw):
+            ro = tuple(_random_group(file, f"random_obstacles[{k}]", g) for k, g in enumerate(raw))
+        else:
+            raise _fail(file, "random_obstacles", "expected a table or an array of tables")
+        prefixes = [g.prefix for g in ro]
+        dup = sorted({p for p in prefixes if prefixes.count(p) > 1})
+        if dup:
+            raise _fail(file, "random_obstacles", f"prefix {dup[0]!r} used by two groups")
     db = None
     if "db" in data:
         if not isinstance(data["db"], str):
@@ -408,34 +443,18 @@ def world_text_with_seed(text: str, seed: int) -> str:
 
 
 def _random_scenarios(spec: SweepSpec) -> Iterator[tuple[str, str]]:
-    """(name, scenario TOML text) of the random-obstacle scenarios (world path: the sweep's)."""
-    from vortexnav.world import load_world, obstacle_on_path
+    """(name, scenario TOML text) of the random-obstacle scenarios of every group
+    (:mod:`vortexnav.layouts`; world path: the sweep's)."""
+    from vortexnav.world import load_world
 
-    ro = spec.random_obstacles
-    if ro.count == 0:
+    if not any(g.count for g in spec.random_obstacles):
         return
-    path = load_world(spec.world).path
-    rng = np.random.default_rng(ro.seed)
-    for i in range(ro.count):
-        lines = [f'name = "random-{i:04d}"', f'world = "{spec.world.as_posix()}"']
-        # boxes on distinct fifths of the loop, away from the start (the first 5 m)
-        slots = rng.permutation(5)[: ro.boxes]
-        for b, slot in enumerate(slots):
-            s = 5.0 + (slot + rng.uniform(0.1, 0.9)) * (path.length - 10.0) / 5
-            off = rng.uniform(*ro.offset_m)
-            yaw_to_path = 90.0 + rng.uniform(-45.0, 45.0)
-            size = (rng.uniform(*ro.size_x), rng.uniform(*ro.size_y), rng.uniform(*ro.size_z))
-            ob = obstacle_on_path(
-                path, f"box{b}", s, size, lateral=off, yaw_to_path_deg=yaw_to_path
-            )
-            lines += [
-                "[[obstacles]]",
-                f'name = "{ob.name}"',
-                f"center = [{ob.center[0]:.4f}, {ob.center[1]:.4f}]",
-                f"size = [{size[0]:.3f}, {size[1]:.3f}, {size[2]:.3f}]",
-                f"yaw_deg = {ob.yaw_deg:.3f}",
-            ]
-        yield f"random-{i:04d}", "\n".join(lines) + "\n"
+    world = load_world(spec.world)
+    half_width = world.robot.body_size[1] / 2
+    for ro in spec.random_obstacles:
+        for i, boxes in enumerate(layout_boxes(world.path, ro, half_width), start=ro.start):
+            name = f"{ro.prefix}-{i:04d}"
+            yield name, scenario_text(name, spec.world.as_posix(), boxes)
 
 
 def _database_identity(spec: SweepSpec, world_text: str) -> str:

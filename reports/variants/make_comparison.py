@@ -4,15 +4,27 @@
     vortexnav sweep --spec sweeps/variants-d-10.toml --out runs/variants-d-10
     python reports/variants/make_comparison.py runs/variants-abcd runs/variants-d-10
 
-Each sweep's results.csv is copied to reports/variants/<name>/results.csv (the name is the
-sweep folder's), with ``success.png`` (success per method, 95 % Wilson intervals) and
-``failures.png`` (a top view: where each failed run lost its way, i.e. its pose when it reached
-its last key image, and where it ended).
+A study is one sweep folder, or ``NAME=DIR[,DIR...]``: the rows of several folders put together
+(e.g. the paper's rows of D-1000 from a run of ``sweeps/paper-d-minimum-1000.toml`` beside the
+variant's rows from ``sweeps/variants-d-1000.toml``)::
+
+    python reports/variants/make_comparison.py \
+        variants-d-1000=runs/variants-d-1000-lateral,runs/paper-d-minimum-1000
+
+Rows are matched by their layout (scenario name) and feature draw (feature seed); rows of one
+layout and draw must agree on the run configuration (vision mode, image rate, time limit,
+parameters, replay seed, avoidance, the obstacles of the scenario, the world the database was
+taught in), else the script stops and names the difference. A run present in two folders
+(same method, layout and draw) is taken once, and its metrics must agree.
+
+Each study's rows are written to reports/variants/<name>/results.csv, with ``success.png``
+(success per method, 95 % Wilson intervals) and ``failures.png`` (a top view: where each failed
+run lost its way, i.e. its pose when it reached its last key image, and where it ended).
 """
 
 from __future__ import annotations
 
-import shutil
+import json
 import sys
 from pathlib import Path
 
@@ -40,19 +52,17 @@ def plot_success(ax, table: pd.DataFrame, title: str) -> None:
     ax.grid(axis="x", alpha=0.3)
 
 
-def failure_locations(sweep: Path, results: pd.DataFrame) -> pd.DataFrame:
+def failure_locations(results: pd.DataFrame) -> pd.DataFrame:
     """One row per unsuccessful run: method, run id, where it reached its last key image
     (x_lost, y_lost) and its final position (x_end, y_end) [m], read from its recording."""
     from vortexnav.io.reader import Recording
 
     df = results.copy()
     df["method"] = methods_of(df)
-    ok = df["status"].eq("ok") & df["completed"].astype(str).str.lower().eq("true")
-    ok &= pd.to_numeric(df["collisions"], errors="coerce").fillna(0).eq(0)
-    ok &= pd.to_numeric(df["delta_cm"], errors="coerce") <= HOME_CM
+    ok = summarize_success(df, HOME_CM)
     rows = []
     for r in df[~ok].itertuples():
-        mcap = sweep / "runs" / r.run_id / "replay.mcap"
+        mcap = Path(r.sweep_dir) / "runs" / r.run_id / "replay.mcap"
         if not mcap.is_file():
             continue
         c = Recording.open(mcap).control_frame()
@@ -81,20 +91,95 @@ def plot_failures(ax, path_xy, fails: pd.DataFrame, methods: list[str], title: s
     ax.legend(fontsize=7, loc="best")
 
 
-def layouts(sweep: Path, path_xy, half_width: float) -> pd.DataFrame:
-    """Per random layout of a sweep (its scenarios/ folder): blocks, passable
-    (:func:`vortexnav.variants_report.layout_check`)."""
+def layouts(results: pd.DataFrame, path_xy, half_width: float) -> pd.DataFrame:
+    """Per layout of a study (the scenario text each run replayed: generated or written by a
+    user): blocks, passable (:func:`vortexnav.variants_report.layout_check`)."""
     import math
     import tomllib
 
     from vortexnav.variants_report import layout_check
 
     rows = []
-    for f in sorted((sweep / "scenarios").glob("*.toml")):
-        obs = tomllib.loads(f.read_text())["obstacles"]
-        boxes = [(o["center"], o["size"][:2], math.radians(o["yaw_deg"])) for o in obs]
-        rows.append((f.stem, *layout_check(path_xy, boxes, half_width)))
+    for name, text in results.groupby("scenario")["scenario_text"].first().items():
+        obs = tomllib.loads(text).get("obstacles", [])
+        boxes = [(o["center"], o["size"][:2], math.radians(o.get("yaw_deg", 0.0))) for o in obs]
+        rows.append((name, *layout_check(path_xy, boxes, half_width)))
     return pd.DataFrame(rows, columns=["scenario", "blocks", "passable"])
+
+
+CONFIG = ("vision", "image_rate_hz", "max_time_s", "params", "seed", "avoidance")
+
+
+def _obstacles(text: str) -> str:
+    """The obstacles of a scenario text, canonical (its world path left out)."""
+    import tomllib
+
+    return json.dumps(tomllib.loads(text).get("obstacles", []), sort_keys=True)
+
+
+def load_study(dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
+    """The rows of ``dirs`` put together (see the module docstring), with ``sweep_dir``,
+    ``scenario_text`` and ``config`` columns; and what was checked (rows per folder,
+    duplicates)."""
+    from vortexnav.database import load_database
+    from vortexnav.variants_report import methods_of
+
+    frames, world_of = [], {}
+    for d in dirs:
+        df = pd.read_csv(d / "results.csv")
+        texts, configs = [], []
+        for r in df.itertuples():
+            task = json.loads((d / "runs" / r.run_id / "metrics.json").read_text())["task"]
+            db = task["db_dir"]
+            if db not in world_of:
+                world_of[db] = load_database(db).world_sha256
+            conf = {k: task.get(k) for k in CONFIG}
+            conf["obstacles"] = _obstacles(task["scenario_text"])
+            conf["world_sha256"] = world_of[db]
+            texts.append(task["scenario_text"])
+            configs.append(json.dumps(conf, sort_keys=True))
+        df["sweep_dir"] = str(d)
+        df["scenario_text"] = texts
+        df["config"] = configs
+        frames.append(df)
+    rows = pd.concat(frames, ignore_index=True)
+    rows["method"] = methods_of(rows)
+    rows["draw"] = rows["feature_seed"].fillna(-1).astype(int)
+    for (scen, draw), g in rows.groupby(["scenario", "draw"]):
+        if g["config"].nunique() > 1:
+            a, b = (json.loads(c) for c in g["config"].unique()[:2])
+            diff = sorted(k for k in a if a[k] != b.get(k))
+            raise SystemExit(
+                f"layout {scen}, feature draw {draw}: the folders' runs differ in {diff} "
+                f"({', '.join(sorted(set(g.sweep_dir)))})"
+            )
+    key = ["method", "scenario", "draw"]
+    dup = rows[rows.duplicated(key, keep=False)]
+    for _, g in dup.groupby(key):
+        same = g[["completed", "collisions", "key_images_reached", "steps"]].astype(str)
+        if len(same.drop_duplicates()) > 1:
+            raise SystemExit(f"run {tuple(g.iloc[0][key])}: two folders give different metrics")
+    checked = {
+        "rows": {str(d): int((rows.sweep_dir == str(d)).sum()) for d in dirs},
+        "duplicates": int(rows.duplicated(key).sum()),
+    }
+    return rows.drop_duplicates(key).reset_index(drop=True), checked
+
+
+def by_kind(rows: pd.DataFrame) -> pd.DataFrame:
+    """Success per method and layout kind (the scenario name's prefix: random, wall, ...)."""
+    from vortexnav.variants_report import summarize
+
+    out = []
+    kinds = rows["scenario"].str.rsplit("-", n=1).str[0]
+    for kind, g in rows.groupby(kinds, sort=False):
+        t = summarize(g.drop(columns=["method"]))
+        for r in t.itertuples():
+            out.append((kind, r.method, f"{r.success} / {r.runs}",
+                        f"{100 * r.wilson_lo:.1f}–{100 * r.wilson_hi:.1f} %",
+                        f"{100 * r.collision_rate:.1f} %", r.completed_far))  # fmt: skip
+    cols = ["kind", "method", "success", "95 % Wilson", "collision rate", "completed far"]
+    return pd.DataFrame(out, columns=cols)
 
 
 def table_md(df: pd.DataFrame) -> str:
@@ -108,61 +193,98 @@ def table_md(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def main(sweeps: list[str]) -> None:
+PER_RUN = [
+    "scenario",
+    "feature_seed",
+    "completed",
+    "stop_reason",
+    "key_images_reached",
+    "collisions",
+    "e_mean_px",
+    "delta_cm",
+    "path_dev_mean_m",
+]
+EVERY_RUN_UP_TO = 100  # larger studies list their unsuccessful runs only
+
+
+def parse_study(arg: str) -> tuple[str, list[Path]]:
+    """``DIR`` (named after the folder) or ``NAME=DIR[,DIR...]``."""
+    if "=" in arg:
+        name, dirs = arg.split("=", 1)
+        return name, [Path(d) for d in dirs.split(",") if d]
+    return Path(arg).name, [Path(arg)]
+
+
+def main(args: list[str]) -> None:
     from vortexnav import resources
     from vortexnav.world import load_world
+
+    global HERE
+    if args[:1] == ["--out"]:  # elsewhere than reports/variants (a trial)
+        HERE, args = Path(args[1]), args[2:]
+        HERE.mkdir(parents=True, exist_ok=True)
 
     world = load_world(resources.default_world())
     path_xy = world.path.points
     half_width = world.robot.body_size[1] / 2
-    studies, per, checks = {}, {}, {}
-    for d in map(Path, sweeps):
-        name = d.name
-        results = pd.read_csv(d / "results.csv")
+    studies, per, checks, sources, kinds = {}, {}, {}, {}, {}
+    for arg in args:
+        name, dirs = parse_study(arg)
+        rows, checked = load_study(dirs)
+        sources[name] = checked
         (HERE / name).mkdir(exist_ok=True)
-        shutil.copyfile(d / "results.csv", HERE / name / "results.csv")
+        drop = ["config", "scenario_text", "draw", "method"]
+        rows.drop(columns=drop).to_csv(HERE / name / "results.csv", index=False)
+        results = rows.drop(columns=["method"])
         table = summarize(results)
         studies[name] = table
         fig, ax = plt.subplots(figsize=(6, 0.6 * len(table) + 1.2))
-        plot_success(ax, table, name)
+        plot_success(ax, table, f"{name} ({rows.groupby('method').size().max()} runs a method)")
         fig.tight_layout()
         fig.savefig(HERE / name / "success.png", dpi=110)
         plt.close(fig)
-        if (d / "scenarios").is_dir():
-            lay = layouts(d, path_xy, half_width)
-            lay = lay[lay.scenario.isin(set(results.scenario))]
+        if rows["scenario"].nunique() > 4:  # random layouts: check them, and count per kind
+            lay = layouts(rows, path_xy, half_width)
             checks[name] = (len(lay), int(lay.blocks.sum()), int(lay.passable.sum()))
-        fails = failure_locations(d, results)
+            kinds[name] = by_kind(rows)
+        fails = failure_locations(results)
         fig, ax = plt.subplots(figsize=(7, 5))
         plot_failures(ax, path_xy, fails, list(table["method"]), name)
         fig.tight_layout()
         fig.savefig(HERE / name / "failures.png", dpi=110)
         plt.close(fig)
-        per[name] = per_run(
-            results,
-            [
-                "scenario",
-                "feature_seed",
-                "completed",
-                "stop_reason",
-                "key_images_reached",
-                "collisions",
-                "e_mean_px",
-                "delta_cm",
-                "path_dev_mean_m",
-            ],
-        )
+        shown = results
+        if len(results) > EVERY_RUN_UP_TO:
+            s = summarize_success(results, HOME_CM)
+            shown = results[~s.to_numpy()]
+        per[name] = per_run(shown, PER_RUN)
     text = ["<!-- written by make_comparison.py -->", markdown(studies)]
+    for name, checked in sources.items():
+        folders = "; ".join(f"`{d}` {n} rows" for d, n in checked["rows"].items())
+        text += [f"{name}: {folders}; {checked['duplicates']} runs in two folders (equal).", ""]
     for name, (n, blocks, passable) in checks.items():
         text += [
             f"{name}: {n} layouts, {blocks} block the taught path (a box within the robot's "
             f"half width {half_width:g} m of it), {passable} passable (a free way at least "
             f"{2 * half_width + 0.2:g} m wide beside the boxes within 4 m of the path).",
             "",
+            f"#### {name}: by layout kind",
+            "",
+            table_md(kinds[name]),
+            "",
         ]
     for name, df in per.items():
-        text += [f"#### {name}: every run", "", table_md(df), ""]
+        what = "every run" if len(studies[name]) and len(df) == studies[name].runs.sum() else (
+            "the unsuccessful runs")  # fmt: skip
+        text += [f"#### {name}: {what}", "", table_md(df), ""]
     (HERE / "comparison-tables.md").write_text("\n".join(text) + "\n")
+
+
+def summarize_success(results: pd.DataFrame, home_cm: float) -> pd.Series:
+    """Per row: a success (completed, no collision step, within ``home_cm`` of home)."""
+    ok = results["status"].eq("ok") & results["completed"].astype(str).str.lower().eq("true")
+    ok &= pd.to_numeric(results["collisions"], errors="coerce").fillna(0).eq(0)
+    return ok & (pd.to_numeric(results["delta_cm"], errors="coerce") <= home_cm)
 
 
 if __name__ == "__main__":

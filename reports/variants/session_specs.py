@@ -1,0 +1,96 @@
+"""Write the sweep files this session ran: a shipped study restricted to some primary tasks,
+layout groups and counts (same runs, same run ids as the shipped spec's: a run's identity does
+not depend on the spec file), so two jobs of one worker each can share the machine and the
+comparison can take the paper's rows from another folder.
+
+    python reports/variants/session_specs.py OUT_DIR
+
+writes OUT_DIR/variants-d-1000-lateral.toml (the lateral rows of sweeps/variants-d-1000.toml),
+OUT_DIR/variants-random-1000-lateral.toml (the lateral rows of sweeps/variants-random-1000.toml,
+new kinds first), OUT_DIR/variants-random-1000-paper.toml (its paper rows without the 250 two-box
+layouts, whose paper rows sweeps/variants-random-2box.toml ran) and OUT_DIR/pilot-*.toml (the
+first ``PILOT`` layouts of each new group), and OUT_DIR/random-{lateral,paper}-chunk{0..3}.toml:
+the same layouts as the two random files in four jobs, each a quarter of every group (so a
+study stopped early is a sample of every kind).
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SWEEPS = ROOT / "sweeps"
+PILOT = 10
+CHUNKS = 4
+ORDER = ("wall", "slalom", "gate", "box3", "box4", "random")  # new kinds first
+
+
+def _absolute(text: str) -> str:
+    """The spec text with its ../ paths made absolute (the file moves out of sweeps/)."""
+    return re.sub(r'"\.\./', f'"{ROOT.as_posix()}/', text)
+
+
+def _header(text: str) -> str:
+    return text.split("[[random_obstacles]]")[0]
+
+
+def _groups(text: str) -> dict[str, str]:
+    parts = text.split("[[random_obstacles]]")[1:]
+    out = {}
+    for p in parts:
+        prefix = tomllib.loads(p)["prefix"]
+        out[prefix] = "[[random_obstacles]]" + p.rstrip() + "\n"
+    return out
+
+
+def derived(text, name, primaries, groups=None, count=None, chunk=None) -> str:
+    """``text`` restricted to ``primaries`` and the layout ``groups`` (in that order), each
+    cut to its first ``count`` layouts, or to chunk ``(k, n)``: its k-th of n equal parts."""
+    head = re.sub(r"(?m)^primary_tasks = .*$", f"primary_tasks = {primaries!r}".replace("'", '"'),
+                  _header(text))  # fmt: skip
+    head = re.sub(r'(?m)^name = ".*"$', f'name = "{name}"', head)
+    out = _absolute(head)
+    if groups is not None:
+        all_groups = _groups(text)
+        for g in groups:
+            block = all_groups[g]
+            if count is not None:
+                block = re.sub(r"(?m)^count = \d+", f"count = {count}", block)
+            if chunk is not None:
+                total = tomllib.loads(block.replace("[[random_obstacles]]", ""))["count"]
+                k, n = chunk
+                lo, hi = k * total // n, (k + 1) * total // n
+                block = re.sub(r"(?m)^count = \d+", f"count = {hi - lo}\nstart = {lo}", block)
+            out += "\n" + block
+    return out
+
+
+def main(out_dir: str) -> None:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    d = (SWEEPS / "variants-d-1000.toml").read_text()
+    r = (SWEEPS / "variants-random-1000.toml").read_text()
+    new = [g for g in ORDER if g != "random"]
+    files = {
+        "variants-d-1000-lateral": derived(d, "variants-d-1000-lateral", ["lateral"]),
+        "variants-random-1000-lateral": derived(
+            r, "variants-random-1000-lateral", ["lateral"], ORDER
+        ),
+        "variants-random-1000-paper": derived(r, "variants-random-1000-paper", ["paper"], new),
+        "pilot-lateral": derived(r, "variants-random-1000-lateral", ["lateral"], new, PILOT),
+        "pilot-paper": derived(r, "variants-random-1000-paper", ["paper"], new, PILOT // 2),
+    }
+    for k in range(CHUNKS):  # the layouts in CHUNKS jobs, each a sample of every kind
+        for prim, groups in (("lateral", ORDER), ("paper", new)):
+            files[f"random-{prim}-chunk{k}"] = derived(
+                r, f"variants-random-1000-{prim}", [prim], groups, chunk=(k, CHUNKS)
+            )
+    for name, text in files.items():
+        (out / f"{name}.toml").write_text(text)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])

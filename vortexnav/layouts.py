@@ -1,0 +1,176 @@
+"""Random obstacle layouts on the taught path, by kind (the sweeps' ``[random_obstacles]``).
+
+Every layout is a scenario of the usual format (``[[obstacles]]`` with ``name``, ``center``,
+``size``, ``yaw_deg``), so a generated scenario is what a user would write by hand and a
+hand-written one goes through the same checks (:func:`vortexnav.variants_report.layout_check`).
+Boxes are placed with :func:`vortexnav.world.obstacle_on_path` (arc length ``s`` along the path,
+``lateral`` offset of the centre, left positive; yaw relative to the path tangent), never in the
+first or last 5 m of the loop (start and home). Kinds:
+
+- ``boxes`` (the default; the generator of the earlier studies, its random stream unchanged):
+  ``boxes`` boxes on distinct fifths of the loop, extents ``size_x`` x ``size_y`` x ``size_z``,
+  centre offset ``offset_m`` from the path, yaw 90 +- 45 deg to the path (across it). Layouts
+  are not redrawn: whether they block and are passable is reported, not enforced.
+- ``wall``: one wide box across the path (``size_x`` across it, ``size_y`` along it, yaw
+  90 +- 15 deg), its centre offset ``offset_m`` from the path, still with a free way of at least
+  the robot's width plus 0.2 m on one side within 4 m of the path.
+- ``slalom``: ``boxes`` boxes (a list [low, high] draws their number) in one stretch of the
+  loop, ``spacing_m`` apart along the path, on alternating sides: each centre ``offset_m`` (its
+  absolute value) to the left, then to the right, ..., each close enough to block the path.
+- ``gate``: two boxes on one normal of the path leaving a gap of ``gap_m`` between them, the
+  gap's centre off the path by ``offset_m`` (absolute value, random side) so that one post
+  still blocks the path: the robot must go through the gap. Posts ``size_x`` across,
+  ``size_y`` along the path.
+
+``wall``, ``slalom`` and ``gate`` layouts are redrawn (same stream, up to ``MAX_TRIES``) until
+:func:`~vortexnav.variants_report.layout_check` says they block the taught path and are
+passable, so each is an avoidance case and never a dead end (impassable ways are the safety
+stop's case, ``datasets/scenarios/blocked/``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+KINDS = ("boxes", "wall", "slalom", "gate")
+MAX_TRIES = 50  # redraws of a wall, slalom or gate until it blocks the path and is passable
+END_MARGIN_M = 5.0  # no box in the first or last 5 m of the loop
+
+
+@dataclass(frozen=True)
+class RandomObstacles:
+    """One group of random layouts (a ``[random_obstacles]`` table of a sweep file).
+
+    Attributes:
+        count: layouts; kind: one of :data:`KINDS`; boxes: boxes per layout (``boxes``,
+            ``slalom``), for a slalom ``boxes_max`` > ``boxes`` draws it in [boxes, boxes_max];
+        size_x, size_y, size_z: box extents drawn uniformly [m] (x across the path);
+        offset_m: the centre's (gate: the gap's) lateral offset from the path [m];
+        spacing_m: slalom boxes' spacing along the path [m]; gap_m: the gate's gap [m];
+        seed: the group's random stream; prefix: scenario names ``{prefix}-0000`` ...;
+        start: the group's first layout (layouts start .. start + count - 1 of the stream,
+            named by their index: a study split into jobs gives the same layouts).
+    """
+
+    count: int = 0
+    boxes: int = 1
+    size_x: tuple[float, float] = (0.8, 2.0)
+    size_y: tuple[float, float] = (0.4, 1.0)
+    size_z: tuple[float, float] = (1.0, 1.0)
+    offset_m: tuple[float, float] = (-0.3, 0.3)
+    seed: int = 0
+    kind: str = "boxes"
+    prefix: str = "random"
+    boxes_max: int = 0
+    spacing_m: tuple[float, float] = (4.0, 6.0)
+    gap_m: tuple[float, float] = (1.2, 1.8)
+    start: int = 0
+
+
+Box = tuple[str, tuple[float, float], tuple[float, float, float], float]  # name, centre, size, yaw
+
+
+def _box(path, name, s, size, lateral, yaw_to_path_deg) -> Box:
+    from vortexnav.world import obstacle_on_path
+
+    ob = obstacle_on_path(path, name, s, size, lateral=lateral, yaw_to_path_deg=yaw_to_path_deg)
+    return name, (float(ob.center[0]), float(ob.center[1])), size, ob.yaw_deg
+
+
+def _boxes(path, ro: RandomObstacles, rng) -> list[Box]:
+    out = []
+    slots = rng.permutation(5)[: ro.boxes]  # distinct fifths of the loop
+    for b, slot in enumerate(slots):
+        s = END_MARGIN_M + (slot + rng.uniform(0.1, 0.9)) * (path.length - 2 * END_MARGIN_M) / 5
+        off = rng.uniform(*ro.offset_m)
+        yaw_to_path = 90.0 + rng.uniform(-45.0, 45.0)
+        size = (rng.uniform(*ro.size_x), rng.uniform(*ro.size_y), rng.uniform(*ro.size_z))
+        out.append(_box(path, f"box{b}", s, size, off, yaw_to_path))
+    return out
+
+
+def _size(ro, rng) -> tuple[float, float, float]:
+    return (rng.uniform(*ro.size_x), rng.uniform(*ro.size_y), rng.uniform(*ro.size_z))
+
+
+def _wall(path, ro: RandomObstacles, rng) -> list[Box]:
+    s = rng.uniform(END_MARGIN_M, path.length - END_MARGIN_M)
+    size = _size(ro, rng)
+    return [_box(path, "wall", s, size, rng.uniform(*ro.offset_m), 90.0 + rng.uniform(-15, 15))]
+
+
+def _slalom(path, ro: RandomObstacles, rng) -> list[Box]:
+    n = int(rng.integers(ro.boxes, max(ro.boxes, ro.boxes_max) + 1))
+    gaps = rng.uniform(*ro.spacing_m, size=n - 1)
+    span = float(gaps.sum())
+    s0 = rng.uniform(END_MARGIN_M, path.length - END_MARGIN_M - span)
+    side = rng.choice([-1.0, 1.0])
+    out = []
+    for b in range(n):
+        s = s0 + float(gaps[:b].sum())
+        off = side * (-1) ** b * abs(rng.uniform(*ro.offset_m))
+        out.append(_box(path, f"slalom{b}", s, _size(ro, rng), off, 90.0 + rng.uniform(-20, 20)))
+    return out
+
+
+def _gate(path, ro: RandomObstacles, rng) -> list[Box]:
+    s = rng.uniform(END_MARGIN_M, path.length - END_MARGIN_M)
+    gap = rng.uniform(*ro.gap_m)
+    centre = rng.choice([-1.0, 1.0]) * abs(rng.uniform(*ro.offset_m))
+    out = []
+    for b, sign in enumerate((-1.0, 1.0)):  # right post, left post (lateral: left positive)
+        size = _size(ro, rng)
+        off = centre + sign * (gap / 2 + size[0] / 2)  # the posts' x axes across the path
+        out.append(_box(path, f"post{b}", s, size, off, 90.0))
+    return out
+
+
+_DRAW = {"wall": _wall, "slalom": _slalom, "gate": _gate}
+
+
+def layout_boxes(path, ro: RandomObstacles, half_width: float) -> Iterator[list[Box]]:
+    """The ``ro.count`` layouts of a group from ``ro.start`` on, each a list of (name, centre,
+    size, yaw_deg).
+
+    ``path``: the taught :class:`~vortexnav.path.ClosedPath`; ``half_width``: half the robot
+    body's width [m], for the redraw test of the wall, slalom and gate kinds."""
+    from vortexnav.variants_report import layout_check
+
+    rng = np.random.default_rng(ro.seed)
+    xy = np.asarray(path.points, dtype=float)
+    for i in range(ro.start + ro.count):
+        if ro.kind == "boxes":
+            boxes = _boxes(path, ro, rng)
+            if i >= ro.start:
+                yield boxes
+            continue
+        for _try in range(MAX_TRIES):
+            boxes = _DRAW[ro.kind](path, ro, rng)
+            footprints = [(c, sz[:2], math.radians(yaw)) for _, c, sz, yaw in boxes]
+            if all(layout_check(xy, footprints, half_width)):
+                break
+        else:
+            raise ValueError(
+                f"random_obstacles {ro.prefix!r}: no {ro.kind} layout blocking the path and "
+                f"passable in {MAX_TRIES} draws: widen the bands"
+            )
+        if i >= ro.start:
+            yield boxes
+
+
+def scenario_text(name: str, world: str, boxes: list[Box]) -> str:
+    """A scenario TOML text (the format users write) for ``boxes``."""
+    lines = [f'name = "{name}"', f'world = "{world}"']
+    for bname, (cx, cy), size, yaw in boxes:
+        lines += [
+            "[[obstacles]]",
+            f'name = "{bname}"',
+            f"center = [{cx:.4f}, {cy:.4f}]",
+            f"size = [{size[0]:.3f}, {size[1]:.3f}, {size[2]:.3f}]",
+            f"yaw_deg = {yaw:.3f}",
+        ]
+    return "\n".join(lines) + "\n"
