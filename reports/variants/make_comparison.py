@@ -117,6 +117,26 @@ def _obstacles(text: str) -> str:
     return json.dumps(tomllib.loads(text).get("obstacles", []), sort_keys=True)
 
 
+def finished_runs(sweep: Path) -> tuple[pd.DataFrame, list[dict]]:
+    """The rows of a sweep folder's finished runs (``runs/*/metrics.json``: a study still
+    running, or stopped, gives the runs it finished; results.csv is only written at the end)
+    and their tasks, in run id order; the columns of the sweep's results.csv."""
+    from vortexnav.sweep import result_columns
+
+    rows, tasks = [], []
+    for f in sorted((sweep / "runs").glob("*/metrics.json")):
+        stored = json.loads(f.read_text())
+        t = stored["task"]
+        row = {k: t[k] for k in ("run_id", "feature_seed", "seed", "avoidance", "switch_rule")}
+        row |= {"scenario": t["scenario_name"], "safety_stop": t.get("safety_stop", False)}
+        row |= {"primary": t.get("primary", "paper"), "vision": t["vision"], **dict(t["params"])}
+        rows.append({**row, **stored["metrics"], "status": "ok", "error": "", "cached": ""})
+        tasks.append(t)
+    if not rows:
+        raise SystemExit(f"{sweep}: no finished run (runs/*/metrics.json)")
+    return pd.DataFrame(rows, columns=result_columns(rows)), tasks
+
+
 def load_study(dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
     """The rows of ``dirs`` put together (see the module docstring), with ``sweep_dir``,
     ``scenario_text`` and ``config`` columns; and what was checked (rows per folder,
@@ -126,11 +146,12 @@ def load_study(dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
 
     frames, world_of = [], {}
     for d in dirs:
-        df = pd.read_csv(d / "results.csv")
+        df, tasks = finished_runs(d)
         texts, configs = [], []
-        for r in df.itertuples():
-            task = json.loads((d / "runs" / r.run_id / "metrics.json").read_text())["task"]
+        for task in tasks:
             db = task["db_dir"]
+            local = d / "teach" / Path(db).parent.name / "db"  # the folder moved or copied
+            db = str(local) if local.is_dir() else db
             if db not in world_of:
                 world_of[db] = load_database(db).world_sha256
             conf = {k: task.get(k) for k in CONFIG}

@@ -9,8 +9,8 @@ writes OUT_DIR/variants-d-1000-lateral.toml (the lateral rows of sweeps/variants
 OUT_DIR/variants-random-1000-lateral.toml (the lateral rows of sweeps/variants-random-1000.toml,
 new kinds first), OUT_DIR/variants-random-1000-paper.toml (its paper rows without the 250 two-box
 layouts, whose paper rows sweeps/variants-random-2box.toml ran) and OUT_DIR/pilot-*.toml (the
-first ``PILOT`` layouts of each new group), and OUT_DIR/random-{lateral,paper}-chunk{0..3}.toml:
-the same layouts as the two random files in four jobs, each a quarter of every group (so a
+first ``PILOT`` layouts of each new group), and OUT_DIR/random-{lateral,paper}-chunk{0..9}.toml:
+the same layouts as the two random files in ten jobs, each a tenth of every group (so a
 study stopped early is a sample of every kind).
 """
 
@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 SWEEPS = ROOT / "sweeps"
 PILOT = 10
-CHUNKS = 4
+CHUNKS = 10
 ORDER = ("wall", "slalom", "gate", "box3", "box4", "random")  # new kinds first
 
 
