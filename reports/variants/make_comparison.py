@@ -45,7 +45,8 @@ def plot_success(ax, table: pd.DataFrame, title: str) -> None:
     rate = 100 * table["success_rate"]
     err = [rate - 100 * table["wilson_lo"], 100 * table["wilson_hi"] - rate]
     ax.errorbar(rate, list(y), xerr=err, fmt="o", capsize=4)
-    ax.set_yticks(list(y), table["method"])
+    labels = [f"{r.method}\n{r.success} / {r.runs}" for r in table.itertuples()]
+    ax.set_yticks(list(y), labels)
     ax.set_xlim(0, 105)
     ax.set_xlabel("success (completed, no collision) [%], 95 % Wilson interval")
     ax.set_title(title)
@@ -260,7 +261,7 @@ def main(args: list[str]) -> None:
         table = summarize(results)
         studies[name] = table
         fig, ax = plt.subplots(figsize=(6, 0.6 * len(table) + 1.2))
-        plot_success(ax, table, f"{name} ({rows.groupby('method').size().max()} runs a method)")
+        plot_success(ax, table, name)
         fig.tight_layout()
         fig.savefig(HERE / name / "success.png", dpi=110)
         plt.close(fig)
