@@ -17,12 +17,16 @@ Why this one (``datasets/scenarios/section5/explore.py``, ``reports/claims/explo
 ē falls with denser key images but C loses the features at N ≥ 56 on the reference draw, and C's
 goal (10 px) was missed at N = 48 (11.1 px). Over feature draws 1-10 at N = 40, C's ē ranged
 10.1-11.6 px (three draws lost C); draw 1 at N = 44 gives C 9.9 px with all four scenarios
-inside Δ ≤ 60 cm. N = 46 (1.30 m) and 41 (1.40 m) lose B and C: the margin is thin.
+inside Δ ≤ 60 cm. N = 46 (1.30 m) loses C, N = 42 (1.40 m) B and C; N = 40 and 48 put Δ over
+60 cm in A and B, or B. With 0.01 px of pixel noise (replay seeds 1 and 2) C's ē is 10.01 and
+9.85 px: the margin is thin.
 
     vortexnav reproduce                                    # the reference: reports/paper
     python datasets/scenarios/draw1/reproduce_draw1.py [--write-scenarios]
+    python datasets/scenarios/draw1/reproduce_draw1.py --noise-check   # the margin, see above
 
-Writes ``runs/draw1`` (not committed) and ``reports/draw1-44``.
+Writes ``runs/draw1`` (not committed) and ``reports/draw1-44``; ``--noise-check`` replays A-D
+with 0.01 px of pixel noise (seeds 1, 2) into ``runs/draw1-noise`` and prints ē, Δ and claims.
 """
 
 from __future__ import annotations
@@ -71,6 +75,32 @@ def write_scenarios(db: Path) -> None:
         (HERE / f"{name}.toml").write_text(note + "\n" + text)
 
 
+def noise_check(db: Path, seeds=(1, 2), noise_px: float = 0.01) -> None:
+    """A-D replayed with ``noise_px`` of Gaussian pixel noise: one line per seed."""
+    from vortexnav.database import load_database
+    from vortexnav.evaluate import load_claims
+    from vortexnav.evaluate.recordings import claims_of, load_run, metrics_of
+    from vortexnav.replay import ReplayOptions
+
+    dbo, table = load_database(db), load_claims(ROOT / "datasets" / "claims" / "section5.toml")
+    out = ROOT / "runs" / "draw1-noise"
+    out.mkdir(parents=True, exist_ok=True)
+    for seed in seeds:
+        held, cells = 0, []
+        for name in "ABCD":
+            rec = out / f"{name}-s{seed}.mcap"
+            if not rec.is_file():
+                opts = ReplayOptions(seed=seed, pixel_noise_px=noise_px)
+                replay(db, HERE / f"{name}.toml", rec, options=opts, force=True, progress=False)
+            run = load_run(rec, dbo)
+            m = metrics_of(run, dbo)
+            res = claims_of(run, m, table)
+            held += sum(r.held is True for r in res)
+            ok = "" if m.completed and not m.collisions else " LOST"
+            cells.append(f"{name} ē {m.e_mean_px:.2f} Δ {m.delta_cm:.1f}{ok}")
+        print(f"seed {seed}, {noise_px} px: {held}/45 | " + " | ".join(cells))
+
+
 def main() -> None:
     RUNS.mkdir(parents=True, exist_ok=True)
     db = RUNS / "db"
@@ -85,6 +115,9 @@ def main() -> None:
         if not out.is_file():
             replay(db, HERE / f"{name}.toml", out, force=True, progress=False)
         outs.append(out)
+    if "--noise-check" in sys.argv:
+        noise_check(db)
+        return
     ref = json.loads((ROOT / "reports" / "paper" / "claims.json").read_text())["counts"]
     preamble = "\n".join(
         [
