@@ -283,7 +283,8 @@ def main(args: list[str]) -> None:
     text = ["<!-- written by make_comparison.py -->", markdown(studies)]
     for name, checked in sources.items():
         folders = "; ".join(f"`{d}` {n} rows" for d, n in checked["rows"].items())
-        text += [f"{name}: {folders}; {checked['duplicates']} runs in two folders (equal).", ""]
+        dup = checked["duplicates"]
+        text += [f"{name}: {folders}; {dup} runs found twice (equal metrics, counted once).", ""]
     for name, (n, blocks, passable) in checks.items():
         text += [
             f"{name}: {n} layouts, {blocks} block the taught path (a box within the robot's "
@@ -300,6 +301,35 @@ def main(args: list[str]) -> None:
             "the unsuccessful runs")  # fmt: skip
         text += [f"#### {name}: {what}", "", table_md(df), ""]
     (HERE / "comparison-tables.md").write_text("\n".join(text) + "\n")
+    write_headline(HERE / "comparison.md", studies)
+
+
+HEAD, TAIL = "<!-- headline: make_comparison.py -->", "<!-- /headline -->"
+
+
+def write_headline(md: Path, studies: dict[str, pd.DataFrame]) -> None:
+    """Put the table of the studies of more than ``EVERY_RUN_UP_TO`` runs between the
+    headline markers of ``md`` (comparison.md), when it has them."""
+    if not md.is_file() or HEAD not in (text := md.read_text()) or TAIL not in text:
+        return
+    lines = [
+        HEAD,
+        "| study | method | success | 95 % Wilson | collision rate | completed far "
+        "| ē median (px) | Δ median (cm) | path dev. median (m) |",
+        "| --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for name, t in studies.items():
+        if t.runs.sum() <= EVERY_RUN_UP_TO:
+            continue
+        for r in t.itertuples():
+            lines.append(
+                f"| {name} | {r.method} | {r.success} / {r.runs} ({100 * r.success_rate:.1f} %) "
+                f"| {100 * r.wilson_lo:.1f}–{100 * r.wilson_hi:.1f} % "
+                f"| {100 * r.collision_rate:.1f} % | {r.completed_far} | {r.e_median_px:.1f} "
+                f"| {r.delta_median_cm:.0f} | {r.path_dev_median_m:.2f} |"
+            )
+    head, rest = text.split(HEAD, 1)
+    md.write_text(head + "\n".join(lines) + "\n" + TAIL + rest.split(TAIL, 1)[1])
 
 
 def summarize_success(results: pd.DataFrame, home_cm: float) -> pd.Series:
