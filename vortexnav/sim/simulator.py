@@ -524,7 +524,8 @@ class Simulator:
         return CameraFrame(rgb=rgb, features=self.extract_features(seg), state=self.state)
 
     def capture(self) -> tuple[np.ndarray, np.ndarray]:
-        """The raw camera image: rgb (H, W, 3) uint8 and the segmentation mask (H*W,) int64.
+        """The raw camera image: rgb (H, W, 3) uint8 and the segmentation mask (H*W,) int32
+        (pybullet's own array: body unique id, -1 for the background).
 
         With ``fast_render`` the ground is composited and out-of-view spheres are culled (see
         the module docstring): the ground's pixels read -1 (background) in the mask."""
@@ -539,7 +540,7 @@ class Simulator:
         if self._ground_rgb is not None:
             self._composite_ground(rgba, seg, pos, rot)
         rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
-        return rgb, np.asarray(seg, dtype=np.int64).reshape(-1)
+        return rgb, seg.reshape(-1)  # int32 as rendered (an int64 copy costs 0.05 ms)
 
     def _camera_image(self, pos: np.ndarray, rot: np.ndarray, **options) -> tuple:
         """``getCameraImage`` with the tiny renderer from the optical centre ``pos`` (3,) [m]
