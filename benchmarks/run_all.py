@@ -13,7 +13,15 @@ Measures, on the shipped world and scenario A:
 - the D study in analytic mode (``sweeps/paper-d-minimum-1000.toml``, its first ``--d-draws``
   feature draws, each an analytic teach + build-db + replay + metrics) on 1 and 2 workers:
   seconds per draw per worker, the 2-worker speed-up, and the 1000-draw study's time on two
-  workers extrapolated from it.
+  workers extrapolated from it;
+- with ``--d-out DIR``, the D study itself, **run, not extrapolated**: its first ``--d-study-draws``
+  draws (default: all 1000) through the normal sweep engine on 2 workers into ``DIR`` (the
+  sweep's own output folder: results.csv, summary.md, one folder per run, reusable by
+  ``vortexnav sweep`` and the variants comparison), with wall time, the workers' CPU time and
+  peak memory; an interrupted study resumes from ``DIR`` (its finished draws are reused and the
+  report says how many)::
+
+      python benchmarks/run_all.py --d-out runs/paper-d-minimum-1000      # ~35 min, idle machine
 
 Wall-clock and CPU time (``time.process_time``) are both reported, with the load average
 before and after: the machine may be shared, and CPU time is what a busy neighbour disturbs
@@ -296,6 +304,51 @@ def _timeline_md(w1: dict, w2: dict, runs: int) -> str:
     )
 
 
+def _children_maxrss_mb() -> float:
+    """Peak resident memory [MB] of the largest finished child process (Linux: ru_maxrss kB)."""
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+
+
+def run_d_study(dest: Path, draws: int | None, workers: int = 2) -> dict:
+    """The D study itself (``D_SPEC``; its first ``draws`` draws, None: all) on ``workers``
+    workers through the normal sweep engine, into ``dest`` (resumed when it holds a part):
+    wall time, the workers' CPU time (the pool's finished children), peak memory of a worker,
+    and how many runs were replayed in this call (the rest reused from ``dest``)."""
+    import logging
+
+    from vortexnav.progress import ProgressMode
+    from vortexnav.sweep import load_sweep, run_sweep
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    total = len(load_sweep(D_SPEC).feature_seeds)
+    n = total if draws is None else min(draws, total)
+    c0 = _children_cpu()
+    with _Timer() as t:
+        r = run_sweep(D_SPEC, dest, workers=workers, limit=n, progress=ProgressMode("lines", 30.0))
+    cpu = _children_cpu() - c0
+    rows = r.rows
+    replayed = r.timing["runs_replayed"]
+    return {
+        "spec": str(D_SPEC.relative_to(ROOT)),
+        "out": str(dest),
+        "draws": n,
+        "study_draws": total,
+        "finished": n == total and sum(x["status"] == "ok" for x in rows) == total,
+        "workers": workers,
+        "wall_s": t.wall,
+        "parent_cpu_s": t.cpu,
+        "workers_cpu_s": cpu,
+        "runs_replayed": replayed,
+        "runs_reused": len(rows) - replayed,
+        "cpu_s_per_draw": cpu / replayed if replayed else None,
+        "utilisation": cpu / (workers * t.wall),
+        "worker_peak_rss_mb": _children_maxrss_mb(),
+        "completed": sum(bool(x.get("completed")) for x in rows),
+        "collided": sum(int(x.get("collisions") or 0) > 0 for x in rows),
+        "failed": sum(x["status"] != "ok" for x in rows),
+    }
+
+
 def _md(res: dict) -> str:
     L = []
     m = res["machine"]
@@ -413,6 +466,33 @@ def _md(res: dict) -> str:
             f"({d['study_1000_min_2_workers_cpu']:.0f} min from the CPU time per draw on two "
             "free cores).",
         ]
+    f = res.get("d_study_run")
+    if f:
+        state = (
+            "**finished**: every draw of the study ran"
+            if f["finished"]
+            else f"**not finished**: {f['draws']} of the study's {f['study_draws']} draws"
+        )
+        L += ["", f"## The D study, run (`{f['spec']}` into `{f['out']}`)", ""]
+        L.append(
+            f"{state}, on {f['workers']} workers through the sweep engine, in "
+            f"**{f['wall_s'] / 60:.1f} min wall** ({f['workers_cpu_s'] / 60:.1f} min of the "
+            f"workers' CPU time, utilisation {f['utilisation']:.2f}; parent "
+            f"{f['parent_cpu_s']:.0f} s CPU); {f['runs_replayed']} runs replayed in this call"
+            + (
+                f" ({f['cpu_s_per_draw']:.2f} s CPU per draw)"
+                if f["cpu_s_per_draw"] is not None
+                else ""
+            )
+            + (
+                f", **{f['runs_reused']} reused** from an earlier, interrupted call (the time "
+                "covers only the rest)"
+                if f["runs_reused"]
+                else ""
+            )
+            + f"; largest worker {f['worker_peak_rss_mb']:.0f} MB resident at its peak. "
+            f"Completed {f['completed']}, collided {f['collided']}, failed {f['failed']}."
+        )
     L.append("")
     return "\n".join(L)
 
@@ -424,6 +504,14 @@ def main() -> None:
     parser.add_argument("--sweep-runs", type=int, default=8)
     parser.add_argument("--sweep-max-time", type=float, default=30.0)
     parser.add_argument("--d-draws", type=int, default=16, help="draws of the D study sample")
+    parser.add_argument(
+        "--d-out",
+        default=None,
+        help="also run the D study itself on 2 workers into this sweep folder (resumable)",
+    )
+    parser.add_argument(
+        "--d-study-draws", type=int, default=None, help="with --d-out: its first N draws (all)"
+    )
     parser.add_argument("--quick", action="store_true", help="skip the sweeps")
     parser.add_argument(
         "--no-vision", action="store_true", help="skip the image-feature benchmark (issue 12)"
@@ -513,7 +601,10 @@ def main() -> None:
         res["d_study"] = d
         checks.append(
             {
-                "check": f"D study in analytic mode, 1000 draws on 2 workers (from {d['draws']})",
+                "check": (
+                    "D study in analytic mode, 1000 draws on 2 workers "
+                    f"(extrapolated from {d['draws']})"
+                ),
                 "target": "< 30 min",
                 "wall": f"{d['study_1000_min_2_workers']:.0f} min",
                 "cpu": f"{d['study_1000_min_2_workers_cpu']:.0f} min",
@@ -525,6 +616,21 @@ def main() -> None:
                 "target": "≥ 1.9×",
                 "wall": f"{d['speedup_2_workers']:.2f}×",
                 "cpu": f"utilisation {d['workers_2']['utilisation']:.2f}",
+            }
+        )
+    if args.d_out:
+        f = run_d_study(Path(args.d_out), args.d_study_draws)
+        res["d_study_run"] = f
+        checks.append(
+            {
+                "check": (
+                    f"D study in analytic mode, {f['draws']} draws on {f['workers']} workers, "
+                    + ("finished" if f["finished"] else "not finished")
+                    + (f" ({f['runs_reused']} reused)" if f["runs_reused"] else "")
+                ),
+                "target": "< 30 min",
+                "wall": f"{f['wall_s'] / 60:.1f} min",
+                "cpu": f"{f['workers_cpu_s'] / 60 / f['workers']:.1f} min per worker",
             }
         )
     res["checks"] = checks

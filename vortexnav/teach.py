@@ -57,10 +57,9 @@ def recorded_frame(obs):
     jpeg = obs.image_jpeg
     if jpeg is None:
         jpeg = messages.compressed_image(obs.t_ns, obs.image).data
-    pose = messages.pose_in_frame(obs.t_ns, obs.pose.x, obs.pose.y, obs.pose.theta).pose
-    q = pose.orientation
-    theta = 2.0 * np.arctan2(q.z, q.w)
-    xy_theta = (pose.position.x, pose.position.y, float(theta))
+    h = 0.5 * float(obs.pose.theta)  # the quaternion of messages.yaw_quaternion
+    theta = 2.0 * np.arctan2(math.sin(h), math.cos(h))
+    xy_theta = (float(obs.pose.x), float(obs.pose.y), float(theta))
     return Frame(obs.t_ns, ids, uv, XY, bytes(jpeg), xy_theta)
 
 
@@ -150,7 +149,9 @@ def teach(
     s_prev = 0.0
     steps = 0
     with (
-        SimPlatform(world, pose=path.pose_at(0.0), vision=vision) as platform,
+        SimPlatform(
+            world, pose=path.pose_at(0.0), vision=vision, scan=log_level == "full"
+        ) as platform,
         Recorder(out, force=force, inputs=(world_path,)) as rec,
         Progress(expected, "teach", "step", progress) as bar,
     ):

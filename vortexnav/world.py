@@ -386,13 +386,21 @@ def inside_loop(path: ClosedPath, xy: np.ndarray) -> np.ndarray:
     q = np.asarray(xy, dtype=float).reshape(-1, 2)
     a = path.points
     b = np.roll(a, -1, axis=0)
-    inside = np.zeros(len(q), dtype=bool)
-    for (x1, y1), (x2, y2) in zip(a, b, strict=True):
-        crosses = (y1 > q[:, 1]) != (y2 > q[:, 1])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x_at = x1 + (q[:, 1] - y1) * (x2 - x1) / (y2 - y1)
-        inside ^= crosses & (q[:, 0] < x_at)
-    return inside
+    # edge k crosses the horizontal line of point i iff min(y1, y2) <= y_i < max(y1, y2): with
+    # the points sorted by y those are a contiguous range per edge, found by binary search
+    order = np.argsort(q[:, 1], kind="stable")
+    ys = q[order, 1]
+    y1, y2 = a[:, 1], b[:, 1]
+    start = np.searchsorted(ys, np.minimum(y1, y2), side="left")
+    stop = np.searchsorted(ys, np.maximum(y1, y2), side="left")
+    count = np.maximum(stop - start, 0)
+    edge = np.repeat(np.arange(len(a)), count)  # one row per (edge, crossed point) pair
+    first = np.cumsum(count) - count
+    pt = order[start[edge] + np.arange(len(edge)) - first[edge]]
+    x1, e_y1, x2, e_y2 = a[edge, 0], y1[edge], b[edge, 0], y2[edge]
+    x_at = x1 + (q[pt, 1] - e_y1) * (x2 - x1) / (e_y2 - e_y1)  # the loop's own formula
+    hits = np.bincount(pt[q[pt, 0] < x_at], minlength=len(q))
+    return hits % 2 == 1
 
 
 def generate_features(

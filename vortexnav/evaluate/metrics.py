@@ -266,15 +266,44 @@ def path_deviation(xy: np.ndarray, path_xy: np.ndarray, *, closed: bool = False)
     s0, s1 = a[:-1], a[1:]
     d = s1 - s0  # (m-1, 2)
     len2 = np.einsum("ij,ij->i", d, d)
+    if len(d) > 64 and np.all(len2 > 0):
+        return _deviation_pruned(p, s0, d, len2)
     len2 = np.where(len2 > 0, len2, 1.0)
     best = np.full(p.shape[0], np.inf)
     # chunk over points so a long run against a long path stays small in memory
     for start in range(0, p.shape[0], 2048):
         q = p[start : start + 2048, None, :]  # (k, 1, 2)
-        u = np.clip(np.einsum("kij,ij->ki", q - s0[None], d) / len2, 0.0, 1.0)
-        proj = s0[None] + u[..., None] * d[None]
-        dist = np.linalg.norm(q - proj, axis=2).min(axis=1)
-        best[start : start + 2048] = dist
+        best[start : start + 2048] = _segment_distances(q, s0[None], d[None], len2).min(axis=1)
+    return best
+
+
+def _segment_distances(q: np.ndarray, s0: np.ndarray, d: np.ndarray, len2: np.ndarray):
+    """(k, c) distances from points q (k, 1, 2) to the segments (s0, s0 + d) (k or 1, c, 2) of
+    squared lengths len2 (c,) or (k, c)."""
+    u = np.clip(np.einsum("kij,kij->ki", q - s0, np.broadcast_to(d, s0.shape)) / len2, 0.0, 1.0)
+    return np.linalg.norm(q - (s0 + u[..., None] * d), axis=2)
+
+
+def _deviation_pruned(p: np.ndarray, s0: np.ndarray, d: np.ndarray, len2: np.ndarray):
+    """:func:`path_deviation` on the segments of the few blocks of consecutive segments that can
+    hold the nearest one (:func:`vortexnav.path._near_blocks`; every segment for a point where a
+    block left out might be nearer): the same distances, bit for bit, as the search over every
+    segment (the minimum of the same values)."""
+    from vortexnav.path import _Blocks, _near_blocks
+
+    blocks = _Blocks.of(s0, d)
+    best = np.empty(len(p))
+    for start in range(0, len(p), 2048):
+        q = p[start : start + 2048]
+        seg, full = _near_blocks(q, blocks)
+        out = np.empty(len(q))
+        part = ~full
+        if part.any():
+            c = seg[part]
+            out[part] = _segment_distances(q[part, None, :], s0[c], d[c], len2[c]).min(axis=1)
+        if full.any():
+            out[full] = _segment_distances(q[full, None, :], s0[None], d[None], len2).min(axis=1)
+        best[start : start + 2048] = out
     return best
 
 

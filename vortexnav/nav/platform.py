@@ -50,6 +50,10 @@ DEFAULT_IMAGE_RATE_HZ = 2.0
 """Images rendered per second for the recording in analytic mode, unless told."""
 
 
+_NO_SCAN = ScanData(np.zeros(0), np.zeros(0), np.zeros((0, 2)))
+"""The scan of a platform that senses none (``SimPlatform(scan=False)``)."""
+
+
 class StageClock:
     """Accumulates wall-clock time per named stage of a loop (for the benchmarks)."""
 
@@ -82,6 +86,9 @@ class SimPlatform:
         image_rate_hz: analytic mode only: render a camera image this often [Hz] for the
             recording, logged as held JPEG bytes in between (0: never, no ``/camera/image``);
             default ``DEFAULT_IMAGE_RATE_HZ``. Rendered mode renders every step.
+        scan: False senses neither the scan, nor contact, nor the TF tree (an empty scan,
+            ``contact`` and ``transforms`` None): for a drive that records only features,
+            images and poses (the sweeps' light teach, :func:`vortexnav.teach.teach_database`).
 
     Use as a context manager (or call :meth:`close`).
     """
@@ -97,6 +104,7 @@ class SimPlatform:
         clock: StageClock | None = None,
         vision: str = "rendered",
         image_rate_hz: float | None = None,
+        scan: bool = True,
     ) -> None:
         from vortexnav.sim import Simulator
 
@@ -108,6 +116,7 @@ class SimPlatform:
         if not (math.isfinite(rate) and rate >= 0):
             raise ValueError(f"image_rate_hz must be >= 0, got {image_rate_hz}")
         self.vision = vision
+        self.senses_scan = bool(scan)
         self.image_rate_hz = rate if vision == "analytic" else None
         self._image_slot = -1
         self._jpeg: bytes | None = None
@@ -152,6 +161,18 @@ class SimPlatform:
             uv = uv + noise
             XY = XY + noise / np.array([self.camera.fx, self.camera.fy])
         clock.lap("features")
+        if not self.senses_scan:
+            state = sim.state
+            return Observation(
+                t_ns=t_ns,
+                pose=Pose2D(state.x, state.y, state.theta),
+                phi=state.phi,
+                scan=_NO_SCAN,
+                features=Features(feats.ids, uv, XY),
+                image=rgb,
+                image_jpeg=jpeg,
+                camera=self.camera,
+            )
         scan = sim.scan()
         clock.lap("scan")
         contact = sim.contact()

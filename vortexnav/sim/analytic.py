@@ -107,7 +107,9 @@ def ellipse_of_sphere(
         + a13 * (a12 * a23 - a22 * a13)
     )
     area = math.pi * (detM / detA) / np.sqrt(detA)  # A is negative definite here
-    return np.column_stack((X0, Y0)), area
+    centre = np.empty((len(X0), 2))
+    centre[:, 0], centre[:, 1] = X0, Y0
+    return centre, area
 
 
 def ellipse_half_extents(
@@ -124,7 +126,9 @@ def ellipse_half_extents(
     x0 = -(a22 * b1 - a12 * b2) / detA  # q0 = -A^-1 b
     y0 = -(a11 * b2 - a12 * b1) / detA
     f = a33 + b1 * x0 + b2 * y0  # F': the conic's value at its centre (> 0)
-    return np.sqrt(np.column_stack((-f * a22 / detA, -f * a11 / detA)))
+    out = np.empty((len(f), 2))
+    out[:, 0], out[:, 1] = -f * a22 / detA, -f * a11 / detA
+    return np.sqrt(out, out=out)
 
 
 _RING_COS = np.concatenate(
@@ -158,11 +162,17 @@ def disc_samples(P_cam: np.ndarray, radius: float, view: np.ndarray | None = Non
         view = P_cam / _norms(P_cam)[:, None]
     vx, vy, vz = view[:, 0], view[:, 1], view[:, 2]
     h = np.sqrt(vx * vx + vz * vz)
-    e1 = np.column_stack((vz / h, np.zeros(len(view)), -vx / h))  # (0, 1, 0) x view, unit
-    e2 = np.column_stack((vy * e1[:, 2], vz * e1[:, 0] - vx * e1[:, 2], -vy * e1[:, 0]))
-    return P_cam[:, None, :] + radius * (
-        _RING_COS[None, :, None] * e1[:, None, :] + _RING_SIN[None, :, None] * e2[:, None, :]
-    )
+    n = len(view)
+    e1 = np.zeros((n, 3))  # (0, 1, 0) x view, unit
+    e1[:, 0], e1[:, 2] = vz / h, -vx / h
+    e2 = np.empty((n, 3))  # view x e1
+    e2[:, 0], e2[:, 1], e2[:, 2] = vy * e1[:, 2], vz * e1[:, 0] - vx * e1[:, 2], -vy * e1[:, 0]
+    # P + r (cos e1 + sin e2), evaluated in place in that order
+    out = _RING_COS[None, :, None] * e1[:, None, :]
+    out += _RING_SIN[None, :, None] * e2[:, None, :]
+    out *= radius
+    out += P_cam[:, None, :]
+    return out
 
 
 def overlap_pairs(
@@ -245,7 +255,10 @@ def _hidden_by_pairs(
     q2 = np.einsum("psk,psk->ps", smp, smp) if q2 is None else q2[i]
     t = np.einsum("psk,pk->ps", smp, unit)  # q . c
     hit = (t > 0) & (t * t > (1.0 - (radius / d) ** 2)[:, None] * q2) & (t * d[:, None] < q2)
-    first = np.flatnonzero(np.concatenate(([True], i[1:] != i[:-1])))
+    starts = np.empty(len(i), dtype=bool)
+    starts[0] = True
+    np.not_equal(i[1:], i[:-1], out=starts[1:])
+    first = np.flatnonzero(starts)
     out = np.zeros((n, s), dtype=bool)
     out[i[first]] = np.logical_or.reduceat(hit, first, axis=0)
     return out
@@ -255,8 +268,13 @@ def in_rects(uv: np.ndarray, depth: np.ndarray, rects) -> np.ndarray:
     """(b, m) bool: points uv (m, 2) [px] at distance depth (m,) [m] inside rectangle k of
     ``rects`` (b rows (u0, u1, v0, v1, d): its image bounds and d its distance from the optical
     centre) and farther than its d: the points obstacle k may hide."""
+    return _in_rects(uv[:, 0], uv[:, 1], depth, rects)
+
+
+def _in_rects(u: np.ndarray, v: np.ndarray, depth: np.ndarray, rects) -> np.ndarray:
+    """:func:`in_rects` of the points (u, v) (m,) each."""
     r = np.asarray(rects, dtype=float).reshape(-1, 5)
-    u, v = uv[None, :, 0], uv[None, :, 1]
+    u, v = u[None, :], v[None, :]
     return (
         (u >= r[:, 0:1]) & (u <= r[:, 1:2]) & (v >= r[:, 2:3]) & (v <= r[:, 3:4])
         & (depth[None, :] > r[:, 4:5])
@@ -372,7 +390,8 @@ def analytic_features(
     cx, cy = cam.cx + RENDER_OFFSET_PX[0], cam.cy + RENDER_OFFSET_PX[1]
     cone = _cone(P_cam, radius)
     centre, area_n = ellipse_of_sphere(P_cam, radius, cone)
-    uv = np.column_stack((fx * centre[:, 0] + cx, fy * centre[:, 1] + cy))
+    uv = centre * (fx, fy)  # fx X0 + cx, fy Y0 + cy
+    uv += (cx, cy)
     frac = np.full(n, _WHOLE)  # visible share of each disc
     n_vis = np.full(n, N_SAMPLES)
     d = _norms(P_cam)
@@ -399,7 +418,7 @@ def analytic_features(
         )
         if len(rects):
             dist = np.sqrt(q2).ravel()
-            which = in_rects(np.column_stack((su.ravel(), sv.ravel())), dist, rects)
+            which = _in_rects(su.ravel(), sv.ravel(), dist, rects)
             rays = visible & which.any(axis=0).reshape(len(idx), -1)
             if rays.any():
                 visible[rays] &= ~blocked(samples[rays], which[:, rays.ravel()])

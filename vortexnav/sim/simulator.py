@@ -157,6 +157,9 @@ class Contact(NamedTuple):
     min_clearance: float
 
 
+_OPTICAL_SIGNS = np.array([-1.0, -1.0, 1.0])
+
+
 def _quat_z(angle: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2))
 
@@ -672,34 +675,54 @@ class Simulator:
         z forward, in the world frame."""
         pos, quat = self._camera_link()
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=self._cid)).reshape(3, 3)
-        return pos, np.column_stack((-rot[:, 1], -rot[:, 2], rot[:, 0]))
+        return pos, rot[:, [1, 2, 0]] * _OPTICAL_SIGNS  # columns (-y, -z, x) of the link
 
     def _obstacle_rects(self, pos: np.ndarray, basis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(rects, front): rects (b', 5) rows (u0, u1, v0, v1, d), one per obstacle in front of
         the camera (their indices ``front`` (b',)): the image rectangle [px] bounding it (the
         whole image for one that straddles the camera's plane) and its distance [m] from the
         optical centre (exact: the camera clamped into the box)."""
-        cam = self.world.camera
+        cam = self._analytic_camera()
         nb = len(self.obstacles)
         if not nb:
             return np.zeros((0, 5)), np.zeros(0, dtype=int)
         c = ((self._corners_all - pos) @ basis).reshape(nb, 8, 3)
         # the camera in each box's frame, clamped into the box: the nearest point's distance
+        # (np.linalg.norm's and np.clip's own arithmetic, without their wrappers' cost)
         rel = pos - self._box_centres  # (nb, 3)
         local = np.einsum("bij,bj->bi", self._box_world_to_local, rel)
-        dist = np.linalg.norm(local - np.clip(local, -self._box_half, self._box_half), axis=1)
+        gap = local - np.minimum(np.maximum(local, -self._box_half), self._box_half)
         z = c[:, :, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             u = cam.fx * c[:, :, 0] / z + cam.cx
             v = cam.fy * c[:, :, 1] / z + cam.cy
         ahead = z > cam.near
-        straddle = ahead.any(axis=1) & ~ahead.all(axis=1)
-        rects = np.column_stack(
-            (u.min(axis=1) - 1, u.max(axis=1) + 1, v.min(axis=1) - 1, v.max(axis=1) + 1, dist)
-        )
-        rects[straddle, :4] = (-np.inf, np.inf, -np.inf, np.inf)
-        front = np.flatnonzero(ahead.any(axis=1))
+        rects = np.empty((nb, 5))
+        np.subtract(u.min(axis=1), 1, out=rects[:, 0])
+        np.add(u.max(axis=1), 1, out=rects[:, 1])
+        np.subtract(v.min(axis=1), 1, out=rects[:, 2])
+        np.add(v.max(axis=1), 1, out=rects[:, 3])
+        np.sqrt(np.add.reduce(gap * gap, axis=1), out=rects[:, 4])
+        n_ahead = ahead.sum(axis=1)
+        rects[(n_ahead > 0) & (n_ahead < 8), :4] = (-np.inf, np.inf, -np.inf, np.inf)  # straddle
+        front = np.flatnonzero(n_ahead)
         return rects[front], front
+
+    def _analytic_camera(self):
+        """The camera's constants as plain attributes (``CameraSpec`` computes fx, cx, ... on
+        every access): width, height, fx, fy, cx, cy, near, far, min_pixels, tan_h, tan_v."""
+        consts = self.__dict__.get("_cam_consts")
+        if consts is None:
+            from types import SimpleNamespace
+
+            cam = self.world.camera
+            consts = SimpleNamespace(
+                width=cam.width, height=cam.height, fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy,
+                near=cam.near, far=cam.far, min_pixels=cam.min_pixels,
+                tan_h=(cam.width / 2) / cam.fx, tan_v=(cam.height / 2) / cam.fy,
+            )  # fmt: skip
+            self._cam_consts = consts
+        return consts
 
     def analytic_features(self, occlusion: str = "boxes") -> FeatureObs:
         """Ideal features without rendering (:mod:`vortexnav.sim.analytic`): the spheres'
@@ -716,16 +739,14 @@ class Simulator:
 
         cid = self._client()
         w = self.world
-        cam = w.camera
+        cam = self._analytic_camera()
         pos, basis = self._camera_basis()
         r = w.feature_radius
         if not w.n_features:
             empty = np.zeros(0, dtype=int)
             return FeatureObs(empty, np.zeros((0, 2)), np.zeros((0, 2)), empty)
         P_cam = (w.features - pos) @ basis
-        tan_h = (cam.width / 2) / cam.fx
-        tan_v = (cam.height / 2) / cam.fy
-        cand = analytic.frustum_mask(P_cam, r, tan_h, tan_v, cam.near, cam.far)
+        cand = analytic.frustum_mask(P_cam, r, cam.tan_h, cam.tan_v, cam.near, cam.far)
         cand &= P_cam[:, 2] > max(cam.near, 1.01 * r)  # wholly in front: an ellipse
         idx = np.flatnonzero(cand)
         rects, front = self._obstacle_rects(pos, basis)
@@ -754,7 +775,9 @@ class Simulator:
         keep, uv, n_px = analytic.analytic_features(P_cam[idx], r, cam, blocked, rects)
         ids = idx[keep]
         uv = uv[keep]
-        return FeatureObs(ids=ids, uv=uv, XY=cam.to_normalized(uv), n_pixels=n_px[keep])
+        # CameraSpec.to_normalized's arithmetic: X = (u - cx) / fx, Y = (v - cy) / fy
+        XY = (uv - (cam.cx, cam.cy)) / (cam.fx, cam.fy)
+        return FeatureObs(ids=ids, uv=uv, XY=XY, n_pixels=n_px[keep])
 
     def extract_features(self, seg: np.ndarray) -> FeatureObs:
         """Ideal features from a segmentation mask (H*W,): ids, pixel centroids, normalized

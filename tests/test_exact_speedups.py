@@ -1,0 +1,68 @@
+"""Speed-ups that must return the very same bits as the plain computation they replace (issue 15):
+each fast path against a reference written the straightforward way, on seeded random inputs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _inside_loop_reference(path, xy):
+    """Even-odd ray casting, one polyline edge at a time."""
+    q = np.asarray(xy, dtype=float).reshape(-1, 2)
+    a = path.points
+    b = np.roll(a, -1, axis=0)
+    inside = np.zeros(len(q), dtype=bool)
+    for (x1, y1), (x2, y2) in zip(a, b, strict=True):
+        crosses = (y1 > q[:, 1]) != (y2 > q[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_at = x1 + (q[:, 1] - y1) * (x2 - x1) / (y2 - y1)
+        inside ^= crosses & (q[:, 0] < x_at)
+    return inside
+
+
+def _deviation_reference(xy, path_xy, closed):
+    """Distance to every segment of the polyline, then the minimum."""
+    p = np.asarray(xy, dtype=float).reshape(-1, 2)
+    a = np.asarray(path_xy, dtype=float).reshape(-1, 2)
+    if closed and a.shape[0] > 2:
+        a = np.vstack([a, a[:1]])
+    s0, d = a[:-1], a[1:] - a[:-1]
+    len2 = np.einsum("ij,ij->i", d, d)
+    len2 = np.where(len2 > 0, len2, 1.0)
+    q = p[:, None, :]
+    u = np.clip(np.einsum("kij,ij->ki", q - s0[None], d) / len2, 0.0, 1.0)
+    return np.linalg.norm(q - (s0[None] + u[..., None] * d[None]), axis=2).min(axis=1)
+
+
+def test_inside_loop_equals_the_edge_by_edge_loop():
+    from vortexnav.world import inside_loop, load_world
+
+    path = load_world(ROOT / "datasets" / "worlds" / "paper.toml").path
+    rng = np.random.default_rng(3)
+    for trial in range(6):
+        xy = rng.uniform(path.points.min(0) - 20, path.points.max(0) + 20, (700, 2))
+        xy[:50] = path.points[rng.integers(0, len(path.points), 50)]  # on vertices
+        xy[50:100, 1] = path.points[rng.integers(0, len(path.points), 50), 1]  # vertex heights
+        got, want = inside_loop(path, xy), _inside_loop_reference(path, xy)
+        assert np.array_equal(got, want), trial
+        assert 0 < got.sum() < len(xy)
+
+
+def test_path_deviation_equals_the_search_over_every_segment():
+    from vortexnav.evaluate.metrics import path_deviation
+    from vortexnav.world import load_world
+
+    taught = load_world(ROOT / "datasets" / "worlds" / "paper.toml").path.points
+    rng = np.random.default_rng(4)
+    for trial in range(8):
+        near = taught[rng.integers(0, len(taught), 900)] + rng.normal(0, 0.3 + trial, (900, 2))
+        far = rng.uniform(-40, 60, (300, 2))
+        xy = np.concatenate([near, far])
+        path = taught if trial % 2 else rng.normal(0, 1, (300, 2)).cumsum(axis=0)
+        for closed in (False, True):
+            got = path_deviation(xy, path, closed=closed)
+            assert got.tobytes() == _deviation_reference(xy, path, closed).tobytes(), trial
