@@ -66,3 +66,56 @@ def test_path_deviation_equals_the_search_over_every_segment():
         for closed in (False, True):
             got = path_deviation(xy, path, closed=closed)
             assert got.tobytes() == _deviation_reference(xy, path, closed).tobytes(), trial
+
+
+def test_one_point_projection_equals_the_batched_search():
+    """path.project of one point (the teach drive's query: nearest block and its neighbours)
+    gives the bits of the batched block search, itself the brute-force argmin."""
+    from vortexnav.world import load_world
+
+    path = load_world(ROOT / "datasets" / "worlds" / "paper.toml").path
+    rng = np.random.default_rng(5)
+    on = path.points[rng.integers(0, len(path.points), 400)]
+    qs = np.concatenate(
+        [on + rng.normal(0, 1, (400, 1)) * 10.0 ** rng.uniform(-7, 0.5, (400, 1)),
+         rng.uniform(-30, 60, (200, 2))]
+    )  # fmt: skip
+    for q in qs:
+        single = path._nearest(q[None, :])
+        batch = path._nearest(np.stack([q, q + 100.0]))  # two points: the block search
+        for x, y in zip(single, batch, strict=True):
+            assert np.asarray(x).tobytes() == np.asarray(y)[:1].tobytes()
+        s, off = path.project(q)
+        s_b, off_b = path.project(q[None, :])
+        assert (s, off) == (float(s_b[0]), float(off_b[0]))
+
+
+def _spline_reference(pts, knots, m, t, order):
+    """The periodic cubic spline's value (0) or first derivative (1), one order per call."""
+    n = len(pts)
+    t = np.mod(np.asarray(t, dtype=float), knots[-1])
+    i = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, n - 1)
+    j = (i + 1) % n
+    h = (knots[i + 1] - knots[i])[:, None]
+    u = (t - knots[i])[:, None]
+    w = h - u
+    ci = pts[i] / h - m[i] * h / 6.0
+    cj = pts[j] / h - m[j] * h / 6.0
+    if order == 0:
+        return m[i] * w**3 / (6 * h) + m[j] * u**3 / (6 * h) + ci * w + cj * u
+    return -m[i] * w**2 / (2 * h) + m[j] * u**2 / (2 * h) - ci + cj
+
+
+def test_pose_at_equals_its_value_and_derivative_evaluated_apart():
+    from vortexnav.world import load_world
+
+    path = load_world(ROOT / "datasets" / "worlds" / "paper.toml").path
+    s = np.random.default_rng(6).uniform(-70, 130, 500)
+    x, y, th = path.pose_at(s)
+    t = path._t_at(s)
+    xy = _spline_reference(path.control_points, path._knots, path._m, t, 0)
+    d = _spline_reference(path.control_points, path._knots, path._m, t, 1)
+    assert x.tobytes() == xy[:, 0].tobytes() and y.tobytes() == xy[:, 1].tobytes()
+    assert th.tobytes() == np.arctan2(d[:, 1], d[:, 0]).tobytes()
+    one = path.pose_at(float(s[0]))
+    assert one == (float(x[0]), float(y[0]), float(th[0]))

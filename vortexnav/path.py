@@ -110,8 +110,9 @@ class ClosedPath:
         """(x, y, theta) at arc length ``s`` [m] (wraps modulo ``length``); theta is the
         tangent direction, counter-clockwise from world x [rad]. Vectorised over ``s``."""
         s_arr = np.asarray(s, dtype=float)
-        xy = self._derivs(s_arr.reshape(-1), 0)
-        d = self._derivs(s_arr.reshape(-1), 1)
+        xy, d = _evaluate(
+            self.control_points, self._knots, self._m, self._t_at(s_arr.reshape(-1)), (0, 1)
+        )
         theta = np.arctan2(d[:, 1], d[:, 0])
         if s_arr.ndim == 0:
             return float(xy[0, 0]), float(xy[0, 1]), float(theta[0])
@@ -132,6 +133,10 @@ class ClosedPath:
         evaluated on a few blocks of consecutive segments (:func:`_near_blocks`)."""
         b = self._blocks
         a, ab, ab2 = b.a, b.ab, b.ab2
+        if len(q) == 1:
+            one = _nearest_one(q[0], b)
+            if one is not None:
+                return one
         seg, full = _near_blocks(q, b)  # candidates, increasing
         idx = np.empty(len(q), dtype=int)
         frac = np.empty(len(q))
@@ -223,16 +228,16 @@ class _Blocks:
 _NEAR_BLOCKS = 8
 
 
-def _near_blocks(q: np.ndarray, blocks: _Blocks):
+def _near_blocks(q: np.ndarray, blocks: _Blocks, n_blocks: int = _NEAR_BLOCKS):
     """(seg, full): seg (n, c) indices, increasing along each row, of the segments of the
-    ``_NEAR_BLOCKS`` blocks with the smallest lower bound |q - centre| - radius of the distance
+    ``n_blocks`` blocks with the smallest lower bound |q - centre| - radius of the distance
     from each point of q (n, 2); full (n,) bool where a block left out has a lower bound not
     above the least distance found in those (there, every segment must be searched; elsewhere
-    seg holds every segment at the least distance)."""
+    seg holds every segment at the least distance, whatever ``n_blocks``)."""
     nb = len(blocks.radius)
     dc = np.sqrt(((q[:, None, :] - blocks.centre[None, :, :]) ** 2).sum(axis=2))
     bound = dc - blocks.radius  # (n, B) lower bounds of the distance to each block
-    k = min(_NEAR_BLOCKS, nb)
+    k = min(n_blocks, nb)
     if k == nb:
         return np.zeros((len(q), 0), dtype=int), np.ones(len(q), dtype=bool)
     near = np.sort(np.argpartition(bound, k - 1, axis=1)[:, :k], axis=1)
@@ -246,6 +251,33 @@ def _near_blocks(q: np.ndarray, blocks: _Blocks):
     return seg, full
 
 
+def _nearest_one(q: np.ndarray, blocks: _Blocks):
+    """:meth:`ClosedPath._nearest` of one point (2,) from the nearest block and its two
+    neighbours along the path, when every other block's lower bound is above the least
+    distance found there (the result is then the brute-force one; None otherwise). The
+    teach drive asks for one point at a time, on the path: about half the cost."""
+    dc = np.sqrt(((q[None, :] - blocks.centre) ** 2).sum(axis=1))
+    bound = dc - blocks.radius
+    nb = len(bound)
+    if nb < 4:
+        return None
+    j = int(bound.argmin())
+    near = np.array(sorted({(j - 1) % nb, j, (j + 1) % nb}))
+    cand = blocks.members[near].reshape(-1)  # increasing (members increase along a block)
+    aa, bb, bb2 = blocks.a[cand], blocks.ab[cand], blocks.ab2[cand]
+    p = q[None, None, :]
+    u = np.clip(((p - aa[None]) * bb[None]).sum(axis=2) / bb2[None], 0.0, 1.0)
+    d2 = ((p - (aa[None] + u[..., None] * bb[None])) ** 2).sum(axis=2)
+    k = int(d2[0].argmin())
+    rest = bound.copy()
+    rest[near] = np.inf
+    if not rest.min() > math.sqrt(d2[0, k]) * (1 + 1e-9) + 1e-12:
+        return None
+    idx = cand[k : k + 1]
+    frac = u[0, k : k + 1]
+    return idx, frac, blocks.a[idx] + frac[:, None] * blocks.ab[idx], blocks.ab[idx]
+
+
 def _segment_distance(p: np.ndarray, a: np.ndarray, ab: np.ndarray, ab2: np.ndarray):
     """min over the segments (a, a + ab) of the distance to points p (c, 1, 2); a, ab (c, m, 2)
     or (m, 2), ab2 their squared lengths."""
@@ -254,8 +286,15 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, ab: np.ndarray, ab2: np.ndar
     return np.sqrt(d2.min(axis=-1))
 
 
-def _evaluate(pts, knots, m, t, order: int) -> np.ndarray:
-    """Value (order 0), first or second derivative of the periodic spline at parameters t."""
+def _evaluate(pts, knots, m, t, order: int | tuple[int, ...]):
+    """Value (order 0), first or second derivative of the periodic spline at parameters t; a
+    tuple of orders gives the tuple of them, from one lookup of the spline pieces."""
+    if isinstance(order, tuple):
+        return _evaluate_orders(pts, knots, m, t, order)
+    return _evaluate_orders(pts, knots, m, t, (order,))[0]
+
+
+def _evaluate_orders(pts, knots, m, t, orders: tuple[int, ...]) -> tuple[np.ndarray, ...]:
     n = len(pts)
     t = np.mod(np.asarray(t, dtype=float), knots[-1])
     i = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, n - 1)
@@ -266,8 +305,12 @@ def _evaluate(pts, knots, m, t, order: int) -> np.ndarray:
     mi, mj, pi, pj = m[i], m[j], pts[i], pts[j]
     ci = pi / h - mi * h / 6.0
     cj = pj / h - mj * h / 6.0
-    if order == 0:
-        return mi * w**3 / (6 * h) + mj * u**3 / (6 * h) + ci * w + cj * u
-    if order == 1:
-        return -mi * w**2 / (2 * h) + mj * u**2 / (2 * h) - ci + cj
-    return mi * w / h + mj * u / h
+    out = []
+    for order in orders:
+        if order == 0:
+            out.append(mi * w**3 / (6 * h) + mj * u**3 / (6 * h) + ci * w + cj * u)
+        elif order == 1:
+            out.append(-mi * w**2 / (2 * h) + mj * u**2 / (2 * h) - ci + cj)
+        else:
+            out.append(mi * w / h + mj * u / h)
+    return tuple(out)
