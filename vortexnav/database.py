@@ -328,21 +328,27 @@ def build_database_from_frames(
     *,
     rule: SelectionRule | None = None,
     force: bool = False,
+    keys: list[int] | None = None,
 ) -> Database:
     """An ideal-feature database from the frames of a teach drive kept in memory
     (:func:`vortexnav.teach.teach` with ``frames=``), for the sweeps that teach every feature
     draw: no recording to read back. The frames are the ones :func:`read_frames` would read from
     that drive's full recording, so the key images are the same; ``recording_path`` (the
     drive's recording, e.g. a light one) gives ``source_sha256``, ``meta`` its teach metadata
-    (``world_sha256``), ``camera`` the intrinsics {width, height, fx, fy, cx, cy}."""
+    (``world_sha256``), ``camera`` the intrinsics {width, height, fx, fy, cx, cy}; ``keys``
+    the key frames' indices when already selected (``select_keys(frames, rule)``)."""
     from vortexnav.io.atomic import check_output_path
 
     check_output_path(out, force, directory=True, inputs=[recording_path])
     rule = SelectionRule() if rule is None else rule
-    return _write_database(recording_path, out, frames, camera, meta, rule, "ideal", None, force)
+    return _write_database(
+        recording_path, out, frames, camera, meta, rule, "ideal", None, force, keys
+    )
 
 
-def _write_database(recording_path, out, frames, camera, meta, rule, features, vision, force):
+def _write_database(
+    recording_path, out, frames, camera, meta, rule, features, vision, force, keys=None
+):
     """Select the key images of ``frames`` and write the database folder (atomically)."""
     from vortexnav.io.atomic import atomic_output_dir
     from vortexnav.io.reader import file_sha256
@@ -353,7 +359,7 @@ def _write_database(recording_path, out, frames, camera, meta, rule, features, v
     extra: dict = {}
     if ideal:
         _check_features_seen(recording_path, frames)
-        idx = select_keys(frames, rule)
+        idx = select_keys(frames, rule) if keys is None else list(keys)
         keys = tuple(
             KeyImage(
                 n,

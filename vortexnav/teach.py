@@ -7,6 +7,7 @@ features, the scan, the TF tree, the robot pose and the camera calibration.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -40,7 +41,7 @@ def pure_pursuit(x: float, y: float, theta: float, target_xy: np.ndarray, v: flo
     return 2.0 * v * math.sin(eta) / dist
 
 
-def recorded_frame(obs):
+def recorded_frame(obs, jpeg: bytes | None = None):
     """The :class:`vortexnav.database.Frame` that :func:`vortexnav.database.read_frames` reads
     back from the teach recording of observation ``obs``: the features rounded as the logger
     records them (``TEACH_FEATURE_DECIMALS``; JSON floats read back exactly), the heading
@@ -54,7 +55,8 @@ def recorded_frame(obs):
     uv = np.asarray(f.uv, dtype=float).round(TEACH_FEATURE_DECIMALS[0]).reshape(-1, 2)
     XY = np.asarray(f.XY, dtype=float).round(TEACH_FEATURE_DECIMALS[1]).reshape(-1, 2)
     ids = np.asarray([int(i) for i in f.ids], dtype=np.int64).reshape(-1)
-    jpeg = obs.image_jpeg
+    if jpeg is None:
+        jpeg = obs.image_jpeg
     if jpeg is None:
         jpeg = messages.compressed_image(obs.t_ns, obs.image).data
     h = 0.5 * float(obs.pose.theta)  # the quaternion of messages.yaw_quaternion
@@ -88,6 +90,7 @@ def teach(
     vision: str = "rendered",
     log_level: str = "full",
     frames: list | None = None,
+    key_frames=None,
 ) -> TeachResult:
     """Drive the closed taught path of a world once and record it to ``out`` (MCAP).
 
@@ -109,6 +112,11 @@ def teach(
         frames: a list to append, per step, the :class:`vortexnav.database.Frame` that
             :func:`vortexnav.database.read_frames` would read back from the full recording
             (:func:`recorded_frame`), for :func:`vortexnav.database.build_database_from_frames`.
+        key_frames: with ``frames``, analytic vision and the light log only: a function of the
+            frames (at the end of the drive) returning the indices of those whose image is
+            needed (the key images). Images are then rendered for those only, after the drive,
+            in the state of the step that would have rendered each (the same bytes); the other
+            frames hold empty JPEG bytes.
     """
     from vortexnav.io.writer import Recorder
     from vortexnav.nav.logger import LOG_LEVELS, RunLogger
@@ -123,6 +131,9 @@ def teach(
         raise ParameterError(f"dt must be > 0, got {dt}")
     if log_level not in LOG_LEVELS:
         raise ParameterError(f"log_level must be one of {', '.join(LOG_LEVELS)}, got {log_level!r}")
+    defer = key_frames is not None
+    if defer and (frames is None or vision != "analytic" or log_level != "light"):
+        raise ParameterError("key_frames needs frames, analytic vision and the light log level")
     if v_hat * dt > lookahead_m:  # the follower must not overrun its look-ahead in one step
         raise ParameterError(f"v_hat must be <= {lookahead_m / dt:g} m/s, got {v_hat}")
     world = load_world(world_path)
@@ -145,12 +156,17 @@ def teach(
         meta["vision"] = vision
     if log_level != "full":
         meta["log"] = log_level
+    slots: list[int] = []  # with key_frames: each frame's image period
     travelled = 0.0
     s_prev = 0.0
     steps = 0
     with (
         SimPlatform(
-            world, pose=path.pose_at(0.0), vision=vision, scan=log_level == "full"
+            world,
+            pose=path.pose_at(0.0),
+            vision=vision,
+            scan=log_level == "full",
+            defer_images=defer,
         ) as platform,
         Recorder(out, force=force, inputs=(world_path,)) as rec,
         Progress(expected, "teach", "step", progress) as bar,
@@ -159,7 +175,10 @@ def teach(
         for step in range(max_steps):
             obs = platform.observe(step_time_ns(step, dt))
             logger.sensors(obs)
-            if frames is not None:
+            if defer:
+                frames.append(recorded_frame(obs, b""))
+                slots.append(platform.image_slot)
+            elif frames is not None:
                 frames.append(recorded_frame(obs))
             steps = step + 1
             bar.update(1)
@@ -173,6 +192,13 @@ def teach(
             platform.act(Command(v_hat, omega, 0.0), dt)
         else:
             raise ParameterError(f"teach did not close the loop in {max_steps} steps")
+        if defer:
+            rendered: dict[int, bytes] = {}
+            for i in key_frames(frames):
+                k = slots[i]
+                if k not in rendered:
+                    rendered[k] = platform.render_slot(k)
+                frames[i] = dataclasses.replace(frames[i], jpeg=rendered[k])
         meta["steps"] = str(steps)
         logger.metadata("vortexnav", meta)
     log.info("teach: %d steps, %.1f m, written to %s", steps, path.length, out)
@@ -201,13 +227,21 @@ def teach_database(
     ``teach`` + ``build_database`` on a full recording, without writing and reading back its
     sensor topics. ``teach_file`` holds ``/robot/pose`` and the metadata. Returns the
     :class:`vortexnav.database.Database`."""
-    from vortexnav.database import build_database_from_frames
+    from vortexnav.database import SelectionRule, build_database_from_frames, select_keys
 
     frames: list = []
+    rule = SelectionRule()
+    keys: list[int] = []
+
+    def key_frames(frames: list) -> list[int]:
+        keys.extend(select_keys(frames, rule))
+        return keys
+
     tr = teach(
         world_path, teach_file, progress=False, force=force, vision=vision, log_level="light",
-        frames=frames,
+        frames=frames, key_frames=key_frames if vision == "analytic" else None,
     )  # fmt: skip
     return build_database_from_frames(
-        teach_file, frames, tr.camera, tr.metadata, db_dir, force=force
-    )
+        teach_file, frames, tr.camera, tr.metadata, db_dir, rule=rule, force=force,
+        keys=keys or None,
+    )  # fmt: skip

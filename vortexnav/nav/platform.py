@@ -33,6 +33,22 @@ class Platform(Protocol):
         """Sense at time ``t_ns`` [ns from the run's start]."""
         ...
 
+    @property
+    def image_slot(self) -> int:
+        """With ``defer_images``: the index of the current image period (-1 before the first)."""
+        return len(self._slot_states) - 1
+
+    def render_slot(self, slot: int) -> bytes:
+        """With ``defer_images``: the JPEG bytes the first step of image period ``slot`` would
+        have rendered (the robot is put back in that step's state, then where it was)."""
+        from vortexnav.io.messages import compressed_image
+
+        now = self.sim.state
+        self.sim.restore(self._slot_states[slot])
+        rgb, _ = self.sim.capture()
+        self.sim.restore(now)
+        return compressed_image(0, rgb).data
+
     def act(self, command: Command, dt: float) -> Applied:
         """Apply (v, omega, phi_dot) for ``dt`` [s]; returns what was applied."""
         ...
@@ -89,6 +105,10 @@ class SimPlatform:
         scan: False senses neither the scan, nor contact, nor the TF tree (an empty scan,
             ``contact`` and ``transforms`` None): for a drive that records only features,
             images and poses (the sweeps' light teach, :func:`vortexnav.teach.teach_database`).
+        defer_images: analytic mode only: render no image during the drive; keep the state at
+            the first step of each image period instead (:attr:`image_slot` counts them), so
+            that :meth:`render_slot` renders afterwards exactly the image that step would have
+            rendered, for the few steps that need one (a teach's key images).
 
     Use as a context manager (or call :meth:`close`).
     """
@@ -105,6 +125,7 @@ class SimPlatform:
         vision: str = "rendered",
         image_rate_hz: float | None = None,
         scan: bool = True,
+        defer_images: bool = False,
     ) -> None:
         from vortexnav.sim import Simulator
 
@@ -117,6 +138,10 @@ class SimPlatform:
             raise ValueError(f"image_rate_hz must be >= 0, got {image_rate_hz}")
         self.vision = vision
         self.senses_scan = bool(scan)
+        if defer_images and vision != "analytic":
+            raise ValueError("defer_images applies to the analytic vision mode only")
+        self.defer_images = bool(defer_images)
+        self._slot_states: list = []
         self.image_rate_hz = rate if vision == "analytic" else None
         self._image_slot = -1
         self._jpeg: bytes | None = None
@@ -197,6 +222,11 @@ class SimPlatform:
         if not self.image_rate_hz:
             return None, None
         slot = t_ns * self.image_rate_hz // 1_000_000_000
+        if self.defer_images:
+            if slot != self._image_slot:
+                self._image_slot = slot
+                self._slot_states.append(self.sim.state)
+            return None, None
         if slot != self._image_slot or self._jpeg is None:
             from vortexnav.io.messages import compressed_image
 
@@ -205,6 +235,22 @@ class SimPlatform:
             self._jpeg = compressed_image(t_ns, rgb).data
             return rgb, self._jpeg
         return None, self._jpeg
+
+    @property
+    def image_slot(self) -> int:
+        """With ``defer_images``: the index of the current image period (-1 before the first)."""
+        return len(self._slot_states) - 1
+
+    def render_slot(self, slot: int) -> bytes:
+        """With ``defer_images``: the JPEG bytes the first step of image period ``slot`` would
+        have rendered (the robot is put back in that step's state, then where it was)."""
+        from vortexnav.io.messages import compressed_image
+
+        now = self.sim.state
+        self.sim.restore(self._slot_states[slot])
+        rgb, _ = self.sim.capture()
+        self.sim.restore(now)
+        return compressed_image(0, rgb).data
 
     def act(self, command: Command, dt: float) -> Applied:
         self.clock.start()

@@ -468,6 +468,12 @@ class Simulator:
         self._apply()
         return self.state
 
+    def restore(self, state: RobotState) -> None:
+        """Put the robot back in a ``state`` this simulator had (:attr:`state`), verbatim (no
+        wrapping or clipping): what it senses then is what it sensed in that state."""
+        self._x, self._y, self._theta, self._phi = (float(v) for v in state)
+        self._apply()
+
     def reset_on_path(self, s: float, lateral: float = 0.0, phi: float = 0.0) -> RobotState:
         """Place R on the taught path at arc length s, ``lateral`` metres to its left."""
         x, y, th = self.world.path.pose_at(s)
