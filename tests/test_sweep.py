@@ -106,5 +106,6 @@ def test_task_timeline_finds_start_up_gaps_and_tail():
     assert tl["tail_s"] == pytest.approx(1.0)  # worker 2 idle from 5 to 6
     assert tl["busy_s"] == pytest.approx(7.5)
     assert tl["task_cpu_s"] == pytest.approx(6.0)
+    assert tl["first_task_cpu_s"] == pytest.approx(4.0)  # 1.5 + 2.5
     assert tl["utilisation"] == pytest.approx(7.5 / 12)
     assert task_timeline([], 0.0, 1.0) == {}

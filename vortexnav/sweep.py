@@ -844,22 +844,25 @@ def task_timeline(spans: list[tuple[int, float, float, float]], t0: float, t1: f
     - ``gaps_s``: time between a worker's tasks, summed over workers (waiting for the parent);
     - ``tail_s``: from the first worker to run out of tasks to the end of the last task (a
       worker idle while the last ones run: the batch's tail);
-    - ``busy_s``: the tasks' wall time summed over workers; ``task_cpu_s`` their CPU time;
+    - ``busy_s``: the tasks' wall time summed over workers; ``task_cpu_s`` their CPU time,
+      ``first_task_cpu_s`` that of each worker's first task (which also pays the imports of
+      the replay, the simulator and the evaluation, and the first world's parsing);
     - ``utilisation``: busy / (workers x (t1 - t0)).
 
     Times of one machine's clock: with a remote Dask cluster they compare clocks of several.
     """
-    by_pid: dict[int, list[tuple[float, float]]] = {}
-    for pid, a, b, _ in spans:
-        by_pid.setdefault(pid, []).append((a, b))
+    by_pid: dict[int, list[tuple[float, float, float]]] = {}
+    for pid, a, b, c in spans:
+        by_pid.setdefault(pid, []).append((a, b, c))
     if not by_pid:
         return {}
-    firsts, lasts, gaps, busy = [], [], 0.0, 0.0
+    firsts, lasts, gaps, busy, first_cpu = [], [], 0.0, 0.0, 0.0
     for items in by_pid.values():
         items.sort()
         firsts.append(items[0][0])
+        first_cpu += items[0][2]
         lasts.append(items[-1][1])
-        busy += sum(b - a for a, b in items)
+        busy += sum(b - a for a, b, _ in items)
         gaps += sum(max(0.0, n[0] - p[1]) for p, n in itertools.pairwise(items))
     n = len(by_pid)
     return {
@@ -870,6 +873,7 @@ def task_timeline(spans: list[tuple[int, float, float, float]], t0: float, t1: f
         "tail_s": max(lasts) - min(lasts),
         "busy_s": busy,
         "task_cpu_s": sum(c for *_, c in spans),
+        "first_task_cpu_s": first_cpu,
         "utilisation": busy / (n * (t1 - t0)) if t1 > t0 else None,
     }
 
