@@ -280,6 +280,8 @@ def bench_d_study(work: Path, draws: int) -> dict:
             "completed": sum(bool(x.get("completed")) for x in rows),
             "collided": sum(int(x.get("collisions") or 0) > 0 for x in rows),
             "failed": sum(x["status"] != "ok" for x in rows),
+            "elapsed_s": r.timing.get("elapsed_s"),
+            "timeline": r.timing.get("timeline", {}),
         }
     w1, w2 = out["workers_1"], out["workers_2"]
     out["speedup_2_workers"] = w1["wall_s"] / w2["wall_s"]
@@ -288,20 +290,38 @@ def bench_d_study(work: Path, draws: int) -> dict:
     return out
 
 
-def _timeline_md(w1: dict, w2: dict, runs: int) -> str:
+def _timeline_md(w1: dict, w2: dict, runs: int, uneven: bool = False) -> str:
     """Where the 2-worker run lost time against half the 1-worker one (the sweep's task
-    timeline): start-up, the tail, and the runs' own CPU time on one and on two busy cores."""
+    timeline): start-up, the tail, and the runs' own CPU time on one and on two busy cores.
+    ``uneven``: tasks of different lengths (the D study's draws), whose tail is up to one
+    task."""
     t1, t2 = w1.get("timeline") or {}, w2.get("timeline") or {}
     if not (t1 and t2):
         return ""
-    c1, c2 = t1["task_cpu_s"] / t1["tasks"], t2["task_cpu_s"] / t2["tasks"]
     outside = w2["wall_s"] - w2["elapsed_s"]
-    return (
-        f"; {runs} runs of one length, {runs // 2} per worker (no tail but the workers' "
-        f"staggered start): start-up {t1['startup_s']:.2f} / {t2['startup_s']:.2f} s, tail "
-        f"{t2['tail_s']:.2f} s, outside the engine (plan, report) {outside:.2f} s; a run's "
-        f"CPU {c1:.2f} s alone, {c2:.2f} s with both cores busy ({100 * (c2 / c1 - 1):+.1f} %)"
+    kind = (
+        f"{runs} tasks of different lengths, ~{runs // 2} per worker (the tail: a worker out "
+        "of tasks while the other finishes its last)"
+        if uneven
+        else f"{runs} runs of one length, {runs // 2} per worker (no tail but the workers' "
+        "staggered start)"
     )
+    text = (
+        f"; {kind}: start-up {t1['startup_s']:.2f} / {t2['startup_s']:.2f} s, tail "
+        f"{t2['tail_s']:.2f} s, outside the engine (plan, report) {outside:.2f} s"
+    )
+    later = [
+        (t["task_cpu_s"] - t.get("first_task_cpu_s", 0.0)) / (t["tasks"] - t["workers_seen"])
+        for t in (t1, t2)
+        if t["tasks"] > t["workers_seen"] and "first_task_cpu_s" in t
+    ]
+    if len(later) == 2:  # a worker's first run also pays its imports: left out
+        c1, c2 = later
+        text += (
+            f"; a run's CPU (first run of each worker left out) {c1:.2f} s alone, {c2:.2f} s "
+            f"with both cores busy ({100 * (c2 / c1 - 1):+.1f} %)"
+        )
+    return text
 
 
 def _children_maxrss_mb() -> float:
@@ -461,7 +481,9 @@ def _md(res: dict) -> str:
             )
         L += [
             "",
-            f"2-worker speed-up **{d['speedup_2_workers']:.2f}×**; the 1000-draw study on 2 "
+            f"2-worker speed-up **{d['speedup_2_workers']:.2f}×**"
+            + _timeline_md(d["workers_1"], d["workers_2"], d["draws"], uneven=True)
+            + f"; the 1000-draw study on 2 "
             f"workers: **{d['study_1000_min_2_workers']:.0f} min** at this run's 2-worker rate "
             f"({d['study_1000_min_2_workers_cpu']:.0f} min from the CPU time per draw on two "
             "free cores).",
@@ -503,7 +525,13 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "reports"), help="where benchmarks.* go")
     parser.add_argument("--sweep-runs", type=int, default=8)
     parser.add_argument("--sweep-max-time", type=float, default=30.0)
-    parser.add_argument("--d-draws", type=int, default=16, help="draws of the D study sample")
+    parser.add_argument(
+        "--d-draws",
+        type=int,
+        default=32,
+        help="draws of the D study sample (32: 16 per worker, so that the tail, up to one draw "
+        "with one worker idle, is a few per cent of the 2-worker run, as it is of the study)",
+    )
     parser.add_argument(
         "--d-out",
         default=None,
