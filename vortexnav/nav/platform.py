@@ -33,22 +33,6 @@ class Platform(Protocol):
         """Sense at time ``t_ns`` [ns from the run's start]."""
         ...
 
-    @property
-    def image_slot(self) -> int:
-        """With ``defer_images``: the index of the current image period (-1 before the first)."""
-        return len(self._slot_states) - 1
-
-    def render_slot(self, slot: int) -> bytes:
-        """With ``defer_images``: the JPEG bytes the first step of image period ``slot`` would
-        have rendered (the robot is put back in that step's state, then where it was)."""
-        from vortexnav.io.messages import compressed_image
-
-        now = self.sim.state
-        self.sim.restore(self._slot_states[slot])
-        rgb, _ = self.sim.capture()
-        self.sim.restore(now)
-        return compressed_image(0, rgb).data
-
     def act(self, command: Command, dt: float) -> Applied:
         """Apply (v, omega, phi_dot) for ``dt`` [s]; returns what was applied."""
         ...
