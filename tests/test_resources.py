@@ -87,3 +87,64 @@ def test_pool_restores_the_main_module():
     with SpawnPool(1) as ex:
         assert ex.submit(abs, -3).result() == 3
     assert (main.__dict__.get("__file__"), main.__dict__.get("__spec__")) == before
+
+
+def test_worker_pool_forks_from_an_unguarded_script(tmp_path):
+    """Forked workers (the sweeps' default where safe) never run the script's body either."""
+    marks = tmp_path / "marks.txt"
+    script = tmp_path / "unguarded_fork.py"
+    script.write_text(
+        textwrap.dedent(
+            f"""
+            import math
+            from vortexnav.pool import WorkerPool
+
+            with open({str(marks)!r}, "a") as f:
+                f.write("body\\n")
+            with WorkerPool(2) as ex:
+                print(ex.start_method, sum(ex.map(math.sqrt, [1.0, 4.0, 9.0, 16.0])))
+            """
+        )
+    )
+    r = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
+    assert r.returncode == 0, r.stderr
+    want = "fork" if sys.platform.startswith("linux") else "spawn"
+    assert r.stdout.split() == [want, "10.0"]
+    assert marks.read_text() == "body\n"
+
+
+def test_worker_pool_spawns_where_a_fork_is_unsafe():
+    import threading
+
+    from vortexnav.pool import WorkerPool, fork_is_safe, pybullet_connected
+    from vortexnav.sim._pybullet import import_pybullet
+
+    with pytest.raises(ConfigError, match="start method"):
+        WorkerPool(1, start_method="forkserver")
+    with WorkerPool(1, start_method="spawn") as ex:
+        assert ex.start_method == "spawn" and ex.submit(abs, -2).result() == 2
+    before = fork_is_safe()  # other tests may have left a thread running: then that is why
+    p = import_pybullet()
+    cid = p.connect(p.DIRECT)
+    try:
+        assert pybullet_connected()
+        assert "pybullet" in fork_is_safe() or before
+        with pytest.raises(ConfigError, match="not safe"):
+            WorkerPool(1, start_method="fork")
+        with WorkerPool(1) as ex:
+            assert ex.start_method == "spawn" and ex.spawn_reason == fork_is_safe()
+    finally:
+        p.disconnect(physicsClientId=cid)
+    assert not pybullet_connected()
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        assert "threads" in fork_is_safe() or not sys.platform.startswith("linux")
+        with WorkerPool(1) as ex:
+            assert ex.start_method == "spawn" and ex.submit(abs, -4).result() == 4
+    finally:
+        stop.set()
+        t.join()

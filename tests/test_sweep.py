@@ -84,6 +84,55 @@ def test_local_and_dask_engines_agree_and_resume(database, tmp_path):
     pd.testing.assert_frame_equal(again.to_pandas()[cols], a)
 
 
+def _recordings(out: Path) -> dict[str, tuple[str, str]]:
+    """run id -> (the recording's SHA-256, the metrics as stored) of every run of a sweep."""
+    import json
+
+    got = {}
+    for m in sorted(out.glob("runs/*/metrics.json")):
+        stored = json.loads(m.read_text())
+        got[m.parent.name] = (stored["recording_sha256"], json.dumps(stored["metrics"]))
+    return got
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vision", ["rendered", "analytic"])
+def test_forked_and_spawned_workers_give_the_same_bits(database, tmp_path, vision):
+    """The local engine forks its workers where that is safe: the recordings and metrics are
+    byte for byte those of spawned workers, on 2 workers and on 1. The forked sweep runs in a
+    fresh interpreter (this one may run other tests' threads, where it would spawn)."""
+    import subprocess
+    import sys
+
+    extra = 'vision = "analytic"\n' if vision == "analytic" else ""
+    spec = (
+        _spec(tmp_path, database.path, extra).read_text().replace("seeds = [0]", "seeds = [0, 1]")
+    )
+    (tmp_path / "bits.toml").write_text(spec)
+    code = (
+        "import sys; from vortexnav.sweep import run_sweep; "
+        "r = run_sweep(sys.argv[1], sys.argv[2], workers=2, progress=False, start_method='fork')"
+        "; print(r.timing['start_method'])"
+    )
+    forked = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "bits.toml"), str(tmp_path / "fork")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert forked.returncode == 0, forked.stderr
+    assert forked.stdout.split() == ["fork"]
+    spawned = run_sweep(
+        tmp_path / "bits.toml", tmp_path / "spawn", workers=1, progress=False, start_method="spawn"
+    )
+    assert spawned.timing["start_method"] == "spawn"
+    a, b = _recordings(tmp_path / "fork"), _recordings(tmp_path / "spawn")
+    assert len(a) == 4 and a == b
+    assert (tmp_path / "fork" / "results.csv").read_bytes() == (
+        tmp_path / "spawn" / "results.csv"
+    ).read_bytes()
+
+
 @pytest.mark.slow
 def test_failing_run_is_recorded_not_fatal(database, tmp_path):
     spec = _spec(tmp_path, database.path)

@@ -740,11 +740,14 @@ def make_executor(
     workers: int | None = None,
     address: str | None = None,
     connect_timeout_s: float = 10.0,
+    start_method: str | None = None,
 ) -> Iterator[cf.Executor]:
     """A ``concurrent.futures.Executor`` running tasks in separate processes.
 
-    ``local``: a :class:`vortexnav.pool.SpawnPool` ('spawn', safe from an unguarded script)
-    over ``workers`` processes (default: the machine's cores). ``dask``: Dask distributed — a
+    ``local``: a :class:`vortexnav.pool.WorkerPool` over ``workers`` processes (default: the
+    machine's cores), forked from this process where that is safe, else spawned
+    (``start_method``: None, "fork" or "spawn"; safe from an unguarded script either way).
+    ``dask``: Dask distributed — a
     scheduler at ``address`` if given (e.g. ``tcp://HOST:8786``, reached within
     ``connect_timeout_s`` or a ConfigError naming the address and the timeout), else a
     LocalCluster of ``workers`` single-threaded worker processes started on demand (pybullet
@@ -753,9 +756,9 @@ def make_executor(
     check_engine_options(engine, workers, address, connect_timeout_s)
     workers = workers or os.cpu_count() or 1
     if engine == "local":
-        from vortexnav.pool import SpawnPool
+        from vortexnav.pool import WorkerPool
 
-        with SpawnPool(workers) as ex:
+        with WorkerPool(workers, start_method) as ex:
             yield ex
         return
     try:
@@ -942,9 +945,11 @@ def run_sweep(
     limit: int | None = None,
     progress: ProgressMode | bool | None = None,
     connect_timeout_s: float = 10.0,
+    start_method: str | None = None,
 ) -> SweepResult:
     """Run (or resume) a sweep; writes results.csv (+ .parquet when pyarrow is installed) and
-    summary.md with plots under ``out``."""
+    summary.md with plots under ``out``. ``start_method``: how the local engine starts its
+    workers (:class:`vortexnav.pool.WorkerPool`; None: fork where safe, else spawn)."""
     check_engine_options(engine, workers, address, connect_timeout_s)
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
         raise ConfigError(f"--limit: expected an integer >= 1, got {limit!r}")
@@ -960,7 +965,10 @@ def run_sweep(
     n_workers = workers or os.cpu_count() or 1
     spans: list = []
     t0, cpu0, epoch0 = time.perf_counter(), _children_cpu_s(), time.time()
-    with make_executor(engine, workers, address, connect_timeout_s) as ex:
+    with make_executor(engine, workers, address, connect_timeout_s, start_method) as ex:
+        started = getattr(ex, "start_method", None)
+        if getattr(ex, "spawn_reason", ""):
+            log.info("sweep %s: workers spawned (%s)", spec.name, ex.spawn_reason)
         # nothing is written before the engine is up
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -980,6 +988,7 @@ def run_sweep(
     timing = {
         "engine": engine,
         "workers": n_workers if address is None else None,
+        "start_method": started,
         "elapsed_s": elapsed,
         "workers_cpu_s": cpu,
         "runs": len(rows),

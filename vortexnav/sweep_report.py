@@ -85,6 +85,8 @@ def timing_text(timing: dict) -> str:
     el = float(timing["elapsed_s"])
     workers = timing.get("workers")
     who = f"{workers} worker(s)" if workers else "a Dask scheduler's workers"
+    if timing.get("start_method"):
+        who += f" ({timing['start_method']}ed)"  # forked / spawned
     line = (
         f"Engine `{timing['engine']}`, {who}: {timing['runs']} runs ({timing['runs_replayed']} "
         f"replayed, the others reused; {timing['teaches']} feature draw(s) to teach) in "
