@@ -37,6 +37,8 @@ import os
 import platform
 import resource
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import fields
@@ -214,9 +216,53 @@ def bench_analytic_features(poses: np.ndarray) -> dict:
     return {"frames": n, "ms_per_step": 1000 * t.wall / n, "cpu_ms_per_step": 1000 * t.cpu / n}
 
 
-def bench_sweep(work: Path, runs: int, max_time: float, vision: str) -> dict:
-    from vortexnav.sweep import run_sweep
+_SWEEP_CHILD = """
+import json, resource, sys, time
+t0 = time.perf_counter()
+c0 = time.process_time()
+from vortexnav.sweep import run_sweep
+imports = (time.perf_counter() - t0, time.process_time() - c0)
+spec, dest, workers, limit = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
+ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+k0, p0, t1 = ru.ru_utime + ru.ru_stime, time.process_time(), time.perf_counter()
+r = run_sweep(spec, dest, engine="local", workers=workers, progress=False,
+              limit=int(limit) if limit != "-" else None)
+wall = time.perf_counter() - t1
+ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(json.dumps({
+    "wall_s": wall,
+    "parent_cpu_s": time.process_time() - p0,
+    "children_cpu_s": ru.ru_utime + ru.ru_stime - k0,
+    "imports_wall_s": imports[0],
+    "imports_cpu_s": imports[1],
+    "timing": r.timing,
+    "ok": sum(x["status"] == "ok" for x in r.rows),
+    "completed": sum(bool(x.get("completed")) for x in r.rows),
+    "collided": sum(int(x.get("collisions") or 0) > 0 for x in r.rows),
+    "failed": sum(x["status"] != "ok" for x in r.rows),
+}, default=str))
+"""
 
+
+def _sweep_in_fresh_process(spec: Path, dest: Path, workers: int, limit: int | None = None):
+    """``run_sweep`` in a fresh interpreter that has imported only ``vortexnav.sweep``, as
+    ``vortexnav sweep`` has when it calls it: the workers (forked from it where that is safe)
+    start with what a user's would, not with this process's imports and cached worlds. Its wall
+    and CPU times are those of the ``run_sweep`` call; the import of ``vortexnav.sweep`` before
+    it (``imports_*``) is reported beside them."""
+    shutil.rmtree(dest, ignore_errors=True)
+    proc = subprocess.run(
+        [sys.executable, "-c", _SWEEP_CHILD, str(spec), str(dest), str(workers), str(limit or "-")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"sweep {spec} on {workers} workers failed:\n{proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def bench_sweep(work: Path, runs: int, max_time: float, vision: str) -> dict:
     spec = work / f"bench-{vision}.toml"
     lines = [
         f'name = "bench-{vision}"',
@@ -231,21 +277,18 @@ def bench_sweep(work: Path, runs: int, max_time: float, vision: str) -> dict:
     spec.write_text("\n".join(lines) + "\n")
     out: dict = {"runs": runs, "max_time_s": max_time, "vision": vision}
     for workers in (1, 2):
-        dest = work / f"sweep-{vision}-{workers}"
-        shutil.rmtree(dest, ignore_errors=True)
-        c0 = _children_cpu()
-        with _Timer() as t:
-            r = run_sweep(spec, dest, engine="local", workers=workers, progress=False)
-        ok = sum(row["status"] == "ok" for row in r.rows)
-        cpu = _children_cpu() - c0
+        r = _sweep_in_fresh_process(spec, work / f"sweep-{vision}-{workers}", workers)
         out[f"workers_{workers}"] = {
-            "ok": ok,
-            "wall_s": t.wall,
-            "runs_per_min": 60 * runs / t.wall,
-            "children_cpu_s": cpu,
-            "utilisation": cpu / (workers * t.wall),
-            "elapsed_s": r.timing.get("elapsed_s"),
-            "timeline": r.timing.get("timeline", {}),
+            "ok": r["ok"],
+            "wall_s": r["wall_s"],
+            "runs_per_min": 60 * runs / r["wall_s"],
+            "children_cpu_s": r["children_cpu_s"],
+            "parent_cpu_s": r["parent_cpu_s"],
+            "imports_s": r["imports_wall_s"],
+            "utilisation": r["children_cpu_s"] / (workers * r["wall_s"]),
+            "elapsed_s": r["timing"].get("elapsed_s"),
+            "start_method": r["timing"].get("start_method"),
+            "timeline": r["timing"].get("timeline", {}),
         }
     out["speedup_2_workers"] = out["workers_2"]["runs_per_min"] / out["workers_1"]["runs_per_min"]
     return out
@@ -259,29 +302,23 @@ def bench_d_study(work: Path, draws: int) -> dict:
     1 worker and on 2: wall and CPU time per draw, the speed-up, the workers' utilisation
     (their CPU time / (workers x wall): 1 when no worker waits for the parent or a barrier, and
     no neighbour takes the cores) and the whole study's time on 2 workers, extrapolated."""
-    from vortexnav.sweep import run_sweep
-
     out: dict = {"draws": draws, "spec": str(D_SPEC.relative_to(ROOT))}
     for workers in (1, 2):
-        dest = work / f"d-study-{workers}"
-        shutil.rmtree(dest, ignore_errors=True)
-        c0 = _children_cpu()
-        with _Timer() as t:
-            r = run_sweep(D_SPEC, dest, workers=workers, limit=draws, progress=False)
-        cpu = _children_cpu() - c0
-        rows = r.rows
+        r = _sweep_in_fresh_process(D_SPEC, work / f"d-study-{workers}", workers, draws)
+        cpu, wall = r["children_cpu_s"], r["wall_s"]
         out[f"workers_{workers}"] = {
-            "wall_s": t.wall,
-            "parent_cpu_s": t.cpu,
+            "wall_s": wall,
+            "parent_cpu_s": r["parent_cpu_s"],
             "workers_cpu_s": cpu,
-            "s_per_draw_per_worker": t.wall * workers / draws,
+            "s_per_draw_per_worker": wall * workers / draws,
             "cpu_s_per_draw": cpu / draws,
-            "utilisation": cpu / (workers * t.wall),
-            "completed": sum(bool(x.get("completed")) for x in rows),
-            "collided": sum(int(x.get("collisions") or 0) > 0 for x in rows),
-            "failed": sum(x["status"] != "ok" for x in rows),
-            "elapsed_s": r.timing.get("elapsed_s"),
-            "timeline": r.timing.get("timeline", {}),
+            "utilisation": cpu / (workers * wall),
+            "completed": r["completed"],
+            "collided": r["collided"],
+            "failed": r["failed"],
+            "elapsed_s": r["timing"].get("elapsed_s"),
+            "start_method": r["timing"].get("start_method"),
+            "timeline": r["timing"].get("timeline", {}),
         }
     w1, w2 = out["workers_1"], out["workers_2"]
     out["speedup_2_workers"] = w1["wall_s"] / w2["wall_s"]
@@ -306,10 +343,17 @@ def _timeline_md(w1: dict, w2: dict, runs: int, uneven: bool = False) -> str:
         else f"{runs} runs of one length, {runs // 2} per worker (no tail but the workers' "
         "staggered start)"
     )
+    how = {w.get("start_method") for w in (w1, w2)} - {None}
     text = (
-        f"; {kind}: start-up {t1['startup_s']:.2f} / {t2['startup_s']:.2f} s, tail "
+        f"; {kind}: workers {'/'.join(f'{m}ed' for m in sorted(how)) or 'started'}, start-up "
+        f"{t1['startup_s']:.2f} / {t2['startup_s']:.2f} s, tail "
         f"{t2['tail_s']:.2f} s, outside the engine (plan, report) {outside:.2f} s"
     )
+    if "imports_s" in w2:
+        text += (
+            f" (each sweep from a fresh process, as `vortexnav sweep`: its import of the sweep "
+            f"engine before, {w2['imports_s']:.2f} s, not counted)"
+        )
     later = [
         (t["task_cpu_s"] - t.get("first_task_cpu_s", 0.0)) / (t["tasks"] - t["workers_seen"])
         for t in (t1, t2)
@@ -321,6 +365,8 @@ def _timeline_md(w1: dict, w2: dict, runs: int, uneven: bool = False) -> str:
             f"; a run's CPU (first run of each worker left out) {c1:.2f} s alone, {c2:.2f} s "
             f"with both cores busy ({100 * (c2 / c1 - 1):+.1f} %)"
         )
+        first = t2["first_task_cpu_s"] / t2["workers_seen"] - c2
+        text += f"; a worker's first run costs {first:+.2f} s of CPU more (its imports, the world)"
     return text
 
 
