@@ -56,7 +56,9 @@ def write_sweep_outputs(result, spec) -> Path:
         axes[1], ok.get("delta_cm", []), label="Δ (final distance)", unit="cm", color="tab:orange"
     )
     fig.suptitle(f"sweep {spec.name}: {s['runs']} runs")
-    fig.tight_layout()
+    # fixed margins (what tight_layout gives this figure): no layout pass, ~0.1 s less after
+    # the sweep's last run
+    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.15, top=0.89, wspace=0.18)
     save_figure(fig, out, "distributions", dpi=110, formats=("png",))
     failed = df[df["status"] != "ok"] if len(df) else df
     text = render_summary(spec.name, spec.file.name, s, failed)
