@@ -1,6 +1,7 @@
 """The benchmark suite (issue 15): one command, one run, every number side by side.
 
-    python benchmarks/run_all.py [--work DIR] [--out reports] [--sweep-runs 8] [--quick]
+    python benchmarks/run_all.py [--work DIR] [--out reports] [--sweep-runs 8]
+        [--analytic-sweep-runs 16] [--quick]
 
 Measures, on the shipped world and scenario A:
 - teach and build-db throughput;
@@ -9,7 +10,9 @@ Measures, on the shipped world and scenario A:
   the "before");
 - a full replay of A per vision mode: real-time factor and the per-step split by stage;
 - the ratio replay step / render-only step;
-- sweep runs per minute on 1 and 2 workers (scenario A, rendered replays);
+- sweep runs per minute on 1 and 2 workers (scenario A: 8 rendered replays, 16 analytic ones:
+  8 per worker), each sweep from a fresh interpreter as ``vortexnav sweep`` would run it, with
+  its fixed costs (the workers' start-up, a worker's first-run extra, plan and report);
 - the D study in analytic mode (``sweeps/paper-d-minimum-1000.toml``, its first ``--d-draws``
   feature draws, each an analytic teach + build-db + replay + metrics) on 1 and 2 workers:
   seconds per draw per worker, the 2-worker speed-up, and the 1000-draw study's time on two
@@ -569,7 +572,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", default=None, help="scratch folder (default: a temp dir)")
     parser.add_argument("--out", default=str(ROOT / "reports"), help="where benchmarks.* go")
-    parser.add_argument("--sweep-runs", type=int, default=8)
+    parser.add_argument("--sweep-runs", type=int, default=8, help="rendered A sweep: runs")
+    parser.add_argument(
+        "--analytic-sweep-runs",
+        type=int,
+        default=16,
+        help="analytic A sweep: runs (16: 8 per worker, about the CPU time of the rendered "
+        "sweep's 8; analytic mode is for long studies)",
+    )
     parser.add_argument("--sweep-max-time", type=float, default=30.0)
     parser.add_argument(
         "--d-draws",
@@ -661,7 +671,8 @@ def main() -> None:
     res["sweeps"] = []
     if not args.quick:
         for vision in ("rendered", "analytic") if analytic else ("rendered",):
-            sw = bench_sweep(work, args.sweep_runs, args.sweep_max_time, vision)
+            runs = args.sweep_runs if vision == "rendered" else args.analytic_sweep_runs
+            sw = bench_sweep(work, runs, args.sweep_max_time, vision)
             res["sweeps"].append(sw)
             checks.append(
                 {
