@@ -11,6 +11,7 @@ the current scan (j = 0) and the K previous ones, K + 1 scans in all, with weigh
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -95,11 +96,22 @@ class GridMemory:
 
     def weights(self) -> np.ndarray:
         """e^(-j/K) for j = 0 .. len(scans) - 1."""
-        return np.exp(-np.arange(len(self.scans)) / self.K)
+        return _weights(len(self.scans), self.K).copy()
 
     def mu(self) -> np.ndarray:
         """mu(c) = sum_j e^(-j/K) r_j(c), shape (n_z, n_x), values in [0, sum of weights]."""
-        if not self.scans:
+        m = len(self.scans)
+        if not m:
             return np.zeros(self.spec.shape)
-        stack = np.stack(self.scans).astype(float)
-        return np.tensordot(self.weights(), stack, axes=1)
+        stack = np.array(self.scans, dtype=float).reshape(m, -1)
+        # np.tensordot(weights, stack, axes=1) is this very product: the (1, m) by (m, cells)
+        # dot, without its wrapper's bookkeeping (the same bits: tests/test_exact_speedups.py)
+        return np.dot(_weights(m, self.K).reshape(1, m), stack).reshape(self.spec.shape)
+
+
+@functools.lru_cache(maxsize=64)
+def _weights(m: int, K: int) -> np.ndarray:
+    """e^(-j/K) for j = 0 .. m - 1 (read-only: shared by every grid memory)."""
+    w = np.exp(-np.arange(m) / K)
+    w.setflags(write=False)
+    return w

@@ -12,6 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+_sum = np.add.reduce  # np.mean(a) is _sum(a, None) / len(a), bit for bit
+
 
 class ImageError(NamedTuple):
     """X, X_hat: centroid abscissae of the matched points in I and I^ (normalized, x/z);
@@ -67,9 +69,10 @@ def pairs_error(
         return ImageError(0.0, 0.0, 0.0, 0)
     uv = np.asarray(uv_px, dtype=float)
     kuv = np.asarray(key_uv_px, dtype=float)
-    X = float(np.mean(np.asarray(XY, dtype=float)[:, 0]))
-    X_hat = float(np.mean(np.asarray(key_XY, dtype=float)[:, 0]))
-    e = float(np.mean(np.hypot(uv[:, 0] - kuv[:, 0], uv[:, 1] - kuv[:, 1])))
+    # np.mean(a) is np.add.reduce(a) / n (the same bits, without the wrapper's bookkeeping)
+    X = float(_sum(np.asarray(XY, dtype=float)[:, 0], None)) / n
+    X_hat = float(_sum(np.asarray(key_XY, dtype=float)[:, 0], None)) / n
+    e = float(_sum(np.hypot(uv[:, 0] - kuv[:, 0], uv[:, 1] - kuv[:, 1]), None)) / n
     return ImageError(X, X_hat, e, int(n))
 
 

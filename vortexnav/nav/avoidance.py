@@ -41,6 +41,8 @@ class VortexAvoidance:
         self.spec = spec
         self.beta = beta
         self._memory = GridMemory(spec, memory)
+        self._since_hit = memory + 1  # scans since the last one with a hit point (> K: none)
+        self._empty_field: tuple[np.ndarray, float] | None = None
 
     @classmethod
     def from_params(cls, params) -> VortexAvoidance:
@@ -50,9 +52,22 @@ class VortexAvoidance:
 
     def _field(self, scan_points_robot: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         self._memory = self._memory.push(occupancy(self.spec, scan_points_robot))
+        self._since_hit = 0 if len(scan_points_robot) else self._since_hit + 1
+        if self._since_hit > self._memory.K:  # no hit in the K + 1 scans of the memory
+            return self._empty()
         mu = self._memory.mu()
         f = vortex_field(self.spec, mu)
         return mu, f, heading_alpha(f)
+
+    def _empty(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """mu, f and alpha of a memory of empty grids (most steps: no obstacle in range): mu is
+        0 (+0.0 in every cell, as the weighted sum gives it), and f and alpha are what the
+        field gives for it, computed once (the same bits: tests/test_exact_speedups.py)."""
+        if self._empty_field is None:
+            f = vortex_field(self.spec, np.zeros(self.spec.shape))
+            self._empty_field = (f, heading_alpha(f))
+        f, alpha = self._empty_field
+        return np.zeros(self.spec.shape), f.copy(), alpha
 
     def update(self, scan_points_robot: np.ndarray) -> AvoidanceOutput:
         mu, f, alpha = self._field(scan_points_robot)

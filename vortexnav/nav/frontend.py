@@ -35,13 +35,35 @@ class IdentityFrontEnd:
 
     name = "ideal"
 
+    def __init__(self) -> None:
+        self._lookups: dict[int, tuple[object, np.ndarray]] = {}
+
+    def _lookup(self, key) -> np.ndarray:
+        """The key's position of each id (-1: not in the key), indexed by id, with one -1 past
+        its largest id, where the ids beyond it look (built once per key image)."""
+        hit = self._lookups.get(id(key))
+        if hit is not None and hit[0] is key:
+            return hit[1]
+        key_ids = np.asarray(key.ids)
+        table = np.full(int(key_ids.max(initial=-1)) + 2, -1, dtype=np.intp)
+        table[key_ids] = np.arange(len(key_ids))
+        self._lookups[id(key)] = (key, table)  # the key is kept: its id stays its own
+        return table
+
     def match(self, observation: Observation, key) -> Matches:
+        """The features of both images with the same id, in increasing id order.
+
+        Features carry unique, increasing ids (:class:`~vortexnav.nav.types.Features`), so
+        the ids of the observation found in the key's lookup table, in their order, are the
+        sorted intersection ``np.intersect1d`` gives, with the same indices on both sides."""
         feats = observation.features
         if feats is None:
             raise ValueError("the ideal front-end needs an observation with features")
-        common, i_cur, i_key = np.intersect1d(
-            np.asarray(feats.ids), np.asarray(key.ids), assume_unique=True, return_indices=True
-        )
+        ids = np.asarray(feats.ids)
+        table = self._lookup(key)
+        at = table[np.minimum(ids, len(table) - 1)] if len(ids) else np.zeros(0, dtype=np.intp)
+        i_cur = np.flatnonzero(at >= 0)
+        common, i_key = ids[i_cur], at[i_cur]
         return Matches(
             ids=common,
             uv_px=np.asarray(feats.uv, dtype=float)[i_cur],

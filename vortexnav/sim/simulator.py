@@ -343,6 +343,12 @@ class Simulator:
         top = max([*bodies, *self._feature_ids.tolist()])
         self._lut = np.full(top + 2, -1, dtype=np.int64)
         self._lut[self._feature_ids + 1] = np.arange(len(self._feature_ids))
+        # the feature bodies' ids as one span lo..hi (they are created in one batch), so that
+        # a mask pixel's feature index is its id - lo: extract_features' one-pass path
+        nf = len(self._feature_ids)
+        lo = int(self._feature_ids[0]) if nf else 0
+        span = nf and np.array_equal(self._feature_ids, np.arange(lo, lo + nf))
+        self._feature_span = (lo, lo + nf - 1) if span else None
         cam = w.camera
         self._proj = p.computeProjectionMatrixFOV(
             fov=cam.vfov_deg,
@@ -369,8 +375,33 @@ class Simulator:
             dtype=float,
         ).reshape(-1, 3)
         self._obstacle_circles[:, 2] += SCAN_CULL_MARGIN_M
+        self._scan_circles = [tuple(float(v) for v in c) for c in self._obstacle_circles]
         step = np.diff(self._angles)
         self._ray_spacing = float(np.abs(step).max()) if len(step) else 0.0
+        # the scan of a step with no obstacle within reach: every ray a miss (read-only, shared)
+        no_hit = np.full(n, np.inf)
+        no_points = np.zeros((0, 2))
+        for a in (no_hit, no_points):
+            a.setflags(write=False)
+        self._no_hit_scan = Scan(self._angles, no_hit, no_points, w.scanner.range_m)
+        # the obstacles as (centre x, y, the footprint's half diagonal) in plain floats, and the
+        # farthest a point of the robot body reaches from R in the plane [m] (contact's culling)
+        self._obstacle_reach = [
+            (float(ob.center[0]), float(ob.center[1]), 0.5 * math.hypot(ob.size[0], ob.size[1]))
+            for ob in self.obstacles
+        ]
+        bx, by, _ = w.robot.body_size
+        ox, oy, _ = w.robot.body_offset
+        self._body_reach = math.hypot(ox, oy) + 0.5 * math.hypot(bx, by)
+        # the TF tree's constant transforms (read-only, shared by every step's tree)
+        pan_t = np.array([w.robot.delta, 0.0, w.robot.camera_height])
+        optical = (np.zeros(3), np.array(Q_PAN_TO_OPTICAL))
+        scanner = self.scanner_pose_robot()
+        for a in (pan_t, *optical, *scanner):
+            a.setflags(write=False)
+        self._tf_pan_t = pan_t
+        self._tf_optical = ("camera_pan", "camera", *optical)
+        self._tf_scanner = ("base_link", "scanner", *scanner)
 
     def _build_posters(self) -> list[int]:
         """Textured posters (visual only): a two-sided quad mesh scaled to each poster, with
@@ -787,24 +818,62 @@ class Simulator:
 
     def extract_features(self, seg: np.ndarray) -> FeatureObs:
         """Ideal features from a segmentation mask (H*W,): ids, pixel centroids, normalized
-        coordinates and pixel counts of the spheres with >= ``camera.min_pixels`` pixels."""
-        cam = self.world.camera
+        coordinates and pixel counts of the spheres with >= ``camera.min_pixels`` pixels.
+
+        A sphere's pixel count and its sums of columns and rows are integers, exact in float64
+        whatever the order of the additions, so both ways of counting below give the same bits
+        (tested): pybullet's int32 mask with the feature bodies' ids in one span goes through
+        OpenCV (one pass for the mask, one for the pixels' coordinates); any other mask through
+        a lookup table over the body ids."""
+        cam = self._analytic_camera()
+        seg = np.asarray(seg)
+        if (
+            self._feature_span is not None
+            and seg.dtype == np.int32
+            and seg.size == cam.width * cam.height
+        ):
+            counts, su, sv = self._pixel_sums_span(seg.reshape(cam.height, cam.width))
+        else:
+            counts, su, sv = self._pixel_sums_lut(seg.reshape(-1))
+        ids = np.flatnonzero(counts >= cam.min_pixels)
+        n_px = counts[ids]
+        uv = np.column_stack((su[ids] / n_px, sv[ids] / n_px))
+        # CameraSpec.to_normalized's arithmetic: X = (u - cx) / fx, Y = (v - cy) / fy
+        XY = (uv - (cam.cx, cam.cy)) / (cam.fx, cam.fy)
+        return FeatureObs(ids=ids, uv=uv, XY=XY, n_pixels=n_px)
+
+    def _pixel_sums_span(self, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(counts, column sums, row sums) (n_features,) of each feature's pixels in an int32
+        mask (H, W) whose feature ids span ``_feature_span``."""
+        lo, hi = self._feature_span
         n = len(self._feature_ids)
-        seg = np.asarray(seg).reshape(-1)
-        # only pixels of bodies that may be features (the same pixels, in the same order, as a
-        # lookup over the whole mask: the sums below are bit-identical)
+        pts = cv2.findNonZero(cv2.inRange(seg, lo, hi))  # int32 (column, row) in row order
+        if pts is None:
+            return np.zeros(n, dtype=np.intp), np.zeros(n), np.zeros(n)
+        pts = pts.reshape(-1, 2)  # OpenCV 4 gives (k, 1, 2), OpenCV 5 (k, 2)
+        cols, rows = pts[:, 0], pts[:, 1]
+        fi = seg[rows, cols] - lo
+        return (
+            np.bincount(fi, minlength=n),
+            np.bincount(fi, weights=cols, minlength=n),
+            np.bincount(fi, weights=rows, minlength=n),
+        )
+
+    def _pixel_sums_lut(self, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_pixel_sums_span` for any mask (H*W,), through the body id lookup table."""
+        n = len(self._feature_ids)
+        # only pixels of bodies that may be features
         lo = int(self._feature_ids.min()) if n else len(self._lut)
         px = np.flatnonzero((seg >= lo) & (seg < len(self._lut) - 1))
         idx = self._lut[seg[px] + 1]
         keep = idx >= 0
         fi = idx[keep]
         px = px[keep]
-        counts = np.bincount(fi, minlength=n)
-        su = np.bincount(fi, weights=self._cols[px], minlength=n)
-        sv = np.bincount(fi, weights=self._rows[px], minlength=n)
-        ids = np.flatnonzero(counts >= cam.min_pixels)
-        uv = np.column_stack((su[ids] / counts[ids], sv[ids] / counts[ids]))
-        return FeatureObs(ids=ids, uv=uv, XY=cam.to_normalized(uv), n_pixels=counts[ids])
+        return (
+            np.bincount(fi, minlength=n),
+            np.bincount(fi, weights=self._cols[px], minlength=n),
+            np.bincount(fi, weights=self._rows[px], minlength=n),
+        )
 
     def scan(self) -> Scan:
         """Cast the scanner's rays (rayTestBatch, obstacles only) in the horizontal plane.
@@ -821,6 +890,8 @@ class Simulator:
         oy = self._y + sc.mount_forward * s
         n = len(self._angles)
         cast = self._rays_to_cast(ox, oy, sc.range_m)
+        if cast is not None and not len(cast):
+            return self._no_hit_scan  # what the arrays below give when no ray is cast
         hit = np.zeros(n, dtype=bool)
         frac = np.ones(n)
         if cast is None or len(cast):
@@ -866,6 +937,13 @@ class Simulator:
         circles = self._obstacle_circles
         if not len(circles):
             return np.zeros(0, dtype=np.intp)
+        # no circle within reach, by a margin far above the rounding of the test below: the
+        # same answer without its numpy calls (most steps)
+        far = range_m + 1e-6
+        if all(
+            (cx - ox) ** 2 + (cy - oy) ** 2 > (far + r) ** 2 for cx, cy, r in self._scan_circles
+        ):
+            return np.zeros(0, dtype=np.intp)
         dx = circles[:, 0] - ox
         dy = circles[:, 1] - oy
         d = np.hypot(dx, dy)
@@ -886,7 +964,13 @@ class Simulator:
         getClosestPoints); collision when it is <= 0."""
         cid = self._client()
         best = CLEARANCE_CAP_M
-        for bid in self._obstacle_ids:
+        # an obstacle whose footprint lies farther than the cap (and a metre) from every point
+        # of the body has no closest point within the cap: it is not asked
+        reach = CLEARANCE_CAP_M + 1.0 + self._body_reach
+        x, y = self._x, self._y
+        for bid, (cx, cy, r) in zip(self._obstacle_ids, self._obstacle_reach, strict=True):
+            if (cx - x) ** 2 + (cy - y) ** 2 > (reach + r) ** 2:
+                continue
             pts = p.getClosestPoints(
                 self._robot, bid, CLEARANCE_CAP_M, linkIndexA=-1, physicsClientId=cid
             )
@@ -909,14 +993,13 @@ class Simulator:
         """TF tree for the current state: (parent, child, translation (3,), quaternion xyzw
         (4,)) for world->base_link, base_link->camera_pan, camera_pan->camera (optical frame:
         z forward, x right, y down) and base_link->scanner."""
-        pan_t, pan_q = self.camera_pan_pose_robot()
-        sc_t, sc_q = self.scanner_pose_robot()
+        # the constant transforms are shared read-only arrays, made once
         return [
             ("world", "base_link", np.array([self._x, self._y, 0.0]),
              np.array(_quat_z(self._theta))),
-            ("base_link", "camera_pan", pan_t, pan_q),
-            ("camera_pan", "camera", np.zeros(3), np.array(Q_PAN_TO_OPTICAL)),
-            ("base_link", "scanner", sc_t, sc_q),
+            ("base_link", "camera_pan", self._tf_pan_t, np.array(_quat_z(self._phi))),
+            self._tf_optical,
+            self._tf_scanner,
         ]  # fmt: skip
 
 
