@@ -33,11 +33,11 @@ from typing import IO, Any, Self
 
 import numpy as np
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
-from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import build_file_descriptor_set
 
 from vortexnav.io import messages as m
 from vortexnav.io.atomic import atomic_output, atomic_output_dir, check_output_path
+from vortexnav.io.mcap_fast import FastWriter as McapWriter
 
 __all__ = ["Recorder", "atomic_output", "atomic_output_dir"]
 
@@ -243,9 +243,7 @@ class Recorder(RecorderLifecycle):
     def _add(self, channel_id: int, t: int, data: bytes) -> None:
         seq = self._sequence[channel_id]
         self._sequence[channel_id] = seq + 1
-        self._writer.add_message(
-            channel_id=channel_id, log_time=t, data=data, publish_time=t, sequence=seq
-        )
+        self._writer.add_message(channel_id, t, data, t, seq)
         for sink in self._sinks:
             sink.log(self._topic_of[channel_id], t, data)
 
@@ -254,6 +252,10 @@ class Recorder(RecorderLifecycle):
         self._check_open()
         t = self._time(topic, t_ns)
         name = type(message).DESCRIPTOR.full_name
+        known = self._channels.get(topic)
+        if known is not None and known[1] == name:  # the common case: a known channel
+            self._add(known[0], t, message.SerializeToString(deterministic=True))
+            return
 
         def register() -> int:
             schema_id = self._schemas.get(name)
@@ -486,8 +488,7 @@ class Recorder(RecorderLifecycle):
                 f"{topic}: fields differ from the first message (missing {missing}, "
                 f"unexpected {extra})"
             )
-        data = json.dumps(plain, allow_nan=False, separators=(",", ":")).encode()
-        self._write_json(topic, t_ns, schema, data)
+        self._write_json(topic, t_ns, schema, m.json_bytes(plain))
 
     def metadata(self, name: str, values: Mapping[str, Any]) -> None:
         """An MCAP metadata record; keys and values are converted to ``str``.
