@@ -84,4 +84,4 @@ def list_shipped() -> list[str]:
             rel = f.relative_to(root)
             if f.is_file() and "__pycache__" not in rel.parts and rel.name != "__init__.py":
                 names.append(f"{top}/{rel.as_posix()}")
-    return names
+    return sorted(names)  # by name: Path order puts "a/x" before "a-b/x", names the other way

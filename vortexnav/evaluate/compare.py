@@ -26,6 +26,8 @@ CONFIGURATIONS: tuple[tuple[str, str], ...] = (
     ("rotated", "C's purple at −120° to the path (≡ +60°, symmetric box) instead of −30°"),
     ("rotated-48", "C's purple at −120° and key images every 1.25 m (N = 48)"),
     ("draw1-44", "another draw of the features (seed 1) and key images every 1.375 m (N = 44)"),
+    ("draw1-tall", "draw1-44 with every box 2 m high instead of 1 m (occlusion)"),
+    ("draw1-start180", "draw1-44 with the loop started 1.8 m later (purple at iteration 15)"),
 )
 
 
