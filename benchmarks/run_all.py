@@ -368,8 +368,9 @@ def _timeline_md(w1: dict, w2: dict, runs: int, uneven: bool = False) -> str:
             f"; a run's CPU (first run of each worker left out) {c1:.2f} s alone, {c2:.2f} s "
             f"with both cores busy ({100 * (c2 / c1 - 1):+.1f} %)"
         )
-        first = t2["first_task_cpu_s"] / t2["workers_seen"] - c2
-        text += f"; a worker's first run costs {first:+.2f} s of CPU more (its imports, the world)"
+        if not uneven:  # tasks of one length: the first one's extra is the worker's warm-up
+            first = t2["first_task_cpu_s"] / t2["workers_seen"] - c2
+            text += f"; a worker's first run costs {first:+.2f} s of CPU more (imports, the world)"
     return text
 
 

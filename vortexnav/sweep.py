@@ -935,6 +935,25 @@ def _schedule(ex, spec, teach_tasks, runs, world_src, progress, workers=None, sp
     return rows
 
 
+def warm_for_fork(spec: SweepSpec, teach_tasks: list[TeachTask]) -> None:
+    """Import what a worker's tasks need and parse the world its runs replay in, here, before
+    the local engine forks its workers (:class:`vortexnav.pool.WorkerPool`): they start with it,
+    so it is done once, not once per worker on cores that are both busy. Connects no pybullet
+    client (a fork stays safe). A world that cannot be read is left to the runs, which record
+    the error as before."""
+    import vortexnav.evaluate.recordings
+    import vortexnav.replay
+    from vortexnav.sim._pybullet import import_pybullet
+    from vortexnav.world import load_world
+
+    import_pybullet()
+    if teach_tasks:
+        import vortexnav.teach  # noqa: F401
+    if any(t.feature_seed is None for t in teach_tasks) or spec.db is not None:
+        with contextlib.suppress(VortexnavError):
+            load_world(spec.world)
+
+
 def run_sweep(
     spec_path: str | Path,
     out: str | Path,
@@ -965,6 +984,11 @@ def run_sweep(
     n_workers = workers or os.cpu_count() or 1
     spans: list = []
     t0, cpu0, epoch0 = time.perf_counter(), _children_cpu_s(), time.time()
+    if engine == "local" and start_method != "spawn" and (runs or teach_tasks):
+        from vortexnav.pool import fork_is_safe
+
+        if not fork_is_safe():
+            warm_for_fork(spec, teach_tasks)
     with make_executor(engine, workers, address, connect_timeout_s, start_method) as ex:
         started = getattr(ex, "start_method", None)
         if getattr(ex, "spawn_reason", ""):
