@@ -225,12 +225,24 @@ def main() -> None:
     ap.add_argument(
         "--replays", type=int, default=0, help="pairs of replays of A (real child, null child)"
     )
+    ap.add_argument(
+        "--send-frames",
+        type=int,
+        default=None,
+        help="frames per batch to the child (an experiment)",
+    )
     ap.add_argument("--calls", type=Path, default=None, help="cache of the captured calls")
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args()
     work = a.work or Path(tempfile.mkdtemp(prefix="vortexnav-writer-"))
     work.mkdir(parents=True, exist_ok=True)
     db = _setup(work)
+    if a.send_frames is not None:
+        import vortexnav.io.background as bg
+
+        bg.SEND_FRAMES = a.send_frames
+        bg.SEND_CALLS = 12 * a.send_frames
+        bg.IMAGE_SLOTS = max(bg.IMAGE_SLOTS, 3 * a.send_frames)
     out: dict = {"load_before": [round(x, 2) for x in os.getloadavg()]}
     if a.calls is not None and a.calls.exists():
         calls = pickle.loads(a.calls.read_bytes())

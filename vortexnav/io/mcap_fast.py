@@ -5,8 +5,9 @@ A replay writes about ten messages a step; mcap-python spends ~7 us of Python on
 length, two dictionary updates through properties). :class:`FastWriter` packs the record's
 header in one ``struct.pack`` and appends it and the data to the open chunk, updating the
 writer's statistics, the chunk's message index and its time range exactly as
-``Writer.add_message`` does, so the file is byte-identical (``tests/test_io_mcap.py`` writes the
-same messages both ways and compares the files).
+``Writer.add_message`` does, and writes each chunk's message indexes in two packs per channel
+instead of two writes per message. The file is byte-identical (``tests/test_writer_fast.py``
+writes the same messages both ways and compares the files).
 
 It reads the base class' private state (mcap-python 1.x). If a version of mcap-python lays it
 out differently, :func:`fast_path_available` is False and ``add_message`` is the base class' own.
@@ -14,6 +15,7 @@ out differently, :func:`fast_path_available` is False and ``add_message`` is the
 
 from __future__ import annotations
 
+import itertools
 import struct
 
 from mcap.opcode import Opcode
@@ -25,6 +27,18 @@ __all__ = ["FastWriter", "fast_path_available"]
 _HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish time
 _MESSAGE = int(Opcode.MESSAGE)
 _FIXED = _HEADER.size - 9  # the record's own fields before the data (22 bytes)
+_INDEX_HEADER = struct.Struct("<BQHI")  # opcode, record length, channel, bytes of entries
+_INDEX = int(Opcode.MESSAGE_INDEX)
+
+
+class _PackedMessageIndex(MessageIndex):
+    """A chunk's message index for one channel, written in two ``struct.pack`` calls instead
+    of two small writes per message (the same bytes as :meth:`MessageIndex.write`)."""
+
+    def write(self, stream) -> None:
+        n = 16 * len(self.records)
+        stream.write(_INDEX_HEADER.pack(_INDEX, 6 + n, self.channel_id, n))
+        stream.write(struct.pack(f"<{n // 8}Q", *itertools.chain.from_iterable(self.records)))
 
 
 class FastWriter(Writer):
@@ -72,7 +86,7 @@ class FastWriter(Writer):
         offset = buf.tell()
         index = chunk.message_indices.get(channel_id)
         if not index:
-            index = chunk.message_indices[channel_id] = MessageIndex(
+            index = chunk.message_indices[channel_id] = _PackedMessageIndex(
                 channel_id=channel_id, records=[]
             )
         index.records.append((log_time, offset))
