@@ -243,3 +243,28 @@ def _spy(method, calls: list):
         return method(self)
 
     return wrapped
+
+
+def test_child_encodes_after_the_parent_used_opencvs_thread_pool(tmp_path) -> None:
+    """A parent that has run OpenCV's parallel code (its thread pool exists; the replay's
+    feature pass uses OpenCV) forks the writer: the child, which has none of the pool's threads,
+    must still encode and finish (a forked child that reconfigures the pool, cv2.setNumThreads,
+    was seen to wait for ever). In a subprocess, so that a hang fails this test, not the suite."""
+    import subprocess
+    import sys
+
+    script = f"""
+import cv2, numpy as np
+from vortexnav.io.background import BackgroundRecorder
+img = np.random.default_rng(0).integers(0, 256, (1080, 1920, 3), dtype=np.uint8)
+for _ in range(3):
+    cv2.GaussianBlur(cv2.cvtColor(img, cv2.COLOR_RGB2BGR), (9, 9), 3)
+with BackgroundRecorder({str(tmp_path / "cv.mcap")!r}) as rec:
+    for k in range(6):
+        rec.image(k, img[:240, :320].copy())
+        rec.flush()
+"""
+    proc = subprocess.run([sys.executable, "-c", script], timeout=120, capture_output=True)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
+    with Recording(tmp_path / "cv.mcap") as rec:
+        assert sum(1 for _ in rec.messages(["/camera/image"])) == 6

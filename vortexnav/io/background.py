@@ -367,14 +367,6 @@ def _portable(exc: BaseException) -> bytes:
         return pickle.dumps(RuntimeError(f"{type(exc).__name__}: {exc}"))
 
 
-def _one_thread() -> None:
-    """Keep the child on one thread: OpenCV's own thread pool (one thread per core) would put
-    part of a frame's colour conversion on the core the simulation renders on."""
-    import cv2
-
-    cv2.setNumThreads(1)
-
-
 def _apply(rec: Recorder | None, batch: list, ring: mmap.mmap, free) -> None:
     """Apply one batch of calls to ``rec`` (None: only free the batch's ring slots)."""
     for name, args, kwargs in batch:
@@ -406,7 +398,6 @@ def _serve(
 ) -> None:
     """The child: apply each received batch of calls to a Recorder on ``path``, in order."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    _one_thread()
     for conn in parent_ends:
         conn.close()  # else this process would hold its own pipe open and never see its end
     try:
