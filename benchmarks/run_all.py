@@ -17,6 +17,8 @@ Measures, on the shipped world and scenario A:
   feature draws, each an analytic teach + build-db + replay + metrics) on 1 and 2 workers:
   seconds per draw per worker, the 2-worker speed-up, and the 1000-draw study's time on two
   workers extrapolated from it;
+- the background MCAP writer (``benchmarks/writer_child.py``): the child's own CPU per step,
+  and the main thread's render CPU in replays of A with the real child against a null one;
 - with ``--d-out DIR``, the D study itself, **run, not extrapolated**: its first ``--d-study-draws``
   draws (default: all 1000) through the normal sweep engine on 2 workers into ``DIR`` (the
   sweep's own output folder: results.csv, summary.md, one folder per run, reusable by
@@ -601,6 +603,9 @@ def main() -> None:
     parser.add_argument(
         "--no-vision", action="store_true", help="skip the image-feature benchmark (issue 12)"
     )
+    parser.add_argument(
+        "--no-writer", action="store_true", help="skip the background writer's benchmark"
+    )
     args = parser.parse_args()
     work = Path(args.work or tempfile.mkdtemp(prefix="vortexnav-bench-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -720,6 +725,10 @@ def main() -> None:
             }
         )
     res["checks"] = checks
+    if not args.no_writer:
+        import writer_child  # benchmarks/writer_child.py: the background writer's cost
+
+        res["writer"] = writer_child.bench(work)
     if not args.no_vision:
         import vision_matching  # benchmarks/vision_matching.py: issue 12's image features
 
@@ -730,6 +739,8 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "benchmarks.json").write_text(json.dumps(res, indent=2, default=str) + "\n")
     md = _md(res)
+    if "writer" in res:
+        md += "\n" + writer_child.markdown(res["writer"])
     if "vision" in res:
         md += "\n" + vision_matching.markdown(res["vision"])
     (out / "benchmarks.md").write_text(md)

@@ -216,6 +216,57 @@ def bench_replay(work: Path, db: Path, child: str = "real") -> dict:
     }
 
 
+def bench(work: Path, *, pairs: int = 2, calls: list | None = None, repeat: int = 3) -> dict:
+    """The whole measurement (for ``run_all.py``): the child's work in one process on the calls
+    of a replay of A, then ``pairs`` pairs of replays of A with the real and the null child,
+    and their medians. ``work`` holds (or gets) ``teach.mcap`` and ``db``."""
+    db = _setup(work)
+    out: dict = {"load_before": [round(x, 2) for x in os.getloadavg()]}
+    if calls is None:
+        calls = capture_calls(work, db, None)
+    out["child_work"] = bench_child_work(calls, repeat, False)
+    out["replays"] = [bench_replay(work, db, c) for _ in range(pairs) for c in ("real", "null")]
+    keys = ("writer_child_cpu_ms_per_step", "render_cpu_ms_per_step", "drive_loop_ms_per_step_cpu")
+    for child in ("real", "null") if pairs else ():
+        rs = [r for r in out["replays"] if r["child"] == child]
+        out[f"{child}_median"] = {k: statistics.median(r[k] for r in rs) for k in keys}
+    out["load_after"] = [round(x, 2) for x in os.getloadavg()]
+    return out
+
+
+def markdown(res: dict) -> str:
+    """The benchmark's section of ``reports/benchmarks.md``."""
+    cw, real, null = res["child_work"], res["real_median"], res["null_median"]
+    n = len(res["replays"]) // 2
+    d_render = real["render_cpu_ms_per_step"] - null["render_cpu_ms_per_step"]
+    d_loop = real["drive_loop_ms_per_step_cpu"] - null["drive_loop_ms_per_step_cpu"]
+    L = [
+        "## The background writer (`benchmarks/writer_child.py`)",
+        "",
+        f"Load before {res['load_before']}, after {res['load_after']}. The child's own work "
+        "(message building, JPEG, JSON/protobuf, MCAP, zstd) on the calls of a replay of A, "
+        f"applied in one process: **{cw['child_work_cpu_ms_per_step']:.3f} ms CPU a step** "
+        f"({cw['steps']} steps). Replays of A ({n} pairs, medians), main thread's CPU "
+        "(`time.thread_time`) against a null child that takes the batches and frees the "
+        "frames' slots but writes nothing:",
+        "",
+        "| child | child CPU ms/step | main: render ms/step CPU | main: drive loop ms/step CPU |",
+        "| --- | ---: | ---: | ---: |",
+    ]
+    for label, r in (("real", real), ("null", null)):
+        L.append(
+            f"| {label} | {r['writer_child_cpu_ms_per_step']:.3f} | "
+            f"{r['render_cpu_ms_per_step']:.3f} | {r['drive_loop_ms_per_step_cpu']:.3f} |"
+        )
+    L += [
+        "",
+        f"What the child's work costs the main process: {d_render:+.3f} ms a step in the "
+        f"render, {d_loop:+.3f} ms in the drive loop (real - null).",
+        "",
+    ]
+    return "\n".join(L)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--work", type=Path, default=None)
@@ -226,10 +277,7 @@ def main() -> None:
         "--replays", type=int, default=0, help="pairs of replays of A (real child, null child)"
     )
     ap.add_argument(
-        "--send-frames",
-        type=int,
-        default=None,
-        help="frames per batch to the child (an experiment)",
+        "--send-frames", type=int, default=None, help="frames per batch to the child (experiment)"
     )
     ap.add_argument("--calls", type=Path, default=None, help="cache of the captured calls")
     ap.add_argument("--json", type=Path, default=None)
@@ -243,47 +291,33 @@ def main() -> None:
         bg.SEND_FRAMES = a.send_frames
         bg.SEND_CALLS = 12 * a.send_frames
         bg.IMAGE_SLOTS = max(bg.IMAGE_SLOTS, 3 * a.send_frames)
-    out: dict = {"load_before": [round(x, 2) for x in os.getloadavg()]}
     if a.calls is not None and a.calls.exists():
         calls = pickle.loads(a.calls.read_bytes())
     else:
         calls = capture_calls(work, db, a.max_time)
         if a.calls is not None:
             a.calls.write_bytes(pickle.dumps(calls, protocol=pickle.HIGHEST_PROTOCOL))
-    out["child_work"] = bench_child_work(calls, a.repeat, a.profile)
-    cw = out["child_work"]
+    if a.profile:
+        bench_child_work(calls, 1, True)
+    res = bench(work, pairs=a.replays, calls=calls, repeat=a.repeat)
+    cw = res["child_work"]
     runs = ", ".join(f"{x:.3f}" for x in cw["child_work_cpu_ms_per_step_all"])
     print(
         f"child's work in one process: {cw['child_work_cpu_ms_per_step']:.3f} ms CPU per step "
         f"({cw['steps']} steps; runs {runs}); file {cw['file_bytes']} bytes"
     )
-    if a.replays:
-        out["replays"] = []
-        for _ in range(a.replays):
-            for child in ("real", "null"):
-                rr = bench_replay(work, db, child)
-                out["replays"].append(rr)
-                print(
-                    f"replay of A, {child} child: child {rr['writer_child_cpu_ms_per_step']:.3f} "
-                    f"ms CPU/step; main thread: render {rr['render_cpu_ms_per_step']:.3f} ms "
-                    f"CPU/step, drive loop {rr['drive_loop_ms_per_step_cpu']:.3f} ms CPU "
-                    f"({rr['drive_loop_ms_per_step_wall']:.3f} wall); load {rr['load']}"
-                )
-        for child in ("real", "null"):
-            rs = [r for r in out["replays"] if r["child"] == child]
-            out[f"{child}_median"] = {
-                k: statistics.median(r[k] for r in rs)
-                for k in (
-                    "writer_child_cpu_ms_per_step",
-                    "render_cpu_ms_per_step",
-                    "drive_loop_ms_per_step_cpu",
-                )
-            }
-            print(f"median, {child} child: {out[f'{child}_median']}")
-    out["load_after"] = [round(x, 2) for x in os.getloadavg()]
-    print(f"load before {out['load_before']}, after {out['load_after']}")
+    for r in res["replays"]:
+        print(
+            f"replay of A, {r['child']} child: child {r['writer_child_cpu_ms_per_step']:.3f} "
+            f"ms CPU/step; main thread: render {r['render_cpu_ms_per_step']:.3f} ms CPU/step, "
+            f"drive loop {r['drive_loop_ms_per_step_cpu']:.3f} ms CPU "
+            f"({r['drive_loop_ms_per_step_wall']:.3f} wall); load {r['load']}"
+        )
+    if res["replays"]:
+        print(markdown(res))
+    print(f"load before {res['load_before']}, after {res['load_after']}")
     if a.json is not None:
-        a.json.write_text(json.dumps(out, indent=2) + "\n")
+        a.json.write_text(json.dumps(res, indent=2) + "\n")
 
 
 if __name__ == "__main__":
