@@ -28,7 +28,11 @@ evaluation into ``reports/<name>``.
   there; A-D are draw1's table placed S0 earlier in s (the same boxes in the world frame),
   D's wall re-placed for that database by the reference rule.
 
-    python datasets/scenarios/draw1/levers.py start 1.8|1.375 [--report]
+    python datasets/scenarios/draw1/levers.py start 1.8|1.375|0.9|0.05|0 [--report]
+    python datasets/scenarios/draw1/levers.py start 1.8 --spacing 1.5   # N = 40 from there
+
+  ``--spacing M`` builds the moved start's database with key images every M metres (D's wall
+  re-placed on it; scenarios in ``draw1-start180-k<mm>/``, not committed).
 
 Recordings go to ``runs/draw1-<lever>/`` (not committed).
 """
@@ -191,16 +195,18 @@ def write_start(out_dir: Path, db: Path, s0: float) -> list[Path]:
     return files
 
 
-def start_db(s0: float) -> Path:
+def start_db(s0: float, spacing_m: float = 1.375) -> Path:
     from vortexnav.database import SelectionRule, build_database
     from vortexnav.teach import teach
 
     runs = ROOT / "runs" / f"draw1-{start_tag(s0)}"
     runs.mkdir(parents=True, exist_ok=True)
-    db = runs / "db"
-    if not (db / "database.json").is_file():
+    if not (runs / "teach.mcap").is_file():
         teach(start_world(s0), runs / "teach.mcap", force=True, progress=False)
-        build_database(runs / "teach.mcap", db, rule=SelectionRule(spacing_m=1.375), force=True)
+    db = runs / ("db" if spacing_m == 1.375 else f"db-k{round(spacing_m * 1000)}")
+    if not (db / "database.json").is_file():
+        rule = SelectionRule(spacing_m=spacing_m)
+        build_database(runs / "teach.mcap", db, rule=rule, force=True)
     return db
 
 
@@ -281,10 +287,17 @@ def main() -> None:
             raise SystemExit(f"start: measured offsets are {START_M}")
         if not start_world(s0).is_file():
             write_start_world(s0)
-        db, tag = start_db(s0), start_tag(s0)
+        spacing = (
+            float(sys.argv[sys.argv.index("--spacing") + 1]) if "--spacing" in sys.argv else 1.375
+        )
+        db, tag = start_db(s0, spacing), start_tag(s0)
+        if spacing != 1.375:  # another key spacing on the moved start: D re-placed on its db
+            tag += f"-k{round(spacing * 1000)}"
         run(tag, write_start(HERE.parent / f"draw1-{tag}", db, s0), "--report" in sys.argv, db)
     else:
-        raise SystemExit("usage: levers.py tall [--refine-d] [--report] | start S0 [--report]")
+        raise SystemExit(
+            "usage: levers.py tall [--refine-d] [--report] | start S0 [--spacing M] [--report]"
+        )
 
 
 if __name__ == "__main__":
