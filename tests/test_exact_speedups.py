@@ -119,3 +119,24 @@ def test_pose_at_equals_its_value_and_derivative_evaluated_apart():
     assert th.tobytes() == np.arctan2(d[:, 1], d[:, 0]).tobytes()
     one = path.pose_at(float(s[0]))
     assert one == (float(x[0]), float(y[0]), float(th[0]))
+
+
+def test_distance_band_equals_the_exact_distances_compared():
+    """ClosedPath.within (the features' rejection sampling) against distance_to compared with
+    the band's ends, on points drawn as a world draws them and on points placed at the ends."""
+    from vortexnav.world import load_world
+
+    path = load_world(ROOT / "datasets" / "worlds" / "paper.toml").path
+    rng = np.random.default_rng(11)
+    for lo, hi in ((6.0, 25.0), (0.0, 3.0), (1.5, 9.0), (10.0, 40.0)):
+        q = rng.uniform(path.points.min(0) - hi - 2, path.points.max(0) + hi + 2, (6000, 2))
+        d = path.distance_to(q)
+        np.testing.assert_array_equal(path.within(q, lo, hi), (d >= lo) & (d <= hi))
+        # points at (about) the band's ends, where only the exact distance decides
+        s = rng.uniform(0.0, path.length, 400)
+        x, y, th = (np.asarray(v) for v in path.pose_at(s))
+        normal = np.column_stack((-np.sin(th), np.cos(th)))
+        off = np.where(rng.random(400) < 0.5, lo, hi) * (1 + rng.normal(0, 1e-12, 400))
+        e = np.column_stack((x, y)) + normal * off[:, None] * rng.choice([-1, 1], 400)[:, None]
+        de = path.distance_to(e)
+        np.testing.assert_array_equal(path.within(e, lo, hi), (de >= lo) & (de <= hi))

@@ -196,6 +196,33 @@ class ClosedPath:
             out[lo : lo + chunk] = d
         return out
 
+    def within(self, xy: np.ndarray, lo: float, hi: float) -> np.ndarray:
+        """(n,) bool: ``lo <= distance_to(xy) <= hi``, the very same bits, for a fraction of its
+        cost on points drawn over a wide area (a world's features): each block of segments
+        bounds the distance from below and above (its centre's distance -/+ its radius), and
+        the exact distance is computed only for the points whose bounds do not settle both
+        comparisons with a margin far above the rounding of either computation."""
+        q = np.asarray(xy, dtype=float).reshape(-1, 2)
+        blocks = self._point_blocks
+        out = np.empty(len(q), dtype=bool)
+        chunk = 4096
+        for start in range(0, len(q), chunk):
+            p = q[start : start + chunk]
+            dc = np.sqrt(((p[:, None, :] - blocks.centre[None, :, :]) ** 2).sum(axis=2))
+            lower = (dc - blocks.radius).min(axis=1)  # <= the distance to every segment
+            upper = (dc + blocks.radius).min(axis=1)  # >= the distance to the nearest one
+            tol = 1e-9 * (1.0 + np.abs(upper))
+            inside = (lower - tol >= lo) & (upper + tol <= hi)
+            outside = (upper + tol < lo) | (lower - tol > hi)
+            keep = inside
+            unsure = ~(inside | outside)
+            if unsure.any():
+                d = self.distance_to(p[unsure])
+                keep = inside.copy()
+                keep[unsure] = (d >= lo) & (d <= hi)
+            out[start : start + chunk] = keep
+        return out
+
 
 @dataclass(frozen=True, eq=False)
 class _Blocks:

@@ -424,8 +424,7 @@ def generate_features(
         if batch == 20 and n == 0:  # nothing accepted out of 20480 draws: the band is too thin
             break
         xy = rng.uniform(bb_min, bb_max, size=(1024, 2))
-        d = path.distance_to(xy)
-        keep = (d >= lo) & (d <= hi)
+        keep = path.within(xy, lo, hi)  # (lo <= path.distance_to(xy) <= hi), the same bits
         if side != "any":
             keep &= inside_loop(path, xy) == (side == "inside")
         ok = xy[keep]
