@@ -14,11 +14,12 @@ Teaches the shipped world and builds its database in ``--work`` (once), then:
    and the shared-memory ring, and it is repeatable under load (CPU time; or run it under
    ``valgrind --tool=callgrind`` for instruction counts).
 2. With ``--replays N``, **N pairs of replays of A with the background writer**, one with the
-   real child and one with a null child (it takes the batches and frees the frames' slots, but
-   builds, encodes and writes nothing): the child's CPU per step (``RUSAGE_CHILDREN``), the main
-   thread's CPU per step in the render stage and in the drive loop (``time.thread_time``). The
-   difference real - null in the main thread's render is what the child's work costs the main
-   process (the inflation the ratio replay step / render-only step sees).
+   real child and one with a null child, in alternating order (the null child takes the
+   batches and frees the frames' slots, but builds, encodes and writes nothing): the child's
+   CPU per step (``RUSAGE_CHILDREN``), the main thread's CPU per step in the render stage and
+   in the drive loop (``time.thread_time``). The difference real - null in the main thread's
+   render is what the child's work costs the main process (the inflation the ratio replay
+   step / render-only step sees).
 
 Prints a table; ``--json`` writes the numbers.
 """
@@ -225,7 +226,8 @@ def bench(work: Path, *, pairs: int = 2, calls: list | None = None, repeat: int 
     if calls is None:
         calls = capture_calls(work, db, None)
     out["child_work"] = bench_child_work(calls, repeat, False)
-    out["replays"] = [bench_replay(work, db, c) for _ in range(pairs) for c in ("real", "null")]
+    order = (("real", "null"), ("null", "real"))  # alternated: a process' later replays differ
+    out["replays"] = [bench_replay(work, db, c) for i in range(pairs) for c in order[i % 2]]
     keys = ("writer_child_cpu_ms_per_step", "render_cpu_ms_per_step", "drive_loop_ms_per_step_cpu")
     for child in ("real", "null") if pairs else ():
         rs = [r for r in out["replays"] if r["child"] == child]
