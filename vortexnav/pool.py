@@ -6,10 +6,12 @@ Two start methods:
 - **fork** (:class:`WorkerPool` where :func:`fork_is_safe`): each worker is a copy of this
   process, so it starts with every module the parent has imported (the sweep engine, numpy,
   pandas, cv2, mcap: ~0.5 s of CPU a worker with 'spawn'). It is used only when it is safe: on
-  Linux, with no other thread in this process (a fork copies no thread, so a lock held by one
-  would stay held in the child) and no pybullet client connected here (a forked child would hold
-  a copy of the parent's physics servers). A forked worker runs nothing of the caller's main
-  module.
+  Linux, with no other Python thread in this process (a fork copies no thread, so a lock held by
+  one would stay held in the child) and no pybullet client connected here (a forked child would
+  hold a copy of the parent's physics servers). The native pools of numpy's BLAS and OpenCV are
+  fork-aware (OpenCV runs a forked child's work on one thread), as the background MCAP writer,
+  forked from the replaying process, already relies on. A forked worker runs nothing of the
+  caller's main module and inherits its logging configuration.
 - **spawn** (:class:`SpawnPool`, and :class:`WorkerPool` elsewhere): each worker is a fresh
   interpreter that imports what its tasks need. 'spawn' starts a worker by importing the
   caller's main module again, as ``__mp_main__``: a script that calls
