@@ -96,41 +96,52 @@ def _recordings(out: Path) -> dict[str, tuple[str, str]]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("vision", ["rendered", "analytic"])
+@pytest.mark.parametrize("vision", ["rendered", "analytic", "taught"])
 def test_forked_and_spawned_workers_give_the_same_bits(database, tmp_path, vision):
     """The local engine forks its workers where that is safe: the recordings and metrics are
-    byte for byte those of spawned workers, on 2 workers and on 1. The forked sweep runs in a
-    fresh interpreter (this one may run other tests' threads, where it would spawn)."""
+    byte for byte those of spawned workers, on 2 workers and on 1 ("taught": two feature draws
+    taught in the sweep, analytic, light logs, as the D study; their databases too). The forked
+    sweep runs in a fresh interpreter (this one may run other tests' threads: it would spawn)."""
     import subprocess
     import sys
 
-    extra = 'vision = "analytic"\n' if vision == "analytic" else ""
+    extra = 'vision = "analytic"\n' if vision != "rendered" else ""
     spec = (
         _spec(tmp_path, database.path, extra).read_text().replace("seeds = [0]", "seeds = [0, 1]")
     )
+    if vision == "taught":
+        spec = spec.replace(f'db = "{database.path}"\n', "feature_seeds = [1001, 1002]\n")
+        spec = spec.replace("seeds = [0, 1]", "seeds = [0]") + 'log = "light"\n'
     (tmp_path / "bits.toml").write_text(spec)
     code = (
         "import sys; from vortexnav.sweep import run_sweep; "
         "r = run_sweep(sys.argv[1], sys.argv[2], workers=2, progress=False, start_method='fork')"
         "; print(r.timing['start_method'])"
     )
+    out = tmp_path / "out"  # both sweeps write here (recordings name their database's path)
     forked = subprocess.run(
-        [sys.executable, "-c", code, str(tmp_path / "bits.toml"), str(tmp_path / "fork")],
+        [sys.executable, "-c", code, str(tmp_path / "bits.toml"), str(out)],
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert forked.returncode == 0, forked.stderr
     assert forked.stdout.split() == ["fork"]
+    out.rename(tmp_path / "fork")
     spawned = run_sweep(
-        tmp_path / "bits.toml", tmp_path / "spawn", workers=1, progress=False, start_method="spawn"
+        tmp_path / "bits.toml", out, workers=1, progress=False, start_method="spawn"
     )
     assert spawned.timing["start_method"] == "spawn"
+    out.rename(tmp_path / "spawn")
     a, b = _recordings(tmp_path / "fork"), _recordings(tmp_path / "spawn")
     assert len(a) == 4 and a == b
     assert (tmp_path / "fork" / "results.csv").read_bytes() == (
         tmp_path / "spawn" / "results.csv"
     ).read_bytes()
+    dbs = sorted(p.relative_to(tmp_path / "fork") for p in (tmp_path / "fork").glob("teach/*/db/*"))
+    assert sum(p.name == "database.json" for p in dbs) == (2 if vision == "taught" else 0)
+    for p in dbs:
+        assert (tmp_path / "fork" / p).read_bytes() == (tmp_path / "spawn" / p).read_bytes(), p
 
 
 @pytest.mark.slow
