@@ -43,33 +43,70 @@ def _features_reference(sim, seg):
 
 @pytest.mark.parametrize("where", ["A", "B", "C", "D", "textured"])
 def test_feature_extraction_equals_the_lookup_over_the_whole_mask(where):
+    """On poses along the path and next to spheres (some reaching the near plane): the rows
+    the extraction reads hold every sphere pixel of the mask, and the features are those of
+    the lookup over the whole mask, bit for bit."""
     if where == "textured":
         world, obstacles = load_world(ROOT / "datasets" / "worlds" / "textured.toml"), ()
     else:
         scn = load_scenario(SCEN / f"{where}.toml")
         world, obstacles = scn.world, scn.obstacles
     rng = np.random.default_rng(len(where) + ord(where[0]))
-    seen = 0
+    seen = banded = whole = 0
     with simmod.Simulator(world, obstacles) as sim:
         assert sim._feature_span is not None  # one batch of spheres: the one-pass path
-        for _ in range(25):
-            sim.reset_on_path(
-                rng.uniform(0, world.path.length), rng.uniform(-1.5, 1.5), rng.uniform(-1.2, 1.2)
-            )
+        for k in range(40):
+            if k % 2:
+                sim.reset_on_path(
+                    rng.uniform(0, world.path.length),
+                    rng.uniform(-1.5, 1.5),
+                    rng.uniform(-1.2, 1.2),
+                )
+            else:  # near a sphere, looking about at it
+                cx, cy_, _ = world.features[rng.integers(len(world.features))]
+                d, b = rng.uniform(0.3, 4.0), rng.uniform(-math.pi, math.pi)
+                heading = b + math.pi + rng.uniform(-0.8, 0.8)
+                sim.reset(cx + d * math.cos(b), cy_ + d * math.sin(b), heading, 0.0)
             _, seg = sim.capture()
             assert seg.dtype == np.int32
-            got = sim.extract_features(seg)
+            rows = sim._feature_rows(seg)
             ids, uv, XY, n_px = _features_reference(sim, seg)
+            drawn = np.flatnonzero(sim._lut[seg.astype(np.int64) + 1] >= 0) // world.camera.width
+            if rows is None:
+                whole += 1
+            else:
+                banded += 1
+                assert drawn.size == 0 or (rows[0] <= drawn.min() and drawn.max() < rows[1])
+            got = sim.extract_features(seg)
             assert _same(got.ids, ids) and _same(got.n_pixels, n_px)
             assert _same(got.uv, uv) and _same(got.XY, XY)
-            # the other path (any mask: an int64 copy) gives the same bits too
+            # another mask (an int64 copy: the lookup, the whole image) gives the same bits too
+            assert sim._feature_rows(seg.copy()) is None
             other = sim.extract_features(seg.astype(np.int64))
             assert _same(other.uv, uv) and _same(other.XY, XY) and _same(other.ids, ids)
             seen += len(ids)
         _, seg = sim.capture()
         empty = sim.extract_features(np.full_like(seg, -1))
         assert len(empty) == 0 and empty.uv.shape == (0, 2) and empty.XY.shape == (0, 2)
-    assert seen > 100
+    assert seen > 100 and banded > 20 and whole > 0
+
+
+def test_feature_rows_cover_the_spheres_on_the_replay_path():
+    """Along a replay of A (the poses of the run itself), the rows read are the few around
+    the horizon, and they hold every sphere pixel."""
+    scn = load_scenario(SCEN / "A.toml")
+    path = scn.world.path
+    widths = []
+    with simmod.Simulator(scn.world, scn.obstacles) as sim:
+        for s in np.linspace(0, path.length, 120, endpoint=False):
+            sim.reset_on_path(s, 0.3, 0.2)
+            _, seg = sim.capture()
+            rows = sim._feature_rows(seg)
+            assert rows is not None
+            drawn = np.flatnonzero(sim._lut[seg.astype(np.int64) + 1] >= 0) // 320
+            assert drawn.size == 0 or (rows[0] <= drawn.min() and drawn.max() < rows[1])
+            widths.append(rows[1] - rows[0])
+    assert np.median(widths) < 120  # fewer than half the rows
 
 
 def test_grid_memory_mu_equals_the_tensordot_of_the_weights():

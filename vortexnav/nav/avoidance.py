@@ -42,7 +42,9 @@ class VortexAvoidance:
         self.beta = beta
         self._memory = GridMemory(spec, memory)
         self._since_hit = memory + 1  # scans since the last one with a hit point (> K: none)
-        self._empty_field: tuple[np.ndarray, float] | None = None
+        self._empty: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._no_hit = spec.empty()  # the occupancy of a scan without hit points
+        self._no_hit.setflags(write=False)
 
     @classmethod
     def from_params(cls, params) -> VortexAvoidance:
@@ -51,23 +53,30 @@ class VortexAvoidance:
         return cls(spec, params.K, params.beta)
 
     def _field(self, scan_points_robot: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        self._memory = self._memory.push(occupancy(self.spec, scan_points_robot))
-        self._since_hit = 0 if len(scan_points_robot) else self._since_hit + 1
-        if self._since_hit > self._memory.K:  # no hit in the K + 1 scans of the memory
-            return self._empty()
+        if len(scan_points_robot):
+            self._memory = self._memory.push(occupancy(self.spec, scan_points_robot))
+            self._since_hit = 0
+        else:
+            self._memory = self._memory.push(self._no_hit)
+            self._since_hit += 1
+            if self._since_hit > self._memory.K:  # no hit in the K + 1 scans of the memory
+                return self._empty_field()
         mu = self._memory.mu()
         f = vortex_field(self.spec, mu)
         return mu, f, heading_alpha(f)
 
-    def _empty(self) -> tuple[np.ndarray, np.ndarray, float]:
+    def _empty_field(self) -> tuple[np.ndarray, np.ndarray, float]:
         """mu, f and alpha of a memory of empty grids (most steps: no obstacle in range): mu is
         0 (+0.0 in every cell, as the weighted sum gives it), and f and alpha are what the
-        field gives for it, computed once (the same bits: tests/test_exact_speedups.py)."""
-        if self._empty_field is None:
-            f = vortex_field(self.spec, np.zeros(self.spec.shape))
-            self._empty_field = (f, heading_alpha(f))
-        f, alpha = self._empty_field
-        return np.zeros(self.spec.shape), f.copy(), alpha
+        field gives for it, computed once (the same bits: tests/test_step_speedups.py); mu and
+        f are shared, read-only arrays."""
+        if self._empty is None:
+            mu = np.zeros(self.spec.shape)
+            f = vortex_field(self.spec, mu)
+            for a in (mu, f):
+                a.setflags(write=False)
+            self._empty = (mu, f, heading_alpha(f))
+        return self._empty
 
     def update(self, scan_points_robot: np.ndarray) -> AvoidanceOutput:
         mu, f, alpha = self._field(scan_points_robot)

@@ -62,7 +62,7 @@ class IdentityFrontEnd:
         ids = np.asarray(feats.ids)
         table = self._lookup(key)
         at = table[np.minimum(ids, len(table) - 1)] if len(ids) else np.zeros(0, dtype=np.intp)
-        i_cur = np.flatnonzero(at >= 0)
+        i_cur = (at >= 0).nonzero()[0]
         common, i_key = ids[i_cur], at[i_cur]
         return Matches(
             ids=common,

@@ -153,10 +153,12 @@ class RunLogger:
             XY = np.asarray(feats.XY, dtype=float)
             if self.feature_decimals is not None:
                 uv, XY = uv.round(self.feature_decimals[0]), XY.round(self.feature_decimals[1])
+            # arrays, which the recorder turns into the same JSON lists: a background writer
+            # does it in its own process, and an array travels there as its bytes
             features = {
-                "ids": np.asarray(feats.ids, dtype=np.int64).tolist(),
-                "uv_px": uv.ravel().tolist(),
-                "XY": XY.ravel().tolist(),
+                "ids": np.asarray(feats.ids, dtype=np.int64),
+                "uv_px": uv.ravel(),
+                "XY": XY.ravel(),
             }
         scan = obs.scan
         image = obs.image_jpeg if obs.image_jpeg is not None else obs.image

@@ -158,6 +158,7 @@ class Contact(NamedTuple):
 
 
 _OPTICAL_SIGNS = np.array([-1.0, -1.0, 1.0])
+_least, _most = np.minimum.reduce, np.maximum.reduce  # a.min(), a.max() without the wrappers
 
 
 def _quat_z(angle: float) -> tuple[float, float, float, float]:
@@ -195,6 +196,8 @@ class Simulator:
         x, y, th = world.path.pose_at(0.0)
         self.reset(x, y, th, 0.0)
         self._ground_rgb: np.ndarray | None = None
+        self._cull_view: tuple | None = None
+        self._last_capture: tuple | None = None
         if self.fast_render:
             self._init_fast_render()
 
@@ -574,13 +577,16 @@ class Simulator:
             raise SimulatorError("this simulator was built without the camera (camera=False)")
         pos, quat = self._camera_link()
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
+        self._cull_view = None
         if self.fast_render:
             self._cull(pos, rot)
         rgba, seg = self._render(pos, rot)
         if self._ground_rgb is not None:
             self._composite_ground(rgba, seg, pos, rot)
         rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
-        return rgb, seg.reshape(-1)  # int32 as rendered (an int64 copy costs 0.05 ms)
+        seg = seg.reshape(-1)  # int32 as rendered (an int64 copy costs 0.05 ms)
+        self._last_capture = (seg, self._cull_view)  # which spheres this mask can show
+        return rgb, seg
 
     def _camera_image(self, pos: np.ndarray, rot: np.ndarray, **options) -> tuple:
         """``getCameraImage`` with the tiny renderer from the optical centre ``pos`` (3,) [m]
@@ -662,6 +668,7 @@ class Simulator:
             rgba = self._feature_rgba if inside[i] else self._feature_rgba_hidden
             p.changeVisualShape(int(self._feature_ids[i]), -1, rgbaColor=rgba, physicsClientId=cid)
         self._shown = inside
+        self._cull_view = (z, y, inside)  # for extract_features' rows (_feature_rows)
 
     def _composite_ground(
         self, rgba: np.ndarray, seg: np.ndarray, pos: np.ndarray, rot: np.ndarray
@@ -747,7 +754,8 @@ class Simulator:
 
     def _analytic_camera(self):
         """The camera's constants as plain attributes (``CameraSpec`` computes fx, cx, ... on
-        every access): width, height, fx, fy, cx, cy, near, far, min_pixels, tan_h, tan_v."""
+        every access): width, height, fx, fy, cx, cy, near, far, min_pixels, tan_h, tan_v,
+        and c_xy = (cx, cy), f_xy = (fx, fy) as arrays."""
         consts = self.__dict__.get("_cam_consts")
         if consts is None:
             from types import SimpleNamespace
@@ -757,6 +765,7 @@ class Simulator:
                 width=cam.width, height=cam.height, fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy,
                 near=cam.near, far=cam.far, min_pixels=cam.min_pixels,
                 tan_h=(cam.width / 2) / cam.fx, tan_v=(cam.height / 2) / cam.fy,
+                c_xy=np.array([cam.cx, cam.cy]), f_xy=np.array([cam.fx, cam.fy]),
             )  # fmt: skip
             self._cam_consts = consts
         return consts
@@ -826,29 +835,36 @@ class Simulator:
         OpenCV (one pass for the mask, one for the pixels' coordinates); any other mask through
         a lookup table over the body ids."""
         cam = self._analytic_camera()
+        rows = self._feature_rows(seg)
         seg = np.asarray(seg)
         if (
             self._feature_span is not None
             and seg.dtype == np.int32
             and seg.size == cam.width * cam.height
         ):
-            counts, su, sv = self._pixel_sums_span(seg.reshape(cam.height, cam.width))
+            v0, v1 = (0, cam.height) if rows is None else rows
+            counts, su, sv = self._pixel_sums_span(seg.reshape(cam.height, cam.width)[v0:v1], v0)
         else:
             counts, su, sv = self._pixel_sums_lut(seg.reshape(-1))
-        ids = np.flatnonzero(counts >= cam.min_pixels)
+        ids = (counts >= cam.min_pixels).nonzero()[0]
         n_px = counts[ids]
-        uv = np.column_stack((su[ids] / n_px, sv[ids] / n_px))
+        uv = np.empty((len(ids), 2))
+        np.divide(su[ids], n_px, out=uv[:, 0])
+        np.divide(sv[ids], n_px, out=uv[:, 1])
         # CameraSpec.to_normalized's arithmetic: X = (u - cx) / fx, Y = (v - cy) / fy
-        XY = (uv - (cam.cx, cam.cy)) / (cam.fx, cam.fy)
+        XY = (uv - cam.c_xy) / cam.f_xy
         return FeatureObs(ids=ids, uv=uv, XY=XY, n_pixels=n_px)
 
-    def _pixel_sums_span(self, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(counts, column sums, row sums) (n_features,) of each feature's pixels in an int32
-        mask (H, W) whose feature ids span ``_feature_span``."""
+    def _pixel_sums_span(
+        self, seg: np.ndarray, row0: int = 0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(counts, column sums, row sums) (n_features,) of each feature's pixels in rows
+        ``row0`` ... of an int32 mask, ``seg`` (h, W), whose feature ids span
+        ``_feature_span``."""
         lo, hi = self._feature_span
         n = len(self._feature_ids)
-        pts = cv2.findNonZero(cv2.inRange(seg, lo, hi))  # int32 (column, row) in row order
-        if pts is None:
+        pts = cv2.findNonZero(cv2.inRange(seg, lo, hi)) if seg.size else None
+        if pts is None:  # int32 (column, row) of each feature pixel, in row order
             return np.zeros(n, dtype=np.intp), np.zeros(n), np.zeros(n)
         pts = pts.reshape(-1, 2)  # OpenCV 4 gives (k, 1, 2), OpenCV 5 (k, 2)
         cols, rows = pts[:, 0], pts[:, 1]
@@ -856,8 +872,37 @@ class Simulator:
         return (
             np.bincount(fi, minlength=n),
             np.bincount(fi, weights=cols, minlength=n),
-            np.bincount(fi, weights=rows, minlength=n),
+            np.bincount(fi, weights=rows + row0 if row0 else rows, minlength=n),
         )
+
+    def _feature_rows(self, seg) -> tuple[int, int] | None:
+        """Rows [v0, v1) outside which the mask ``seg`` of the last :meth:`capture` holds no
+        sphere pixel, or None (the whole image: another mask, the reference render, or a
+        sphere that reaches the near plane).
+
+        Every sphere drawn in that frame (radius r with the culling's margin) lies in the
+        box y0 <= y <= y1, z >= z0 > 0 of the optical frame (y down, z forward; the extremes
+        over the drawn spheres), where the image row cy + fy y / z is at least
+        cy + fy min(y0, 0) / z0 and at most cy + fy max(y1, 0) / z0; two rows of margin. Along
+        A's path, about a quarter of the rows."""
+        last = self._last_capture
+        if last is None or last[0] is not seg or last[1] is None:
+            return None
+        z, y, inside = last[1]
+        zs = z[inside]
+        if not len(zs):
+            return 0, 0  # no sphere drawn
+        cam = self._analytic_camera()
+        r = self._cull_radius
+        z0 = float(_least(zs)) - r
+        if z0 <= cam.near:
+            return None
+        ys = y[inside]
+        top = min(float(_least(ys)) - r, 0.0) / z0
+        bottom = max(float(_most(ys)) + r, 0.0) / z0
+        v0 = math.floor(cam.cy + cam.fy * top) - 2
+        v1 = math.ceil(cam.cy + cam.fy * bottom) + 3
+        return min(max(v0, 0), cam.height), min(max(v1, 0), cam.height)
 
     def _pixel_sums_lut(self, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`_pixel_sums_span` for any mask (H*W,), through the body id lookup table."""
