@@ -881,14 +881,15 @@ def task_timeline(spans: list[tuple[int, float, float, float]], t0: float, t1: f
     }
 
 
-def _schedule(ex, spec, teach_tasks, runs, world_src, progress, workers=None, spans=None):
+def _schedule(ex, spec, teach_tasks, runs, world_src, progress, spans=None):
     """Run the teach tasks and the replays on ``ex`` with no barrier between them: each feature
     draw is one task that teaches it and replays its first run (:func:`_teach_and_run`); its
     other runs are submitted as soon as it is taught; runs of a given database start at once.
     The parent only collects rows (metrics are computed and written by the workers) and each
-    task's span (appended to ``spans``); once a core is free (fewer ``workers`` than cores, or
-    fewer tasks left than workers: the batch's tail), it imports what the report will need,
-    off the critical path."""
+    task's span (appended to ``spans``). Once the first tasks are out, it imports what the
+    report will need (matplotlib: ~0.4 s of CPU), beside the workers: on a free core that is
+    free, and on cores all busy it costs the workers a share of its CPU time, where after the
+    last run it would add all of it to the sweep's wall time."""
     world_of = {t.db_dir: t.world_file for t in teach_tasks}
     if spec.db is not None:
         world_of[str(spec.db)] = str(spec.world)
@@ -907,15 +908,11 @@ def _schedule(ex, spec, teach_tasks, runs, world_src, progress, workers=None, sp
         if db_dir not in taught:
             for r in mine:
                 pending[ex.submit(_timed, run_task, r, world_of[db_dir])] = ""
-    warmed = workers is None
-    spare = workers is not None and workers < (os.cpu_count() or 1)  # a core for the parent
+    from vortexnav.sweep_report import prepare_report
+
+    prepare_report()
     with Progress(len(runs), f"sweep {spec.name}", "run", progress) as bar:
         while pending:
-            if not warmed and (spare or len(pending) < workers):
-                from vortexnav.sweep_report import prepare_report
-
-                prepare_report()
-                warmed = True
             done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for f in done:
                 db_dir = pending.pop(f)
@@ -1002,9 +999,7 @@ def run_sweep(
             file = Path(r.scenario_file)
             if out in file.parents and (not file.is_file() or file.read_text() != r.scenario_text):
                 atomic_write_text(file, r.scenario_text)
-        rows = _schedule(
-            ex, spec, teach_tasks, runs, world_src, progress, None if address else n_workers, spans
-        )
+        rows = _schedule(ex, spec, teach_tasks, runs, world_src, progress, spans)
         epoch1 = time.time()
     elapsed = time.perf_counter() - t0
     cpu = _children_cpu_s() - cpu0 if engine == "local" else None

@@ -18,7 +18,7 @@ log = logging.getLogger(__name__)
 
 def prepare_report() -> None:
     """Import what :func:`write_sweep_outputs` needs (matplotlib, pyarrow when installed): the
-    sweep calls it in its tail, while a core is free, so the report starts at once."""
+    sweep calls it beside its workers, so the report starts at once after the last run."""
     import matplotlib.figure  # noqa: F401
 
     import vortexnav.evaluate.figures  # noqa: F401
