@@ -9,7 +9,7 @@ compression run on the other core while the simulator renders the next frame. A 
 do: pybullet holds the GIL while it renders, so a writer thread's Python work would wait for it.
 
 The bytes are those of :class:`Recorder`, since the same code writes them from the same calls in
-the same order (tested: byte-identical files). The calls go in batches of about four steps
+the same order (tested: byte-identical files). The calls go in batches of about eight steps
 (``SEND_FRAMES`` frames or ``SEND_CALLS`` calls): one pickle, one pipe write and one wake-up of
 the child per batch, which is what the parent pays for the recording. What stays as it was:
 
@@ -61,13 +61,15 @@ _CLOSE = b"close"
 _PIPE_BYTES = 1 << 20  # asked for the data pipe (Linux F_SETPIPE_SZ); the default is 64 KiB
 _F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
 _JOIN_S = 30.0
-IMAGE_SLOTS = 12
+IMAGE_SLOTS = 24
 """Frames in flight between the parent and the child at most."""
-SEND_FRAMES = 4
-"""A batch goes to the child once it holds this many camera frames (four steps of a rendered
-replay: one pipe write and one wake-up of the child per four steps instead of two per step)..."""
-SEND_CALLS = 48
-"""... or this many calls (about four steps of a run without images)."""
+SEND_FRAMES = 8
+"""A batch goes to the child once it holds this many camera frames (eight steps of a rendered
+replay: one pipe write and one wake-up of the child per eight steps instead of two per step;
+the child's CPU in a replay of A, 1.26 ms a step with batches of four, 1.04 with eight or
+sixteen at load 3-4: each wake-up starts with cold caches)..."""
+SEND_CALLS = 96
+"""... or this many calls (about eight steps of a run without images)."""
 IMAGE_SLOT_BYTES = 1 << 20
 """The largest frame that goes through shared memory (larger ones are pickled)."""
 
