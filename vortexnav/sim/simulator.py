@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import logging
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from operator import itemgetter
@@ -524,7 +525,8 @@ class Simulator:
         """Integrate the unicycle exactly over dt (an arc, or a segment when omega == 0) and the
         pan phi += phi_dot dt clipped to |phi| <= pan_limit. Returns what was applied."""
         v, omega, phi_dot, dt = float(v), float(omega), float(phi_dot), float(dt)
-        if not all(math.isfinite(a) for a in (v, omega, phi_dot, dt)):
+        finite = math.isfinite
+        if not (finite(v) and finite(omega) and finite(phi_dot) and finite(dt)):
             raise ParameterError(f"step: commands must be finite, got {(v, omega, phi_dot, dt)}")
         if dt <= 0:
             raise ParameterError(f"step: dt must be > 0, got {dt}")
@@ -585,7 +587,8 @@ class Simulator:
             self._composite_ground(rgba, seg, pos, rot)
         rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
         seg = seg.reshape(-1)  # int32 as rendered (an int64 copy costs 0.05 ms)
-        self._last_capture = (seg, self._cull_view)  # which spheres this mask can show
+        # which spheres this mask can show (the mask itself is not kept alive for it)
+        self._last_capture = (weakref.ref(seg), self._cull_view)
         return rgb, seg
 
     def _camera_image(self, pos: np.ndarray, rot: np.ndarray, **options) -> tuple:
@@ -886,7 +889,7 @@ class Simulator:
         cy + fy min(y0, 0) / z0 and at most cy + fy max(y1, 0) / z0; two rows of margin. Along
         A's path, about a quarter of the rows."""
         last = self._last_capture
-        if last is None or last[0] is not seg or last[1] is None:
+        if last is None or last[0]() is not seg or last[1] is None:
             return None
         z, y, inside = last[1]
         zs = z[inside]
