@@ -64,10 +64,10 @@ class IdentityFrontEnd:
         at = table[np.minimum(ids, len(table) - 1)] if len(ids) else np.zeros(0, dtype=np.intp)
         i_cur = (at >= 0).nonzero()[0]
         common, i_key = ids[i_cur], at[i_cur]
-        return Matches(
+        return Matches(  # take(i, axis=0): the rows a[i] indexes, without its slower path
             ids=common,
-            uv_px=np.asarray(feats.uv, dtype=float)[i_cur],
-            key_uv_px=np.asarray(key.uv_px, dtype=float)[i_key],
-            XY=np.asarray(feats.XY, dtype=float)[i_cur],
-            key_XY=np.asarray(key.XY, dtype=float)[i_key],
+            uv_px=np.asarray(feats.uv, dtype=float).take(i_cur, axis=0),
+            key_uv_px=np.asarray(key.uv_px, dtype=float).take(i_key, axis=0),
+            XY=np.asarray(feats.XY, dtype=float).take(i_cur, axis=0),
+            key_XY=np.asarray(key.XY, dtype=float).take(i_key, axis=0),
         )

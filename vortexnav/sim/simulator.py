@@ -871,7 +871,7 @@ class Simulator:
             return np.zeros(n, dtype=np.intp), np.zeros(n), np.zeros(n)
         pts = pts.reshape(-1, 2)  # OpenCV 4 gives (k, 1, 2), OpenCV 5 (k, 2)
         cols, rows = pts[:, 0], pts[:, 1]
-        fi = seg[rows, cols] - lo
+        fi = seg.ravel().take(rows * seg.shape[1] + cols) - lo  # seg[rows, cols], 2x cheaper
         return (
             np.bincount(fi, minlength=n),
             np.bincount(fi, weights=cols, minlength=n),
