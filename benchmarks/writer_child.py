@@ -40,20 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
+# benchmarks/step_overhead.py: the teach + build-db of A, cached in the work folder
+from step_overhead import setup as _setup
+
 ROOT = Path(__file__).resolve().parent.parent
-WORLD = ROOT / "datasets" / "worlds" / "paper.toml"
 SCEN_A = ROOT / "datasets" / "scenarios" / "A.toml"
-
-
-def _setup(work: Path) -> Path:
-    from vortexnav.database import build_database
-    from vortexnav.teach import teach
-
-    db = work / "db"
-    if not (db / "database.json").exists():
-        teach(WORLD, work / "teach.mcap", force=True, progress=False)
-        build_database(work / "teach.mcap", db, force=True)
-    return db
 
 
 class _Capture:
