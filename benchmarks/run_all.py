@@ -1,7 +1,15 @@
 """The benchmark suite (issue 15): one command, one run, every number side by side.
 
     python benchmarks/run_all.py [--work DIR] [--out reports] [--sweep-runs 8]
-        [--analytic-sweep-runs 16] [--quick]
+        [--analytic-sweep-runs 16] [--repeat 3] [--quick]
+
+Every Must-show value is the **median of ``--repeat`` readings taken in this run, interleaved**
+so that a slow drift of a noisy machine cancels, and every reading is reported beside it: the
+rendered replay of A and the render-only loop over its poses alternate ABBA (replay, loop |
+loop, replay | ...), one ratio per round from its adjacent pair (the analytic replays follow
+each round); the 1- and 2-worker sweeps alternate ABBA (1 2 | 2 1 | ...), one speed-up per
+pair. A calibration (``benchmarks/machine_ceiling.py``: a fixed pure-compute loop alone and two
+at once) gives the 2-worker speed-up this VM offers work that shares nothing, as context only.
 
 Measures, on the shipped world and scenario A:
 - teach and build-db throughput;
@@ -42,6 +50,7 @@ import os
 import platform
 import resource
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -221,6 +230,96 @@ def bench_analytic_features(poses: np.ndarray) -> dict:
     return {"frames": n, "ms_per_step": 1000 * t.wall / n, "cpu_ms_per_step": 1000 * t.cpu / n}
 
 
+def _median_dict(readings: list[dict]) -> dict:
+    """Field by field median of readings of one shape (floats; nested dicts likewise; other
+    values from the first reading)."""
+    out: dict = {}
+    for key, value in readings[0].items():
+        if isinstance(value, dict) and all(isinstance(r.get(key), dict) for r in readings):
+            out[key] = _median_dict([r[key] for r in readings])
+        elif isinstance(value, float) and not isinstance(value, bool):
+            out[key] = statistics.median(r[key] for r in readings)
+        else:
+            out[key] = value
+    return out
+
+
+_READING_KEYS = (
+    "real_time_factor",
+    "real_time_factor_cpu",
+    "loop_ms_per_step",
+    "loop_cpu_ms_per_step",
+    "ms_per_step",
+    "cpu_ms_per_step",
+    "writer_child_cpu_ms_per_step",
+)
+_RATIO_KEYS = ("loop_wall", "loop_cpu", "whole_wall", "whole_cpu")
+
+
+def bench_rounds(work: Path, repeat: int, analytic: bool) -> dict:
+    """``repeat`` rounds, each a rendered replay of A and the render-only loop over its poses,
+    alternated ABBA (replay, loop | loop, replay | replay, loop ...: each ratio from one adjacent
+    pair), then the analytic replays (0 Hz, 2 Hz, light). Returns the replays (the medians of
+    their readings, every reading's key numbers under ``readings``), the render-only loop
+    likewise, and the ratio replay step / render-only step of every round with its median."""
+    kinds = [("rendered", None, "full")]
+    if analytic:
+        kinds += [("analytic", 0.0, "full"), ("analytic", 2.0, "full"), ("analytic", None, "light")]
+    reps: list[list[dict]] = [[] for _ in kinds]
+    loops: list[dict] = []
+    ratios: list[dict] = []
+    poses = None
+    for i in range(repeat):
+        order = ("replay", "loop") if i % 2 == 0 else ("loop", "replay")
+        for what in order:
+            if what == "replay":
+                r = bench_replay(work, "rendered")
+                r["load"] = _load()[0]
+                reps[0].append(r)
+                if poses is None:
+                    poses = _poses(Path(r["recording"]))
+            else:
+                lp = bench_render_only(poses, fast=True)
+                lp["load"] = _load()[0]
+                loops.append(lp)
+        r, lp = reps[0][-1], loops[-1]
+        ratios.append(
+            {
+                "order": ",".join(order),
+                "loop_wall": r["loop_ms_per_step"] / lp["ms_per_step"],
+                "loop_cpu": r["loop_cpu_ms_per_step"] / lp["cpu_ms_per_step"],
+                "whole_wall": r["ms_per_step"] / lp["whole_ms_per_step"],
+                "whole_cpu": r["main_cpu_ms_per_step"] / lp["whole_cpu_ms_per_step"],
+            }
+        )
+        for k, (vision, rate, log) in enumerate(kinds[1:], start=1):
+            reps[k].append(bench_replay(work, vision, image_rate_hz=rate, log=log))
+    replays = []
+    for rs in reps:
+        med = _median_dict(rs)
+        med["readings"] = [
+            {
+                **{k: x[k] for k in _READING_KEYS if k in x},
+                "render_ms_per_step": x["stages_ms_per_step"].get("render", 0.0),
+                "load": x.get("load"),
+            }
+            for x in rs
+        ]
+        replays.append(med)
+    loop = _median_dict(loops)
+    loop["readings"] = [
+        {k: x[k] for k in ("ms_per_step", "cpu_ms_per_step", "real_time_factor", "load")}
+        for x in loops
+    ]
+    ratio = {k: statistics.median(x[k] for x in ratios) for k in _RATIO_KEYS}
+    return {
+        "replays": replays,
+        "render_only": loop,
+        "ratio": {"repeat": repeat, "median": ratio, "readings": ratios},
+        "poses": poses,
+    }
+
+
 _SWEEP_CHILD = """
 import json, resource, sys, time
 t0 = time.perf_counter()
@@ -267,7 +366,34 @@ def _sweep_in_fresh_process(spec: Path, dest: Path, workers: int, limit: int | N
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def bench_sweep(work: Path, runs: int, max_time: float, vision: str) -> dict:
+def _abba(repeat: int, measure) -> list[dict]:
+    """``repeat`` pairs of readings on 1 and 2 workers, alternated ABBA (1 2, 2 1, 1 2, ...) so
+    that a slow drift of the machine cancels: ``measure(workers)`` gives one reading; each pair
+    holds ``workers_1``, ``workers_2`` and its own ``speedup_2_workers`` (T1 / T2)."""
+    pairs = []
+    for i in range(repeat):
+        got = {w: measure(w) for w in ((1, 2) if i % 2 == 0 else (2, 1))}
+        pairs.append(
+            {
+                "order": "1,2" if i % 2 == 0 else "2,1",
+                "workers_1": got[1],
+                "workers_2": got[2],
+                "speedup_2_workers": got[1]["wall_s"] / got[2]["wall_s"],
+            }
+        )
+    return pairs
+
+
+def _median_pair(pairs: list[dict]) -> dict:
+    """The pair whose speed-up is the median's (the lower middle one for an even count)."""
+    ranked = sorted(pairs, key=lambda x: x["speedup_2_workers"])
+    return ranked[(len(ranked) - 1) // 2]
+
+
+def bench_sweep(work: Path, runs: int, max_time: float, vision: str, repeat: int = 1) -> dict:
+    """Sweeps of ``runs`` replays of A on 1 and 2 workers, ``repeat`` pairs in ABBA order: the
+    speed-up of each pair, their median (the reported value) and every reading; ``workers_1``
+    and ``workers_2`` are the median pair's."""
     spec = work / f"bench-{vision}.toml"
     lines = [
         f'name = "bench-{vision}"',
@@ -280,10 +406,10 @@ def bench_sweep(work: Path, runs: int, max_time: float, vision: str) -> dict:
     if vision != "rendered":
         lines.append(f'vision = "{vision}"')
     spec.write_text("\n".join(lines) + "\n")
-    out: dict = {"runs": runs, "max_time_s": max_time, "vision": vision}
-    for workers in (1, 2):
+
+    def measure(workers: int) -> dict:
         r = _sweep_in_fresh_process(spec, work / f"sweep-{vision}-{workers}", workers)
-        out[f"workers_{workers}"] = {
+        return {
             "ok": r["ok"],
             "wall_s": r["wall_s"],
             "runs_per_min": 60 * runs / r["wall_s"],
@@ -294,24 +420,39 @@ def bench_sweep(work: Path, runs: int, max_time: float, vision: str) -> dict:
             "elapsed_s": r["timing"].get("elapsed_s"),
             "start_method": r["timing"].get("start_method"),
             "timeline": r["timing"].get("timeline", {}),
+            "load": _load()[0],
         }
-    out["speedup_2_workers"] = out["workers_2"]["runs_per_min"] / out["workers_1"]["runs_per_min"]
-    return out
+
+    pairs = _abba(repeat, measure)
+    mid = _median_pair(pairs)
+    return {
+        "runs": runs,
+        "max_time_s": max_time,
+        "vision": vision,
+        "repeat": repeat,
+        "pairs": pairs,
+        "workers_1": mid["workers_1"],
+        "workers_2": mid["workers_2"],
+        "speedup_2_workers": statistics.median(x["speedup_2_workers"] for x in pairs),
+        "speedup_readings": [x["speedup_2_workers"] for x in pairs],
+    }
 
 
 D_SPEC = ROOT / "sweeps" / "paper-d-minimum-1000.toml"
 
 
-def bench_d_study(work: Path, draws: int) -> dict:
+def bench_d_study(work: Path, draws: int, repeat: int = 1) -> dict:
     """The first ``draws`` feature draws of the 1000-draw D study (analytic), from scratch, on
-    1 worker and on 2: wall and CPU time per draw, the speed-up, the workers' utilisation
-    (their CPU time / (workers x wall): 1 when no worker waits for the parent or a barrier, and
-    no neighbour takes the cores) and the whole study's time on 2 workers, extrapolated."""
-    out: dict = {"draws": draws, "spec": str(D_SPEC.relative_to(ROOT))}
-    for workers in (1, 2):
+    1 worker and on 2, ``repeat`` pairs in ABBA order: wall and CPU time per draw, the speed-up
+    of each pair and their median, the workers' utilisation (their CPU time / (workers x
+    wall): 1 when no worker waits for the parent or a barrier, and no neighbour takes the
+    cores) and the whole study's time on 2 workers, extrapolated from the median 2-worker
+    wall time. ``workers_1`` and ``workers_2`` are the median pair's."""
+
+    def measure(workers: int) -> dict:
         r = _sweep_in_fresh_process(D_SPEC, work / f"d-study-{workers}", workers, draws)
         cpu, wall = r["children_cpu_s"], r["wall_s"]
-        out[f"workers_{workers}"] = {
+        return {
             "wall_s": wall,
             "parent_cpu_s": r["parent_cpu_s"],
             "workers_cpu_s": cpu,
@@ -324,12 +465,26 @@ def bench_d_study(work: Path, draws: int) -> dict:
             "elapsed_s": r["timing"].get("elapsed_s"),
             "start_method": r["timing"].get("start_method"),
             "timeline": r["timing"].get("timeline", {}),
+            "load": _load()[0],
         }
-    w1, w2 = out["workers_1"], out["workers_2"]
-    out["speedup_2_workers"] = w1["wall_s"] / w2["wall_s"]
-    out["study_1000_min_2_workers"] = 1000 * w2["wall_s"] / draws / 60
-    out["study_1000_min_2_workers_cpu"] = 1000 * w1["cpu_s_per_draw"] / 2 / 60
-    return out
+
+    pairs = _abba(repeat, measure)
+    mid = _median_pair(pairs)
+    t2 = [x["workers_2"]["wall_s"] for x in pairs]
+    c1 = [x["workers_1"]["cpu_s_per_draw"] for x in pairs]
+    return {
+        "draws": draws,
+        "spec": str(D_SPEC.relative_to(ROOT)),
+        "repeat": repeat,
+        "pairs": pairs,
+        "workers_1": mid["workers_1"],
+        "workers_2": mid["workers_2"],
+        "speedup_2_workers": statistics.median(x["speedup_2_workers"] for x in pairs),
+        "speedup_readings": [x["speedup_2_workers"] for x in pairs],
+        "study_1000_min_2_workers": 1000 * statistics.median(t2) / draws / 60,
+        "study_1000_min_readings": [1000 * t / draws / 60 for t in t2],
+        "study_1000_min_2_workers_cpu": 1000 * statistics.median(c1) / 2 / 60,
+    }
 
 
 def _timeline_md(w1: dict, w2: dict, runs: int, uneven: bool = False) -> str:
@@ -421,6 +576,37 @@ def run_d_study(dest: Path, draws: int | None, workers: int = 2) -> dict:
     }
 
 
+def _pairs_md(sw: dict) -> str:
+    """Every pair of a repeated sweep benchmark: order, T1, T2, speed-up, CPU, load."""
+    pairs = sw.get("pairs") or []
+    if len(pairs) < 2:
+        return ""
+    cpu = "children_cpu_s" if "children_cpu_s" in pairs[0]["workers_1"] else "workers_cpu_s"
+    items = [
+        f"{x['order']}: {x['workers_1']['wall_s']:.2f} / {x['workers_2']['wall_s']:.2f} s "
+        f"(workers' CPU {x['workers_1'][cpu]:.1f} / {x['workers_2'][cpu]:.1f} s, parent "
+        f"{x['workers_1']['parent_cpu_s']:.2f} / {x['workers_2']['parent_cpu_s']:.2f} s) "
+        f"-> {x['speedup_2_workers']:.2f}×"
+        for x in pairs
+    ]
+    return (
+        f". The speed-up is the median of {len(pairs)} pairs in ABBA order (the timeline above "
+        "is the median pair's), T1 / T2 wall: " + "; ".join(items)
+    )
+
+
+def _how(n: int) -> str:
+    return "one reading" if n == 1 else f"median of {n} interleaved readings"
+
+
+def _readings(values: list[float], unit: str = "", digits: int = 2) -> str:
+    """The readings in measurement order and their spread (max - min)."""
+    text = ", ".join(f"{v:.{digits}f}{unit}" for v in values)
+    if len(values) > 1:
+        text += f"; spread {max(values) - min(values):.{digits}f}"
+    return text
+
+
 def _md(res: dict) -> str:
     L = []
     m = res["machine"]
@@ -435,11 +621,33 @@ def _md(res: dict) -> str:
     L.append("")
     L.append("## Must show (issue 15)")
     L.append("")
-    L.append("| check | target | measured (wall) | measured (CPU) |")
-    L.append("| --- | --- | ---: | ---: |")
-    for row in res["checks"]:
-        L.append(f"| {row['check']} | {row['target']} | {row['wall']} | {row['cpu']} |")
+    n = res.get("repeat", 1)
+    L.append(
+        f"Each value below is the **median of {n} readings taken in this run, interleaved**, "
+        "unless its row says otherwise; every reading is listed beside it, in the order taken, "
+        "with their spread (largest - smallest). The ratio replay step / render-only step: "
+        f"{n} rounds, each a rendered replay of A and the render-only loop over that replay's "
+        "poses, alternated ABBA (replay then loop, loop then replay, ...), one ratio per round "
+        "from its adjacent pair. The real-time factors: one replay per round. The 2-worker "
+        f"speed-ups: {n} pairs of sweeps, 1 and 2 workers alternated ABBA (1 2, 2 1, ...), one "
+        "speed-up T1 / T2 per pair. The thresholds are the issue's, on these medians; the "
+        "machine's own ceiling (below the table) is context, not a correction."
+        if n > 1
+        else "One reading of each value (`--repeat 1`)."
+    )
     L.append("")
+    L.append("| check | target | measured (wall) | measured (CPU) | how | readings |")
+    L.append("| --- | --- | ---: | ---: | --- | --- |")
+    for row in res["checks"]:
+        L.append(
+            f"| {row['check']} | {row['target']} | {row['wall']} | {row['cpu']} | "
+            f"{row.get('how', 'one reading')} | {row.get('readings', '')} |"
+        )
+    L.append("")
+    if res.get("machine_ceiling"):
+        import machine_ceiling
+
+        L.append(machine_ceiling.markdown(res["machine_ceiling"]))
     L.append("## Per step")
     L.append("")
     L.append("| loop | ms/step wall | ms/step CPU | real-time factor (wall) |")
@@ -465,8 +673,34 @@ def _md(res: dict) -> str:
             f"background writer's own CPU is {rr['writer_child_cpu_ms_per_step']:.2f} ms/step "
             "on the other core (in the replay's CPU column above, not in the ratios). The "
             "definition of the 04:07 UTC run (the replay's whole call over the bare capture "
-            f"loop) gives {rr['ms_per_step'] / ro['ms_per_step']:.2f} here."
+            f"loop) gives {rr['ms_per_step'] / ro['ms_per_step']:.2f} here (medians)."
         )
+        L.append("")
+    ratio = res.get("ratio")
+    if ratio:
+        L += [
+            "Every round of the ratio (replay's drive loop, render-only loop; main process CPU "
+            "ms/step; the render stage inside the replay, main thread):",
+            "",
+            "| round | order | replay loop wall | replay loop CPU | render in replay | "
+            "render-only wall | render-only CPU | ratio loops wall (CPU) | ratio whole wall "
+            "(CPU) | load |",
+            "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        ]
+        reps = rr.get("readings") or []
+        los = (ro.get("readings") or []) if ro else []
+        for i, x in enumerate(ratio["readings"]):
+            a = reps[i] if i < len(reps) else {}
+            b = los[i] if i < len(los) else {}
+            L.append(
+                f"| {i + 1} | {x['order']} | {a.get('loop_ms_per_step', float('nan')):.2f} | "
+                f"{a.get('loop_cpu_ms_per_step', float('nan')):.2f} | "
+                f"{a.get('render_ms_per_step', float('nan')):.2f} | "
+                f"{b.get('ms_per_step', float('nan')):.2f} | "
+                f"{b.get('cpu_ms_per_step', float('nan')):.2f} | "
+                f"{x['loop_wall']:.2f} ({x['loop_cpu']:.2f}) | "
+                f"{x['whole_wall']:.2f} ({x['whole_cpu']:.2f}) | {b.get('load', '')} |"
+            )
         L.append("")
     for r in res["replays"]:
         L.append(
@@ -479,6 +713,10 @@ def _md(res: dict) -> str:
             + (f", log `{r['log']}`" if r.get("log", "full") != "full" else "")
         )
         L.append("")
+        nr = len(r.get("readings") or [None])
+        if nr > 1:
+            L.append(f"Medians of {nr} replays (one per round), stage by stage likewise.")
+            L.append("")
         L.append(
             f"{r['steps']} steps ({r['steps'] / RATE_HZ:.1f} s simulated) in {r['wall_s']:.1f} s "
             f"wall ({r['cpu_s']:.1f} s CPU): **{r['real_time_factor']:.2f}× real time** "
@@ -510,6 +748,7 @@ def _md(res: dict) -> str:
             f"simulated each): {w1['runs_per_min']:.1f} runs/min on 1 worker, "
             f"{w2['runs_per_min']:.1f} on 2: speed-up **{sw['speedup_2_workers']:.2f}×**"
             + _timeline_md(w1, w2, sw["runs"])
+            + _pairs_md(sw)
         )
     d = res.get("d_study")
     if d:
@@ -535,6 +774,7 @@ def _md(res: dict) -> str:
             "",
             f"2-worker speed-up **{d['speedup_2_workers']:.2f}×**"
             + _timeline_md(d["workers_1"], d["workers_2"], d["draws"], uneven=True)
+            + _pairs_md(d)
             + f"; the 1000-draw study on 2 "
             f"workers: **{d['study_1000_min_2_workers']:.0f} min** at this run's 2-worker rate "
             f"({d['study_1000_min_2_workers_cpu']:.0f} min from the CPU time per draw on two "
@@ -601,12 +841,29 @@ def main() -> None:
     )
     parser.add_argument("--quick", action="store_true", help="skip the sweeps")
     parser.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="readings of each Must-show value, interleaved (the median is reported): rounds "
+        "of replay + render-only loop, pairs of 1- and 2-worker sweeps (3: a full run with "
+        "--d-out ~37 min on 2 idle cores)",
+    )
+    parser.add_argument(
+        "--calibration-pairs",
+        type=int,
+        default=6,
+        help="pairs of the machine-ceiling calibration (one pure-compute child alone, two at "
+        "once; ~1.3 s a pair)",
+    )
+    parser.add_argument(
         "--no-vision", action="store_true", help="skip the image-feature benchmark (issue 12)"
     )
     parser.add_argument(
         "--no-writer", action="store_true", help="skip the background writer's benchmark"
     )
     args = parser.parse_args()
+    if args.repeat < 1 or args.calibration_pairs < 1:
+        parser.error("--repeat and --calibration-pairs: at least 1")
     work = Path(args.work or tempfile.mkdtemp(prefix="vortexnav-bench-"))
     work.mkdir(parents=True, exist_ok=True)
     res: dict = {
@@ -617,18 +874,18 @@ def main() -> None:
             "python": platform.python_version(),
         },
         "load_before": _load(),
+        "repeat": args.repeat,
     }
     res["setup"] = bench_setup(work)
-    replays = [bench_replay(work, "rendered")]
+    n = args.repeat
     analytic = _vision_supported()
-    if analytic:
-        replays.append(bench_replay(work, "analytic", image_rate_hz=0.0))
-        replays.append(bench_replay(work, "analytic", image_rate_hz=2.0))
-        replays.append(bench_replay(work, "analytic", log="light"))  # a sweep's replay
+    rounds = bench_rounds(work, n, analytic)
+    replays = rounds["replays"]
     res["replays"] = replays
-    poses = _poses(Path(replays[0]["recording"]))
+    res["ratio"] = rounds["ratio"]
+    poses = rounds["poses"]
     loops = {
-        "render only, fast path (capture)": bench_render_only(poses, fast=True),
+        "render only, fast path (capture)": rounds["render_only"],
         "render only, reference path (everything drawn: before)": bench_render_only(
             poses, fast=False
         ),
@@ -637,48 +894,71 @@ def main() -> None:
     rendered = replays[0]
     loops["full replay, rendered"] = rendered
     res["loops"] = loops
-    ro = loops["render only, fast path (capture)"]
+    rat, ratr = rounds["ratio"]["median"], rounds["ratio"]["readings"]
+    how = _how(n)
+
+    def rtf_row(check: str, target: str, r: dict) -> dict:
+        rd = r["readings"]
+        return {
+            "check": check,
+            "target": target,
+            "wall": f"{r['real_time_factor']:.2f}×",
+            "cpu": f"{r['real_time_factor_cpu']:.2f}×",
+            "how": how,
+            "readings": _readings([x["real_time_factor"] for x in rd], "×")
+            + " (CPU: "
+            + _readings([x["real_time_factor_cpu"] for x in rd], "×")
+            + ")",
+        }
+
+    def ratio_row(check: str, kw: str, kc: str) -> dict:
+        return {
+            "check": check,
+            "target": "≤ 1.25",
+            "wall": f"{rat[kw]:.2f}",
+            "cpu": f"{rat[kc]:.2f}",
+            "how": how + ", replay and render-only loop alternated ABBA, one ratio per pair",
+            "readings": _readings([x[kw] for x in ratr])
+            + " (CPU: "
+            + _readings([x[kc] for x in ratr])
+            + ")",
+        }
+
     checks = [
-        {
-            "check": "rendered replay of A, real-time factor",
-            "target": "≥ 3×",
-            "wall": f"{rendered['real_time_factor']:.2f}×",
-            "cpu": f"{rendered['real_time_factor_cpu']:.2f}×",
-        },
-        {
-            "check": "replay step / render-only step (the loops; CPU: the main process)",
-            "target": "≤ 1.25",
-            "wall": f"{rendered['loop_ms_per_step'] / ro['ms_per_step']:.2f}",
-            "cpu": f"{rendered['loop_cpu_ms_per_step'] / ro['cpu_ms_per_step']:.2f}",
-        },
-        {
-            "check": "replay / render only, whole calls (each with its scene set-up; CPU: the "
-            "main process)",
-            "target": "≤ 1.25",
-            "wall": f"{rendered['ms_per_step'] / ro['whole_ms_per_step']:.2f}",
-            "cpu": f"{rendered['main_cpu_ms_per_step'] / ro['whole_cpu_ms_per_step']:.2f}",
-        },
+        rtf_row("rendered replay of A, real-time factor", "≥ 3×", rendered),
+        ratio_row(
+            "replay step / render-only step (the loops; CPU: the main process)",
+            "loop_wall",
+            "loop_cpu",
+        ),
+        ratio_row(
+            "replay / render only, whole calls (each with its scene set-up; CPU: the main process)",
+            "whole_wall",
+            "whole_cpu",
+        ),
     ]
     for r in replays[1:]:
         checks.append(
-            {
-                "check": "analytic replay of A ("
+            rtf_row(
+                "analytic replay of A ("
                 + (
                     "log light: a sweep's replay"
                     if r.get("log") == "light"
                     else f"images {r['image_rate_hz']:g} Hz"
                 )
                 + "), real-time factor",
-                "target": "≥ 20×",
-                "wall": f"{r['real_time_factor']:.2f}×",
-                "cpu": f"{r['real_time_factor_cpu']:.2f}×",
-            }
+                "≥ 20×",
+                r,
+            )
         )
+    import machine_ceiling  # benchmarks/machine_ceiling.py: the VM's 2-worker ceiling (context)
+
+    res["machine_ceiling"] = machine_ceiling.measure(args.calibration_pairs)
     res["sweeps"] = []
     if not args.quick:
         for vision in ("rendered", "analytic") if analytic else ("rendered",):
             runs = args.sweep_runs if vision == "rendered" else args.analytic_sweep_runs
-            sw = bench_sweep(work, runs, args.sweep_max_time, vision)
+            sw = bench_sweep(work, runs, args.sweep_max_time, vision, n)
             res["sweeps"].append(sw)
             checks.append(
                 {
@@ -686,9 +966,14 @@ def main() -> None:
                     "target": "≥ 1.9×",
                     "wall": f"{sw['speedup_2_workers']:.2f}×",
                     "cpu": f"utilisation {sw['workers_2']['utilisation']:.2f}",
+                    "how": how + ", 1 and 2 workers alternated ABBA, one speed-up per pair",
+                    "readings": _readings(sw["speedup_readings"], "×")
+                    + " (utilisation: "
+                    + _readings([x["workers_2"]["utilisation"] for x in sw["pairs"]])
+                    + ")",
                 }
             )
-        d = bench_d_study(work, args.d_draws)
+        d = bench_d_study(work, args.d_draws, n)
         res["d_study"] = d
         checks.append(
             {
@@ -699,6 +984,8 @@ def main() -> None:
                 "target": "< 30 min",
                 "wall": f"{d['study_1000_min_2_workers']:.0f} min",
                 "cpu": f"{d['study_1000_min_2_workers_cpu']:.0f} min",
+                "how": how + " (the 2-worker runs of the pairs below)",
+                "readings": _readings(d["study_1000_min_readings"], " min", 1),
             }
         )
         checks.append(
@@ -707,6 +994,11 @@ def main() -> None:
                 "target": "≥ 1.9×",
                 "wall": f"{d['speedup_2_workers']:.2f}×",
                 "cpu": f"utilisation {d['workers_2']['utilisation']:.2f}",
+                "how": how + ", 1 and 2 workers alternated ABBA, one speed-up per pair",
+                "readings": _readings(d["speedup_readings"], "×")
+                + " (utilisation: "
+                + _readings([x["workers_2"]["utilisation"] for x in d["pairs"]])
+                + ")",
             }
         )
     if args.d_out:
@@ -722,6 +1014,8 @@ def main() -> None:
                 "target": "< 30 min",
                 "wall": f"{f['wall_s'] / 60:.1f} min",
                 "cpu": f"{f['workers_cpu_s'] / 60 / f['workers']:.1f} min per worker",
+                "how": "one run (the study itself)",
+                "readings": "",
             }
         )
     res["checks"] = checks
