@@ -169,3 +169,38 @@ def test_task_timeline_finds_start_up_gaps_and_tail():
     assert tl["first_task_cpu_s"] == pytest.approx(4.0)  # 1.5 + 2.5
     assert tl["utilisation"] == pytest.approx(7.5 / 12)
     assert task_timeline([], 0.0, 1.0) == {}
+
+
+def test_run_task_row_is_the_plain_replay_and_metrics(database, tmp_path):
+    """A sweep run (the database loaded once for the replay and its metrics; /control read
+    back by the chunk scan of vortexnav.io.mcap_read_fast) gives the recording of a plain
+    replay from the database folder, byte for byte, and the metrics of the /control table that
+    mcap-python's own reader gives, value for value."""
+    import dataclasses
+    import json
+
+    from mcap.reader import SeekingReader
+
+    from vortexnav.evaluate.recordings import load_run, metrics_of
+    from vortexnav.replay import ReplayOptions, replay
+    from vortexnav.sweep import run_task
+
+    spec = load_sweep(_spec(tmp_path, database.path, 'vision = "analytic"\n'))
+    _, runs = plan(spec, tmp_path / "out")
+    task = runs[0]
+    row = run_task(task, str(WORLD))
+    assert row["status"] == "ok", row["error"]
+    plain = tmp_path / "plain.mcap"
+    opts = ReplayOptions(max_time_s=task.max_time_s, vision="analytic", image_rate_hz=0.0)
+    replay(str(database.path), SCENARIOS / "A.toml", plain, options=opts, progress=False)
+    mcap = Path(task.run_dir) / "replay.mcap"
+    assert mcap.read_bytes() == plain.read_bytes()
+    with open(plain, "rb") as f:
+        msgs = list(SeekingReader(f).iter_messages(topics=["/control"]))
+    control = pd.DataFrame.from_records([json.loads(m.data) for _, _, m in msgs])
+    control.insert(0, "t_ns", [int(m.log_time) for _, _, m in msgs])
+    run = load_run(plain, database)
+    pd.testing.assert_frame_equal(run.control, control, check_exact=True)
+    expected = metrics_of(dataclasses.replace(run, control=control), database).to_dict()
+    got = {k: row[k] for k in expected}
+    assert json.dumps(got, sort_keys=True) == json.dumps(expected, sort_keys=True)

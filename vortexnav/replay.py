@@ -22,6 +22,7 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,6 +42,9 @@ from vortexnav.nav.types import NavOutput, Observation
 from vortexnav.noise import NoiseSpec, NoisyPlatform
 from vortexnav.params import Params
 from vortexnav.progress import Progress, ProgressMode
+
+if TYPE_CHECKING:
+    from vortexnav.database import Database
 
 log = logging.getLogger(__name__)
 
@@ -352,7 +356,7 @@ def wrap_platform(
 
 
 def replay(
-    db_path: str | Path,
+    db_path: str | Path | Database,
     scenario,
     out: str | Path,
     *,
@@ -365,7 +369,8 @@ def replay(
     """Replay the database's visual path in a scenario and record it to ``out`` (MCAP).
 
     Args:
-        db_path: key-image database folder (see :mod:`vortexnav.database`).
+        db_path: key-image database folder (see :mod:`vortexnav.database`), or a
+            :class:`vortexnav.database.Database` loaded from one.
         scenario: a :class:`vortexnav.world.Scenario` or the path of a scenario TOML file.
         out: recording to write (temporary name, renamed when complete).
         options: see :class:`ReplayOptions`.
@@ -378,7 +383,7 @@ def replay(
             recording is too little work to be worth a second process: it is written inline,
             as in a sweep's worker).
     """
-    from vortexnav.database import load_database
+    from vortexnav.database import Database, load_database
     from vortexnav.io.background import open_recorder
     from vortexnav.world import load_scenario
 
@@ -387,7 +392,10 @@ def replay(
         background = False
     p = options.params
     scn = load_scenario(scenario) if isinstance(scenario, str | Path) else scenario
-    db = load_database(db_path)
+    if isinstance(db_path, Database):  # loaded (and verified) by the caller: a sweep's run
+        db, db_path = db_path, db_path.path
+    else:
+        db = load_database(db_path)
     if db.world_sha256 and db.world_sha256 != scn.world.sha256:
         raise ConfigError(
             f"{scn.source_path}: its world differs from the one the database {db_path} was "

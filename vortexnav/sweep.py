@@ -665,6 +665,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
             return {**row, **cached, "status": "ok", "error": "", "cached": True}
         log.warning("run %s: cached result not reused (%s); replaying it again", task.run_id, why)
     try:
+        from vortexnav.database import load_database
         from vortexnav.evaluate.recordings import run_metrics
         from vortexnav.params import Params
         from vortexnav.replay import ReplayOptions, replay
@@ -685,8 +686,12 @@ def run_task(task: RunTask, world_file: str) -> dict:
             log=task.log,
         )
         run_dir.mkdir(parents=True, exist_ok=True)
-        replay(task.db_dir, scenario, mcap, options=opts, force=True, progress=False)
-        metrics = run_metrics(mcap, task.db_dir).to_dict()
+        # the database loaded and verified once for the replay and its metrics (~10 ms each);
+        # its folder as the task names it, so the recording's db_path stays the same string
+        db = load_database(task.db_dir)
+        db_arg = db if str(db.path) == task.db_dir else task.db_dir
+        replay(db_arg, scenario, mcap, options=opts, force=True, progress=False)
+        metrics = run_metrics(mcap, db).to_dict()
         atomic_write_text(
             done,
             json.dumps(
@@ -881,15 +886,20 @@ def task_timeline(spans: list[tuple[int, float, float, float]], t0: float, t1: f
     }
 
 
-def _schedule(ex, spec, teach_tasks, runs, world_src, progress, spans=None):
+def _schedule(
+    ex, spec, teach_tasks, runs, world_src, progress, spans=None, workers=1, cpu=None, marks=None
+):
     """Run the teach tasks and the replays on ``ex`` with no barrier between them: each feature
     draw is one task that teaches it and replays its first run (:func:`_teach_and_run`); its
     other runs are submitted as soon as it is taught; runs of a given database start at once.
     The parent only collects rows (metrics are computed and written by the workers) and each
-    task's span (appended to ``spans``). Once the first tasks are out, it imports what the
-    report will need (matplotlib: ~0.4 s of CPU), beside the workers: on a free core that is
-    free, and on cores all busy it costs the workers a share of its CPU time, where after the
-    last run it would add all of it to the sweep's wall time."""
+    task's span (appended to ``spans``).
+
+    It also imports what the report will need (matplotlib: ~0.4 s of CPU) while a core is free,
+    so that neither the workers nor the report wait for it: at once when the ``workers`` leave a
+    core of the machine's ``cpu`` free, else as soon as a worker is out of tasks (the sweep's
+    tail: fewer tasks left than workers, nothing more to submit), else after the last run. On
+    cores all busy it would take its CPU time from the workers."""
     world_of = {t.db_dir: t.world_file for t in teach_tasks}
     if spec.db is not None:
         world_of[str(spec.db)] = str(spec.world)
@@ -908,17 +918,34 @@ def _schedule(ex, spec, teach_tasks, runs, world_src, progress, spans=None):
         if db_dir not in taught:
             for r in mine:
                 pending[ex.submit(_timed, run_task, r, world_of[db_dir])] = ""
-    from vortexnav.sweep_report import prepare_report
+    cpus = os.cpu_count() if cpu is None else cpu
+    prepared = False
+    marks = {} if marks is None else marks  # this process's CPU time when the tail began
 
-    prepare_report()
+    def prepare() -> None:
+        nonlocal prepared
+        if not prepared:
+            from vortexnav.sweep_report import prepare_report
+
+            prepare_report()
+            prepared = True
+
+    if cpus is None or workers < cpus:  # a core is free beside the workers
+        prepare()
+    # teach tasks still out: they may submit more runs, so a short queue is not the tail yet
+    teaching = len(teach_tasks)
     with Progress(len(runs), f"sweep {spec.name}", "run", progress) as bar:
         while pending:
+            if not teaching and len(pending) < workers:  # a worker is out of tasks
+                marks.setdefault("tail_cpu_s", time.process_time())
+                prepare()
             done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for f in done:
                 db_dir = pending.pop(f)
                 result, span = f.result()  # a teach that fails ends the sweep, as before
                 spans.append(span)
                 if db_dir:  # a teach (and its first run)
+                    teaching -= 1
                     _, row = result
                     rest = by_db.get(db_dir, [])[1:]
                     for r in rest:
@@ -929,6 +956,8 @@ def _schedule(ex, spec, teach_tasks, runs, world_src, progress, spans=None):
                     row = result
                 rows.append(row)
                 bar.update(1)
+    marks.setdefault("tail_cpu_s", time.process_time())
+    prepare()
     return rows
 
 
@@ -981,6 +1010,7 @@ def run_sweep(
     n_workers = workers or os.cpu_count() or 1
     spans: list = []
     t0, cpu0, epoch0 = time.perf_counter(), _children_cpu_s(), time.time()
+    own0 = time.process_time()
     if engine == "local" and start_method != "spawn" and (runs or teach_tasks):
         from vortexnav.pool import fork_is_safe
 
@@ -999,8 +1029,19 @@ def run_sweep(
             file = Path(r.scenario_file)
             if out in file.parents and (not file.is_file() or file.read_text() != r.scenario_text):
                 atomic_write_text(file, r.scenario_text)
-        rows = _schedule(ex, spec, teach_tasks, runs, world_src, progress, spans)
-        epoch1 = time.time()
+        own1, marks = time.process_time(), {}
+        rows = _schedule(
+            ex,
+            spec,
+            teach_tasks,
+            runs,
+            world_src,
+            progress,
+            spans,
+            n_workers if address is None else 1,  # a remote cluster's workers: not our cores
+            marks=marks,
+        )
+        epoch1, own2 = time.time(), time.process_time()
     elapsed = time.perf_counter() - t0
     cpu = _children_cpu_s() - cpu0 if engine == "local" else None
     rows.sort(key=lambda r: r["run_id"])
@@ -1014,6 +1055,13 @@ def run_sweep(
         "runs_replayed": sum(not r.get("cached") for r in rows),
         "teaches": len(teach_tasks),
         "timeline": task_timeline(spans, epoch0, epoch1),
+        # this process's CPU [s]: warm-up and the engine's start; while every worker had
+        # tasks (results); in the tail (the report's imports when no core was free before)
+        "parent_cpu_s": {
+            "start": own1 - own0,
+            "busy": marks["tail_cpu_s"] - own1,
+            "tail": own2 - marks["tail_cpu_s"],
+        },
     }
     result = SweepResult(out, tuple(rows), timing)
     from vortexnav.sweep_report import write_sweep_outputs

@@ -276,6 +276,21 @@ class Recording:
             return
         with open(self.path, "rb") as f:
             reader = SeekingReader(f, validate_crcs=True)
+            summary = reader.get_summary()
+            if summary is not None and summary.chunk_indexes:
+                # the same messages in the same order as iter_messages, without an object per
+                # record of every topic (vortexnav.io.mcap_read_fast)
+                from vortexnav.io.mcap_read_fast import iter_channel_messages
+
+                channels = summary.channels
+                ids = {c for c, ch in channels.items() if topics is None or ch.topic in topics}
+                for cid, t, payload in iter_channel_messages(f, summary, ids):
+                    channel = channels[cid]
+                    if decode:
+                        schema = summary.schemas[channel.schema_id] if channel.schema_id else None
+                        payload = decode_one(schema, channel, payload)
+                    yield channel.topic, t, payload
+                return
             for schema, channel, message in reader.iter_messages(topics=topics):
                 data = decode_one(schema, channel, message.data) if decode else message.data
                 yield channel.topic, int(message.log_time), data
