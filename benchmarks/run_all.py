@@ -420,6 +420,7 @@ def bench_sweep(work: Path, runs: int, max_time: float, vision: str, repeat: int
             "elapsed_s": r["timing"].get("elapsed_s"),
             "start_method": r["timing"].get("start_method"),
             "timeline": r["timing"].get("timeline", {}),
+            "parent_phases_cpu_s": r["timing"].get("parent_cpu_s"),
             "load": _load()[0],
         }
 
@@ -465,6 +466,7 @@ def bench_d_study(work: Path, draws: int, repeat: int = 1) -> dict:
             "elapsed_s": r["timing"].get("elapsed_s"),
             "start_method": r["timing"].get("start_method"),
             "timeline": r["timing"].get("timeline", {}),
+            "parent_phases_cpu_s": r["timing"].get("parent_cpu_s"),
             "load": _load()[0],
         }
 
@@ -513,6 +515,14 @@ def _timeline_md(w1: dict, w2: dict, runs: int, uneven: bool = False) -> str:
         text += (
             f" (each sweep from a fresh process, as `vortexnav sweep`: its import of the sweep "
             f"engine before, {w2['imports_s']:.2f} s, not counted)"
+        )
+    ph = w2.get("parent_phases_cpu_s")
+    if ph:  # where the parent's CPU went on 2 workers (its imports while a core is free)
+        after = w2["parent_cpu_s"] - sum(ph.values())
+        text += (
+            f"; the parent's CPU on 2 workers: start {ph['start']:.2f} s, while both workers "
+            f"had tasks {ph['busy']:.3f} s, in the tail {ph['tail']:.2f} s, outside the engine "
+            f"(plan, report) {after:.2f} s"
         )
     later = [
         (t["task_cpu_s"] - t.get("first_task_cpu_s", 0.0)) / (t["tasks"] - t["workers_seen"])

@@ -17,16 +17,31 @@ log = logging.getLogger(__name__)
 
 
 def prepare_report() -> None:
-    """Import what :func:`write_sweep_outputs` needs (matplotlib, pyarrow when installed): the
-    sweep calls it beside its workers, so the report starts at once after the last run."""
-    import matplotlib.figure  # noqa: F401
+    """Import what :func:`write_sweep_outputs` needs (matplotlib, pyarrow when installed) and
+    run each writer once on a tiny table and figure (in memory: font loading, the text and tick
+    machinery, pandas' and pyarrow's first-call set-up): the sweep calls it while a core is
+    free, so the report after the last run does only its own work (measured: 0.18 -> 0.14 s of
+    CPU after the last run, for 0.08 s here)."""
+    import io
+
+    import pandas as pd
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     import vortexnav.evaluate.figures  # noqa: F401
 
+    fig = Figure(figsize=(3, 2))
+    axes = fig.subplots(1, 2)
+    plot_distribution(axes[0], [1.0, 2.0, 3.0], label="ē", unit="px")
+    fig.suptitle("warm-up")
+    FigureCanvasAgg(fig).print_png(io.BytesIO())
+    tiny = pd.DataFrame({"x": [1.0], "status": ["ok"]})
+    tiny.to_csv(io.StringIO(), index=False)
     try:
         import pyarrow  # noqa: F401
     except ImportError:
-        pass
+        return
+    tiny.to_parquet(io.BytesIO())
 
 
 def write_sweep_outputs(result, spec) -> Path:
