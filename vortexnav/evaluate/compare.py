@@ -28,6 +28,10 @@ CONFIGURATIONS: tuple[tuple[str, str], ...] = (
     ("draw1-44", "another draw of the features (seed 1) and key images every 1.375 m (N = 44)"),
     ("draw1-tall", "draw1-44 with every box 2 m high instead of 1 m (occlusion)"),
     ("draw1-start180", "draw1-44 with the loop started 1.8 m later (purple at iteration 15)"),
+    ("overlap-44", "key images by feature overlap (a new one below 85 % shared; N = 44)"),
+    ("imgerr-36", "key images every 1.875 m or when e reaches 40 px (N = 36)"),
+    ("mid-54", "outside features 6-15 m instead of 6-25 m, key images every 1.1 m (N = 54)"),
+    ("third-44", "a third of the features (127 spheres, seed 1), key images every 1.375 m"),
 )
 
 

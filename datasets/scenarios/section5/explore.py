@@ -13,6 +13,20 @@ configuration run so far into ``reports/claims/exploration.md``.
 Everything goes to ``runs/explore/<tag>/`` (not committed); the shipped world and scenarios
 are not touched. ``--base`` changes a box of every scenario ({box: [s, lateral, yaw]}, lateral
 left > 0, yaw to the path [deg]); ``--override`` one scenario's ({"C": {"purple": {"yaw": -120}}}).
+
+The database rule (``vortexnav.database.SelectionRule``): ``--spacing`` of odometry, and
+``--min-shared`` / ``--max-e`` (a new key image when the frame shares fewer than that fraction of
+the last key image's features, or its image error reaches that many px: the feature-overlap
+rules of teach-and-repeat systems; ``--spacing 1000`` leaves them alone). ``--d-per-db``
+re-places D's wall on this run's database instead of the one that first wrote the tag's
+scenario folder.
+
+    python datasets/scenarios/section5/explore.py seed1 --fseed 1 --spacing 1000 \
+        --min-shared 0.85 --d-per-db
+
+``--report NAME`` also writes the evaluation of the run's A-D into ``reports/NAME`` (a
+configuration of the report's "Before and after" table, ``vortexnav.evaluate.compare``), with
+``--note`` and the command line that made it as its preamble.
 """
 
 from __future__ import annotations
@@ -91,19 +105,24 @@ def run(args) -> dict:
         mps.SCENARIOS[sc] = (mps.SCENARIOS[sc][0], d)
     key = hashlib.sha256((args.scen + args.base + args.override).encode()).hexdigest()[:6]
     scen = args.scen if not (args.base or args.override) else f"{args.scen}-{key}"
+    default = SelectionRule()
+    rule = SelectionRule(spacing_m=args.spacing, max_e_px=args.max_e, min_shared=args.min_shared)
+    rtag = f"{args.spacing:.3f}"
+    if (rule.max_e_px, rule.min_shared) != (default.max_e_px, default.min_shared):
+        rtag += f"-e{rule.max_e_px:g}-s{rule.min_shared:g}"
     t0 = time.process_time()
     teach_f = out / f"teach-{args.vision}.mcap"
     if not teach_f.is_file():
         teach(wfile, teach_f, vision=args.vision, progress=False)
-    db = out / f"db-{args.spacing:.3f}-{args.vision}"
+    db = out / f"db-{rtag}-{args.vision}"
     if not (db / "database.json").is_file():
-        build_database(teach_f, db, rule=SelectionRule(spacing_m=args.spacing), force=True)
+        build_database(teach_f, db, rule=rule, force=True)
     path = load_world(wfile).path
-    sdir = out / f"scen-{scen}-{args.vision}"
+    sdir = out / (f"scen-{scen}-{args.vision}" + (f"-db{rtag}" if args.d_per_db else ""))
     sdir.mkdir(exist_ok=True)
     table = load_claims(ROOT / "datasets" / "claims" / "section5.toml")
     dbo = load_database(db)
-    rows, fails = {}, []
+    rows, fails, recs = {}, [], []
     for name in args.only:
         sf = sdir / f"{name}.toml"
         if not sf.is_file():
@@ -112,7 +131,7 @@ def run(args) -> dict:
                 with contextlib.redirect_stdout(io.StringIO()):
                     purple = mps.refine_d(path, db, out_dir=sdir, world_rel="../world.toml")
             sf.write_text(mps.scenario_text(path, name, purple, "../world.toml"))
-        rec = out / f"{name}-{scen}-{args.spacing:.3f}-{args.vision}.mcap"
+        rec = out / f"{name}-{scen}-{rtag}-{args.vision}.mcap"
         if not rec.is_file():
             opts = ReplayOptions(vision=args.vision)
             replay(db, sf, rec, options=opts, force=True, progress=False)
@@ -128,6 +147,7 @@ def run(args) -> dict:
             "min_matched": int(lrun.control["n_matched"][lrun.control["n_matched"] > 0].min()),
         }
         fails += [f"{r.claim.id}: {r.ours}" for r in res if r.held is not True]
+        recs.append(rec)
     summary = {
         "tag": args.tag,
         "world": {k: getattr(args, k) for k in ("outside", "inside", "height", "hfov", "cw")},
@@ -135,6 +155,9 @@ def run(args) -> dict:
         "base": args.base,
         "override": args.override,
         "spacing_m": args.spacing,
+        "rule": {"max_e_px": rule.max_e_px, "min_shared": rule.min_shared},
+        "n_keys": dbo.n_keys,
+        "d_per_db": bool(args.d_per_db),
         "vision": args.vision,
         "runs": rows,
         "held": sum(r["held"] for r in rows.values()),
@@ -142,9 +165,34 @@ def run(args) -> dict:
         "failed": fails,
         "cpu_s": time.process_time() - t0,
     }
-    name = f"summary-{scen}-{args.spacing:.3f}-{args.vision}.json"
+    name = f"summary-{scen}-{rtag}-{args.vision}" + ("-dd" if args.d_per_db else "") + ".json"
     (out / name).write_text(json.dumps(summary, indent=1))
+    if args.report:
+        write_report(args, recs, db)
     return summary
+
+
+def write_report(args, recs: list[Path], db: Path) -> None:
+    """The evaluation of ``recs`` into ``reports/<args.report>``, its preamble the note, the
+    command that made it and the reference's claim counts."""
+    from vortexnav.evaluate.recordings import evaluate
+
+    ref = json.loads((ROOT / "reports" / "paper" / "claims.json").read_text())["counts"]
+    counts = ", ".join(f"{k} {v['held']}/{v['total']}" for k, v in sorted(ref.items()))
+    total = sum(v["held"] for v in ref.values())
+    argv, skip = [], False
+    for x in sys.argv[1:]:  # the command without --report/--note (the preamble says them)
+        if not skip and x not in ("--report", "--note"):
+            argv.append(x)
+        skip = x in ("--report", "--note") and not skip
+    cmd = " ".join(["python datasets/scenarios/section5/explore.py", *argv])
+    preamble = (
+        f"{args.note} An opt-in configuration of issue 14, made by `{cmd}` (world, database "
+        f"and scenarios under `runs/explore/{args.tag}/`, not committed; the paper's controller "
+        "and parameters); `reports/paper` is unchanged.\n\n"
+        f"Reference claims held: {counts} (total {total} of 45)."
+    )
+    evaluate(recs, db, ROOT / "reports" / args.report, preamble=preamble, force=True)
 
 
 def line(s: dict) -> str:
@@ -153,14 +201,28 @@ def line(s: dict) -> str:
         + ("" if r["ok"] else " LOST")
         for k, r in s["runs"].items()
     )
-    head = f"{s['tag']} {s['scenarios']} spacing {s['spacing_m']:.3f} m {s['vision']}"
+    head = f"{s['tag']} {s['scenarios']} {_rule(s)} {s['vision']}"
     return f"{head}: {s['held']}/{s['total']} | {runs}"
+
+
+def _rule(s: dict) -> str:
+    """The key-image rule of a summary: "1.375" (spacing only), or with N and the overlap or
+    image-error threshold that picked the keys ("overlap 0.85, N = 43")."""
+    r = s.get("rule") or {"max_e_px": 60.0, "min_shared": 0.5}
+    n = f", N = {s['n_keys']}" if "n_keys" in s else ""
+    parts = [] if s["spacing_m"] >= 100 else [f"{s['spacing_m']:.3f}"]
+    if r["min_shared"] != 0.5:
+        parts.append(f"overlap {r['min_shared']:g}")
+    if r["max_e_px"] != 60.0:
+        parts.append(f"e {r['max_e_px']:g} px")
+    d = "; D re-placed on it" if s.get("d_per_db") else ""
+    return ", ".join(parts) + n + d
 
 
 def table() -> None:
     rows = [
         "| tag | world (outside, inside: count, m; height m; FOV; loop; features' seed) "
-        "| scenarios | spacing [m] "
+        "| scenarios | key images (spacing [m], rule) "
         "| vision | claims held | A | B | C | D |",
         "| --- | --- | --- | ---: | --- | ---: | --- | --- | --- | --- |",
     ]
@@ -180,7 +242,7 @@ def table() -> None:
         rows.append(
             f"| {s['tag']} | {w['outside']}; {w['inside']}; {w['height']}; {w['hfov']:g}°; {loop}; "
             f"{seed.group(1)} "
-            f"| {sc} | {s['spacing_m']:.3f} | {s['vision']} | {s['held']}/{s['total']} | "
+            f"| {sc} | {_rule(s)} | {s['vision']} | {s['held']}/{s['total']} | "
             + " | ".join(cells)
             + " |"
         )
@@ -202,6 +264,11 @@ def main() -> None:
     p.add_argument("--cw", action="store_true", help="drive the loop clockwise")
     p.add_argument("--scen", default="ref", choices=("ref", "section5"))
     p.add_argument("--spacing", type=float, default=60 / 32, help="key-image spacing [m]")
+    p.add_argument("--min-shared", type=float, default=0.5, help="key rule: overlap fraction")
+    p.add_argument("--max-e", type=float, default=60.0, help="key rule: image error [px]")
+    p.add_argument("--d-per-db", action="store_true", help="D's wall re-placed on this db")
+    p.add_argument("--report", default="", help="also write reports/REPORT")
+    p.add_argument("--note", default="", help="what the configuration is (report preamble)")
     p.add_argument("--vision", default="rendered", choices=("rendered", "analytic"))
     p.add_argument("--base", default="", help='{"box": [s, lateral, yaw]}, every scenario')
     p.add_argument("--override", default="", help='{"C": {"purple": {"yaw": -120}}}')
