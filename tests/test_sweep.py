@@ -204,3 +204,38 @@ def test_run_task_row_is_the_plain_replay_and_metrics(database, tmp_path):
     expected = metrics_of(dataclasses.replace(run, control=control), database).to_dict()
     got = {k: row[k] for k in expected}
     assert json.dumps(got, sort_keys=True) == json.dumps(expected, sort_keys=True)
+
+
+@pytest.mark.parametrize(("workers", "cpus", "first"), [(2, 2, 4), (1, 2, 0)])
+def test_report_imports_wait_for_a_free_core(tmp_path, monkeypatch, workers, cpus, first):
+    """The parent imports the report's libraries once, while a core is free: at once when the
+    workers leave one (1 worker, 2 cores: before any result), else only once a worker is out of
+    tasks (2 workers, 2 cores, 6 equal tasks: fewer left than workers, after at least 4
+    results); the parent's CPU time at the tail's start is marked."""
+    import concurrent.futures as cf
+    import dataclasses
+    import time
+
+    import vortexnav.sweep as sweep_mod
+    import vortexnav.sweep_report as report_mod
+
+    spec = load_sweep(_spec(tmp_path, tmp_path))
+    spec = dataclasses.replace(spec, seeds=tuple(range(6)), avoidance=(True,))
+    _, runs = plan(spec, tmp_path / "out")
+    seen: list[int] = []
+    results = 0
+
+    def fake_run(task, world_file):
+        nonlocal results
+        time.sleep(0.05)
+        results += 1
+        return {"run_id": task.run_id}
+
+    monkeypatch.setattr(sweep_mod, "run_task", fake_run)
+    monkeypatch.setattr(report_mod, "prepare_report", lambda: seen.append(results))
+    marks: dict = {}
+    with cf.ThreadPoolExecutor(workers) as ex:
+        rows = sweep_mod._schedule(ex, spec, [], runs, "", False, None, workers, cpus, marks)
+    assert len(rows) == 6 and "tail_cpu_s" in marks
+    assert len(seen) == 1
+    assert seen[0] >= first if first else seen == [0]
