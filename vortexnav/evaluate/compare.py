@@ -32,6 +32,12 @@ CONFIGURATIONS: tuple[tuple[str, str], ...] = (
     ("imgerr-36", "key images every 1.875 m or when e reaches 40 px (N = 36)"),
     ("mid-54", "outside features 6-15 m instead of 6-25 m, key images every 1.1 m (N = 54)"),
     ("third-44", "a third of the features (127 spheres, seed 1), key images every 1.375 m"),
+    (
+        "tenth-46",
+        "a tenth of the features (38 spheres, seed 1), key images every 1.3 m (N = 46); "
+        "D's wall as placed for N = 44 (α ≠ 0 at detection)",
+    ),
+    ("tenth-46-d", "tenth-46 with D's wall re-placed on its database (α = 0 at detection)"),
 )
 
 

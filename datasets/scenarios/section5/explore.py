@@ -131,7 +131,8 @@ def run(args) -> dict:
                 with contextlib.redirect_stdout(io.StringIO()):
                     purple = mps.refine_d(path, db, out_dir=sdir, world_rel="../world.toml")
             sf.write_text(mps.scenario_text(path, name, purple, "../world.toml"))
-        rec = out / f"{name}-{scen}-{rtag}-{args.vision}.mcap"
+        dd = "-dd" if args.d_per_db and name == "D" else ""  # D's wall differs with it
+        rec = out / f"{name}-{scen}-{rtag}-{args.vision}{dd}.mcap"
         if not rec.is_file():
             opts = ReplayOptions(vision=args.vision)
             replay(db, sf, rec, options=opts, force=True, progress=False)
