@@ -689,10 +689,12 @@ def _md(res: dict) -> str:
     ratio = res.get("ratio")
     if ratio:
         L += [
-            "Every round of the ratio (replay's drive loop, render-only loop; main process CPU "
-            "ms/step; the render stage inside the replay, main thread):",
+            "Every round of the ratio (replay's drive loop, render-only loop: ms/step, CPU of "
+            "the main process; the render stage inside the replay: its stage clock, wall time, "
+            "so above the CPU time when the main thread waits for a core; "
+            "`benchmarks/render_in_replay.py` reads it in CPU time):",
             "",
-            "| round | order | replay loop wall | replay loop CPU | render in replay | "
+            "| round | order | replay loop wall | replay loop CPU | render in replay (wall) | "
             "render-only wall | render-only CPU | ratio loops wall (CPU) | ratio whole wall "
             "(CPU) | load |",
             "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
