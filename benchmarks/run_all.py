@@ -390,6 +390,20 @@ def _median_pair(pairs: list[dict]) -> dict:
     return ranked[(len(ranked) - 1) // 2]
 
 
+def _pairs_summary(pairs: list[dict], repeat: int) -> dict:
+    """What every speed-up benchmark reports of its ABBA ``pairs``: the pairs, the median
+    pair's ``workers_1`` and ``workers_2``, the median speed-up and every reading."""
+    mid = _median_pair(pairs)
+    return {
+        "repeat": repeat,
+        "pairs": pairs,
+        "workers_1": mid["workers_1"],
+        "workers_2": mid["workers_2"],
+        "speedup_2_workers": statistics.median(x["speedup_2_workers"] for x in pairs),
+        "speedup_readings": [x["speedup_2_workers"] for x in pairs],
+    }
+
+
 def bench_sweep(work: Path, runs: int, max_time: float, vision: str, repeat: int = 1) -> dict:
     """Sweeps of ``runs`` replays of A on 1 and 2 workers, ``repeat`` pairs in ABBA order: the
     speed-up of each pair, their median (the reported value) and every reading; ``workers_1``
@@ -425,17 +439,11 @@ def bench_sweep(work: Path, runs: int, max_time: float, vision: str, repeat: int
         }
 
     pairs = _abba(repeat, measure)
-    mid = _median_pair(pairs)
     return {
         "runs": runs,
         "max_time_s": max_time,
         "vision": vision,
-        "repeat": repeat,
-        "pairs": pairs,
-        "workers_1": mid["workers_1"],
-        "workers_2": mid["workers_2"],
-        "speedup_2_workers": statistics.median(x["speedup_2_workers"] for x in pairs),
-        "speedup_readings": [x["speedup_2_workers"] for x in pairs],
+        **_pairs_summary(pairs, repeat),
     }
 
 
@@ -471,18 +479,12 @@ def bench_d_study(work: Path, draws: int, repeat: int = 1) -> dict:
         }
 
     pairs = _abba(repeat, measure)
-    mid = _median_pair(pairs)
     t2 = [x["workers_2"]["wall_s"] for x in pairs]
     c1 = [x["workers_1"]["cpu_s_per_draw"] for x in pairs]
     return {
         "draws": draws,
         "spec": str(D_SPEC.relative_to(ROOT)),
-        "repeat": repeat,
-        "pairs": pairs,
-        "workers_1": mid["workers_1"],
-        "workers_2": mid["workers_2"],
-        "speedup_2_workers": statistics.median(x["speedup_2_workers"] for x in pairs),
-        "speedup_readings": [x["speedup_2_workers"] for x in pairs],
+        **_pairs_summary(pairs, repeat),
         "study_1000_min_2_workers": 1000 * statistics.median(t2) / draws / 60,
         "study_1000_min_readings": [1000 * t / draws / 60 for t in t2],
         "study_1000_min_2_workers_cpu": 1000 * statistics.median(c1) / 2 / 60,
