@@ -7,7 +7,8 @@ objects. Reading ``/control`` back for a run's metrics (one message in eight) sp
 time there (~60 ms of a sweep run's ~75 ms metrics read). :func:`iter_channel_messages` walks
 each decompressed chunk with ``struct`` instead, keeps only the wanted channels' messages, and
 sorts them by the key that reader's heap orders by: (log time, chunk offset, record position in
-its chunk). Same chunks, same CRC checks (``validate_crcs``), same bytes, same order
+its chunk). Same chunks, decompressed and CRC-checked by mcap's own ``get_chunk_data_stream``
+(``validate_crcs``), same bytes, same order
 (``tests/test_reader_fast.py`` compares both on recordings of every kind).
 
 Only for files with a summary and chunk indexes; :class:`vortexnav.io.reader.Recording` uses
@@ -17,12 +18,12 @@ mcap's own reader otherwise.
 from __future__ import annotations
 
 import struct
-import zlib
 from collections.abc import Iterator
 from typing import Any, BinaryIO
 
 from mcap.data_stream import ReadDataStream
 from mcap.records import Chunk
+from mcap.stream_reader import get_chunk_data_stream
 
 _OP_MESSAGE = 0x05
 _OP_CHANNEL = 0x04
@@ -41,29 +42,6 @@ def chunks_for(summary: Any, channel_ids: set[int]) -> list[Any]:
     ]
 
 
-def _chunk_bytes(chunk: Chunk, validate_crc: bool) -> bytes:
-    """The chunk's records, decompressed as mcap-python does, its CRC checked likewise."""
-    if chunk.compression == "zstd":
-        import zstandard
-
-        data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
-    elif chunk.compression == "lz4":
-        import lz4.frame
-
-        data = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        data = chunk.data
-    else:
-        raise ValueError(f"unsupported chunk compression {chunk.compression!r}")
-    if validate_crc and chunk.uncompressed_crc != 0:
-        actual = zlib.crc32(data)
-        if actual != chunk.uncompressed_crc:
-            raise ValueError(
-                f"chunk CRC mismatch: expected {chunk.uncompressed_crc}, computed {actual}"
-            )
-    return data
-
-
 def iter_channel_messages(
     f: BinaryIO, summary: Any, channel_ids: set[int], *, validate_crcs: bool = True
 ) -> Iterator[tuple[int, int, bytes]]:
@@ -75,7 +53,8 @@ def iter_channel_messages(
     known = summary.channels
     for ci in chunks_for(summary, channel_ids):
         f.seek(ci.chunk_start_offset + 1 + 8)
-        data = _chunk_bytes(Chunk.read(ReadDataStream(f)), validate_crcs)
+        stream, size = get_chunk_data_stream(Chunk.read(ReadDataStream(f)), validate_crcs)
+        data = stream.read(size)  # mcap's own decompression and CRC check of the chunk
         end, pos, index = len(data), 0, 0
         while pos < end:
             op, length = _HEAD.unpack_from(data, pos)
