@@ -1,7 +1,7 @@
 """The benchmark suite (issue 15): one command, one run, every number side by side.
 
     python benchmarks/run_all.py [--work DIR] [--out reports] [--sweep-runs 8]
-        [--analytic-sweep-runs 16] [--repeat 3] [--quick]
+        [--analytic-sweep-runs 64] [--d-draws 64] [--repeat 3] [--quick]
 
 Every Must-show value is the **median of ``--repeat`` readings taken in this run, interleaved**
 so that a slow drift of a noisy machine cancels, and every reading is reported beside it: the
@@ -18,8 +18,8 @@ Measures, on the shipped world and scenario A:
   the "before");
 - a full replay of A per vision mode: real-time factor and the per-step split by stage;
 - the ratio replay step / render-only step;
-- sweep runs per minute on 1 and 2 workers (scenario A: 8 rendered replays, 16 analytic ones:
-  8 per worker), each sweep from a fresh interpreter as ``vortexnav sweep`` would run it, with
+- sweep runs per minute on 1 and 2 workers (scenario A: 8 rendered replays, 64 analytic ones:
+  32 per worker), each sweep from a fresh interpreter as ``vortexnav sweep`` would run it, with
   its fixed costs (the workers' start-up, a worker's first-run extra, plan and report);
 - the D study in analytic mode (``sweeps/paper-d-minimum-1000.toml``, its first ``--d-draws``
   feature draws, each an analytic teach + build-db + replay + metrics) on 1 and 2 workers:
@@ -34,7 +34,7 @@ Measures, on the shipped world and scenario A:
   peak memory; an interrupted study resumes from ``DIR`` (its finished draws are reused and the
   report says how many)::
 
-      python benchmarks/run_all.py --d-out runs/paper-d-minimum-1000      # ~35 min, idle machine
+      python benchmarks/run_all.py --d-out runs/paper-d-minimum-1000      # ~48 min, idle machine
 
 Wall-clock and CPU time (``time.process_time``) are both reported, with the load average
 before and after: the machine may be shared, and CPU time is what a busy neighbour disturbs
@@ -648,6 +648,21 @@ def _md(res: dict) -> str:
         else "One reading of each value (`--repeat 1`)."
     )
     L.append("")
+    samples = [f"{sw['runs']} `{sw['vision']}` replays of A" for sw in res.get("sweeps", [])]
+    if res.get("d_study"):
+        samples.append(f"{res['d_study']['draws']} draws of the D study")
+    if samples:
+        L.append(
+            "The speed-ups' samples: "
+            + ", ".join(samples)
+            + " per sweep. A sweep's fixed costs (start-up, plan, report) and its tail (up to "
+            "one task with one worker idle) do not grow with its length, so a short sample "
+            "reads a lower speed-up than a study gets. The analytic and D samples were 16 runs "
+            "and 32 draws until 2026-12-15, where those costs were 6-8 % and ~3 % of the "
+            "2-worker wall time; 64 of each (about 80 and 150 s on one worker) bring them to a "
+            "per cent or two, nearer the 1000-draw study's (utilisation 0.99)."
+        )
+        L.append("")
     L.append("| check | target | measured (wall) | measured (CPU) | how | readings |")
     L.append("| --- | --- | ---: | ---: | --- | --- |")
     for row in res["checks"]:
@@ -833,17 +848,21 @@ def main() -> None:
     parser.add_argument(
         "--analytic-sweep-runs",
         type=int,
-        default=16,
-        help="analytic A sweep: runs (16: 8 per worker, about the CPU time of the rendered "
-        "sweep's 8; analytic mode is for long studies)",
+        default=64,
+        help="analytic A sweep: runs (64: 32 per worker, ~80 s on one worker. Analytic mode is "
+        "for long studies, where a sweep's fixed costs (start-up, plan, report) and its tail "
+        "(up to one ~1.3 s run with one worker idle) are a per cent or two; in the 16-run "
+        "sample of earlier runs they were 6-8 %% of the 2-worker wall time)",
     )
     parser.add_argument("--sweep-max-time", type=float, default=30.0)
     parser.add_argument(
         "--d-draws",
         type=int,
-        default=32,
-        help="draws of the D study sample (32: 16 per worker, so that the tail, up to one draw "
-        "with one worker idle, is a few per cent of the 2-worker run, as it is of the study)",
+        default=64,
+        help="draws of the D study sample (64: 32 per worker, ~150 s on one worker, so that "
+        "the tail (up to one draw with one worker idle) and the fixed costs are a per cent or "
+        "two of the 2-worker run, as they are of the study (utilisation 0.99); the 32 draws of "
+        "earlier runs left them at ~3 %%)",
     )
     parser.add_argument(
         "--d-out",
@@ -860,7 +879,7 @@ def main() -> None:
         default=3,
         help="readings of each Must-show value, interleaved (the median is reported): rounds "
         "of replay + render-only loop, pairs of 1- and 2-worker sweeps (3: a full run with "
-        "--d-out ~37 min on 2 idle cores)",
+        "--d-out ~48 min on 2 idle cores)",
     )
     parser.add_argument(
         "--calibration-pairs",
