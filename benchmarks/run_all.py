@@ -34,7 +34,7 @@ Measures, on the shipped world and scenario A:
   peak memory; an interrupted study resumes from ``DIR`` (its finished draws are reused and the
   report says how many)::
 
-      python benchmarks/run_all.py --d-out runs/paper-d-minimum-1000      # ~48 min, idle machine
+      python benchmarks/run_all.py --d-out runs/paper-d-minimum-1000      # 38-48 min, idle machine
 
 Wall-clock and CPU time (``time.process_time``) are both reported, with the load average
 before and after: the machine may be shared, and CPU time is what a busy neighbour disturbs
@@ -879,7 +879,7 @@ def main() -> None:
         default=3,
         help="readings of each Must-show value, interleaved (the median is reported): rounds "
         "of replay + render-only loop, pairs of 1- and 2-worker sweeps (3: a full run with "
-        "--d-out ~48 min on 2 idle cores)",
+        "--d-out 38-48 min on 2 idle cores)",
     )
     parser.add_argument(
         "--calibration-pairs",
