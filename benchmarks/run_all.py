@@ -657,10 +657,11 @@ def _md(res: dict) -> str:
             + ", ".join(samples)
             + " per sweep. A sweep's fixed costs (start-up, plan, report) and its tail (up to "
             "one task with one worker idle) do not grow with its length, so a short sample "
-            "reads a lower speed-up than a study gets. The analytic and D samples were 16 runs "
-            "and 32 draws until 2026-12-15, where those costs were 6-8 % and ~3 % of the "
-            "2-worker wall time; 64 of each (about 80 and 150 s on one worker) bring them to a "
-            "per cent or two, nearer the 1000-draw study's (utilisation 0.99)."
+            "reads a lower speed-up than a study gets. The default analytic and D samples were "
+            "16 runs and 32 draws until 2026-12-15, where those costs were 6-8 % and ~3 % of "
+            "the 2-worker wall time; the defaults since, 64 of each (about 80 and 150 s on one "
+            "worker), bring them to a per cent or two, nearer the 1000-draw study's "
+            "(utilisation 0.99)."
         )
         L.append("")
     L.append("| check | target | measured (wall) | measured (CPU) | how | readings |")
