@@ -10,6 +10,7 @@ library and numpy, and no two modules depend on each other, directly or through 
 from __future__ import annotations
 
 import ast
+import subprocess
 import sys
 from pathlib import Path
 
@@ -185,3 +186,15 @@ if __name__ == "__main__":  # pragma: no cover
     g, _ = import_graph()
     for m in sorted(g):
         print(m, "->", ", ".join(sorted(g[m])) or "-")
+
+
+def test_the_pure_evaluation_imports_no_plotting_simulator_or_recording_format():
+    """``vortexnav.evaluate``'s docstring: metrics, behaviour, claims, report and sweeps are pure
+    (numpy and pandas). Checked in a fresh interpreter, where nothing else imported them."""
+    code = (
+        "import sys, vortexnav.evaluate, vortexnav.evaluate.metrics, vortexnav.evaluate.behaviour, "
+        "vortexnav.evaluate.claims, vortexnav.evaluate.report, vortexnav.evaluate.sweeps; "
+        "bad = [m for m in ('matplotlib', 'pybullet', 'mcap', 'click') if m in sys.modules]; "
+        "assert not bad, bad"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
-from matplotlib.axes import Axes
+
+if TYPE_CHECKING:  # the plot takes any matplotlib Axes; summaries need no matplotlib
+    from matplotlib.axes import Axes
 
 __all__ = ["plot_distribution", "render_summary", "summarize"]
 
