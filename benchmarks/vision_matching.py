@@ -98,7 +98,9 @@ def bench(work: Path, frames: int = 200) -> dict:
     imgs = [decode_jpeg(bytes(m.data)) for _, _, m in rec.messages(["/camera/image"])]
     imgs = [to_gray(im) for im in imgs[: frames + 20]]
     calib = next(m for _, _, m in rec.messages(["/camera/calibration"]))
-    intr = Intrinsics(calib.K[0], calib.K[4], calib.K[2], calib.K[5])
+    intr = Intrinsics(
+        int(calib.width), int(calib.height), calib.K[0], calib.K[4], calib.K[2], calib.K[5]
+    )
     res["matching"] = {}
     for kind in ("orb", "sift"):
         fe = ImageMatcher(intr, DetectorSpec(kind))

@@ -25,7 +25,7 @@ from vortexnav.vision import (
 )
 from vortexnav.vision.features import Detector
 
-INTR = Intrinsics(134.3, 134.3, 159.5, 119.5)
+INTR = Intrinsics(320, 240, 134.3, 134.3, 159.5, 119.5)
 
 SMALL_WORLD = """
 name = "small-textured"
@@ -467,3 +467,17 @@ def test_photometric_refinement_survives_a_brightness_change() -> None:
     d = m.pairs.uv_px - m.pairs.key_uv_px
     assert np.median(np.hypot(d[:, 0] - 6.0, d[:, 1] - 2.0)) < 0.5
     assert MatchSpec().to_dict() == MatchSpec(refine_photometric=False).to_dict()  # old dbs
+
+
+def test_one_intrinsics_class_from_a_database_camera_and_back_to_pixels():
+    from vortexnav.io.source import Intrinsics as SourceIntrinsics
+    from vortexnav.nav import Intrinsics as NavIntrinsics
+
+    assert Intrinsics is NavIntrinsics is SourceIntrinsics
+    camera = {"width": 320, "height": 240, "fx": 134.3, "fy": 134.3, "cx": 159.5, "cy": 119.5}
+    assert Intrinsics.from_dict(camera) == INTR
+    uv = np.random.default_rng(3).uniform([0, 0], [320, 240], (50, 2))
+    XY = INTR.normalized(uv)
+    assert np.allclose(XY[:, 0] * INTR.fx + INTR.cx, uv[:, 0], atol=1e-12)
+    assert np.allclose(XY[:, 1] * INTR.fy + INTR.cy, uv[:, 1], atol=1e-12)
+    assert np.allclose(INTR.normalized([159.5, 119.5]), 0.0)

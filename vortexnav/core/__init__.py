@@ -6,6 +6,7 @@ the normalized image abscissa X = x/z grows to the right of the image.
 """
 
 from vortexnav.core.activation import activation
+from vortexnav.core.camera import Intrinsics
 from vortexnav.core.grid import GridMemory, GridSpec, occupancy
 from vortexnav.core.redundancy import projected_gradient_law, pseudo_inverse
 from vortexnav.core.switching import KeySwitch
@@ -24,6 +25,7 @@ __all__ = [
     "Command",
     "GridMemory",
     "GridSpec",
+    "Intrinsics",
     "KeySwitch",
     "activation",
     "closed_form_law",

@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from vortexnav.core.camera import Intrinsics
 from vortexnav.errors import RecordingError
 
 ROLES: dict[str, tuple[str, ...]] = {
@@ -82,18 +83,6 @@ class Topics:
     info: str | None = None
     scan: str | None = None
     pose: str | None = None
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    """Pinhole camera: image size [px], focal lengths and principal point [px]."""
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
 
 
 @dataclass(frozen=True, eq=False)

@@ -25,7 +25,7 @@ import numpy as np
 
 from vortexnav.errors import RecordingError
 from vortexnav.nav.recording import scan_points_robot
-from vortexnav.nav.types import Applied, Command, Intrinsics, Observation, Pose2D, ScanData
+from vortexnav.nav.types import Applied, Command, Observation, Pose2D, ScanData
 
 log = logging.getLogger(__name__)
 
@@ -95,7 +95,6 @@ class SourcePlatform:
             np.isfinite(ranges) & (ranges >= s.range_min) & (ranges <= s.range_max), ranges, np.inf
         )
         angles = s.angles
-        c = f.intrinsics
         self._now = Observation(
             t_ns=t_ns,
             pose=Pose2D(*f.pose),
@@ -103,7 +102,7 @@ class SourcePlatform:
             scan=ScanData(angles, ranges, scan_points_robot(angles, ranges, mount_forward)),
             features=None,
             image=f.rgb() if self.decode_images else None,
-            camera=Intrinsics(c.width, c.height, c.fx, c.fy, c.cx, c.cy),
+            camera=f.intrinsics,
             contact=None,
             transforms=list(f.transforms) or None,
             image_jpeg=f.jpeg(),

@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from vortexnav.core.camera import Intrinsics
 from vortexnav.core.matching import ImageError, pairs_error
 from vortexnav.core.visual import Command
 
@@ -56,18 +57,6 @@ class Contact(NamedTuple):
 
     collision: bool
     min_clearance: float
-
-
-class Intrinsics(NamedTuple):
-    """Pinhole camera of an observation: image size [px], focal lengths and principal point
-    [px]. X = (u - cx) / fx, Y = (v - cy) / fy."""
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
 
 
 @dataclass(frozen=True, eq=False)

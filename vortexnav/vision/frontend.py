@@ -9,28 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vortexnav.core.camera import Intrinsics
 from vortexnav.core.matching import ImageError, pairs_error
 from vortexnav.vision.features import Detector, DetectorSpec, Keypoints, to_gray
 from vortexnav.vision.match import Matcher, MatchSpec, PairMatches
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    """Pinhole intrinsics [px]: X = (u - cx) / fx, Y = (v - cy) / fy."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Intrinsics:
-        return cls(float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]))
-
-    def normalized(self, uv_px: np.ndarray) -> np.ndarray:
-        """(n, 2) pixels -> (n, 2) normalized coordinates."""
-        uv = np.asarray(uv_px, dtype=float).reshape(-1, 2)
-        return np.column_stack(((uv[:, 0] - self.cx) / self.fx, (uv[:, 1] - self.cy) / self.fy))
 
 
 @dataclass(frozen=True, eq=False)
