@@ -48,8 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from vortexnav.core.activation import activation
-from vortexnav.core.redundancy import projected_gradient_law
-from vortexnav.core.visual import Command, LawParams, visual_row
+from vortexnav.core.visual import Command, LawParams, secondary_tasks_law, visual_row
 
 MIN_PARALLAX = 0.02  # rad between the extreme bearings of a mapped feature
 MIN_POINTS = 4  # mapped features needed in the current image for a resection
@@ -249,16 +248,7 @@ def lateral_generic_law(
     :func:`lateral_law`)."""
     if H is None:
         H = activation(alpha, params.beta)
-    l1, l2 = params.lambda1, params.lambda2
+    l1 = params.lambda1
     J1 = lateral_primary_jacobian(X, phi, dtheta, params.z, params.delta, k)
     s1_dot = np.array([l1 * (X_hat - (X - k * sigma)), params.v_hat + l1 * v_integral])  # (5)
-    u = projected_gradient_law(
-        J1,
-        s1_dot,
-        np.array([[0.0, 1.0, 0.0]]),
-        np.array([l2 * alpha]),
-        np.array([[0.0, 0.0, 1.0]]),
-        np.array([-l2 * phi]),
-        H,
-    )
-    return Command(float(u[0]), float(u[1]), float(u[2]))
+    return secondary_tasks_law(J1, s1_dot, phi, alpha, params.lambda2, H)

@@ -124,16 +124,25 @@ def generic_law(
     Slower than :func:`closed_form_law`; it exists to check it."""
     if H is None:
         H = activation(alpha, params.beta)
-    l1, l2 = params.lambda1, params.lambda2
     J1 = primary_jacobian(X, phi, params.z, params.delta)
+    l1 = params.lambda1
     s1_dot = np.array([l1 * (X_hat - X), params.v_hat + l1 * v_integral])  # eq. (5), (12)
+    return secondary_tasks_law(J1, s1_dot, phi, alpha, params.lambda2, H)
+
+
+def secondary_tasks_law(
+    J1: np.ndarray, s1_dot: np.ndarray, phi: float, alpha: float, lambda2: float, H: float
+) -> Command:
+    """Law (8) for a primary task (J1 (2, 3), its desired rate s1_dot (2,)) with the paper's
+    secondary tasks (Section IV-B): J_d = [0 1 0], s_d*' = lambda2 alpha (heading to the vortex
+    field) and J_s = [0 0 1], s_s*' = -lambda2 phi (the pan back to 0), blended by H."""
     u = projected_gradient_law(
         J1,
         s1_dot,
         np.array([[0.0, 1.0, 0.0]]),
-        np.array([l2 * alpha]),
+        np.array([lambda2 * alpha]),
         np.array([[0.0, 0.0, 1.0]]),
-        np.array([-l2 * phi]),
+        np.array([-lambda2 * phi]),
         H,
     )
     return Command(float(u[0]), float(u[1]), float(u[2]))
