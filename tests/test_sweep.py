@@ -239,3 +239,33 @@ def test_report_imports_wait_for_a_free_core(tmp_path, monkeypatch, workers, cpu
     assert len(rows) == 6 and "tail_cpu_s" in marks
     assert len(seen) == 1
     assert seen[0] >= first if first else seen == [0]
+
+
+def test_a_resumed_sweep_says_which_reused_runs_other_code_made(database, tmp_path, caplog):
+    import json
+
+    from vortexnav.provenance import code_sha256
+
+    spec, out = _spec(tmp_path, database.path), tmp_path / "out"
+    first = run_sweep(spec, out, engine="local", workers=1, progress=False)
+    stored = sorted(out.glob("runs/*/metrics.json"))
+    assert len(stored) == 2 and first.timing["runs_reused_by_other_code"] == 0
+    assert all(json.loads(m.read_text())["code_sha256"] == code_sha256() for m in stored)
+    assert len(code_sha256()) == 64 and code_sha256() == code_sha256.__wrapped__()
+    # another version of the code made one of them (written by hand here)
+    content = json.loads(stored[0].read_text())
+    content["code_sha256"] = "0" * 64
+    stored[0].write_text(json.dumps(content))
+    with caplog.at_level("WARNING", logger="vortexnav.sweep"):
+        again = run_sweep(spec, out, engine="local", workers=1, progress=False)
+    assert again.to_pandas()["cached"].all()  # reused, not replayed: the user decides
+    assert again.timing["runs_reused_by_other_code"] == 1
+    assert "1 of the reused runs were replayed by other code" in caplog.text
+    summary = (out / "summary.md").read_text()
+    assert "**1 of the reused runs were replayed by other code**" in summary
+    # a run stored before the digest was (no code_sha256) counts as other code as well
+    older = json.loads(stored[1].read_text())
+    del older["code_sha256"]
+    stored[1].write_text(json.dumps(older))
+    third = run_sweep(spec, out, engine="local", workers=1, progress=False)
+    assert third.timing["runs_reused_by_other_code"] == 2

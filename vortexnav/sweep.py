@@ -69,6 +69,7 @@ from vortexnav.layouts import KINDS, RandomObstacles, layout_boxes, scenario_tex
 from vortexnav.nav.logger import LOG_LEVELS
 from vortexnav.nav.switching import SWITCH_RULES
 from vortexnav.progress import Progress, ProgressMode
+from vortexnav.provenance import code_sha256, runs_by_other_code
 
 log = logging.getLogger(__name__)
 
@@ -695,7 +696,12 @@ def run_task(task: RunTask, world_file: str) -> dict:
         atomic_write_text(
             done,
             json.dumps(
-                {"recording_sha256": file_sha256(mcap), "metrics": metrics, "task": asdict(task)},
+                {
+                    "recording_sha256": file_sha256(mcap),
+                    "metrics": metrics,
+                    "task": asdict(task),
+                    "code_sha256": code_sha256(),
+                },
                 sort_keys=True,
                 indent=1,
             ),
@@ -1045,6 +1051,20 @@ def run_sweep(
     elapsed = time.perf_counter() - t0
     cpu = _children_cpu_s() - cpu0 if engine == "local" else None
     rows.sort(key=lambda r: r["run_id"])
+    by_run = {r.run_id: r for r in runs}
+    other_code = runs_by_other_code(
+        Path(by_run[r["run_id"]].run_dir) / "metrics.json"
+        for r in rows
+        if r.get("cached") and r["run_id"] in by_run
+    )
+    if other_code:
+        log.warning(
+            "%d of the reused runs were replayed by other code (the package's sources differ "
+            "from this one's, e.g. %s): their recordings are that code's; for this code's, "
+            "sweep into a new --out or delete those run folders",
+            len(other_code),
+            other_code[0].parent,
+        )
     timing = {
         "engine": engine,
         "workers": n_workers if address is None else None,
@@ -1053,6 +1073,7 @@ def run_sweep(
         "workers_cpu_s": cpu,
         "runs": len(rows),
         "runs_replayed": sum(not r.get("cached") for r in rows),
+        "runs_reused_by_other_code": len(other_code),
         "teaches": len(teach_tasks),
         "timeline": task_timeline(spans, epoch0, epoch1),
         # this process's CPU [s]: warm-up and the engine's start; while every worker had

@@ -114,6 +114,12 @@ def timing_text(timing: dict) -> str:
         line += (
             f"; workers' CPU {cpu:.0f} s ({cpu / timing['runs_replayed']:.2f} s per run replayed)"
         )
+    if timing.get("runs_reused_by_other_code"):
+        line += (
+            f". **{timing['runs_reused_by_other_code']} of the reused runs were replayed by "
+            "other code** (the package's sources differ: their recordings are that code's; "
+            "for this code's, sweep into a new folder or delete those runs)"
+        )
     tl = timing.get("timeline") or {}
     if tl:
         line += (
