@@ -82,3 +82,18 @@ def test_damaged_chunk_is_a_recording_error(recordings, tmp_path):
     bad.write_bytes(bytes(data))
     with pytest.raises(RecordingError):
         Recording.open(bad).control_frame()
+
+
+def test_without_the_chunk_scan_mcaps_reader_gives_the_same_messages(recordings, monkeypatch):
+    """An mcap-python without ``stream_reader.get_chunk_data_stream`` (the chunk scan's one
+    import outside mcap's documented API): the reader falls back to mcap's iter_messages."""
+    import sys
+
+    from vortexnav.io import reader as R
+
+    path = recordings[1]
+    before = [(t, n, bytes(d)) for t, n, d in Recording.open(path).messages(None, decode=False)]
+    monkeypatch.setitem(sys.modules, "vortexnav.io.mcap_read_fast", None)  # import fails
+    assert R._chunk_scan() is None
+    after = [(t, n, bytes(d)) for t, n, d in Recording.open(path).messages(None, decode=False)]
+    assert after == before == _mcap_messages(path, None) and after

@@ -277,11 +277,10 @@ class Recording:
         with open(self.path, "rb") as f:
             reader = SeekingReader(f, validate_crcs=True)
             summary = reader.get_summary()
-            if summary is not None and summary.chunk_indexes:
+            iter_channel_messages = _chunk_scan()
+            if iter_channel_messages and summary is not None and summary.chunk_indexes:
                 # the same messages in the same order as iter_messages, without an object per
                 # record of every topic (vortexnav.io.mcap_read_fast)
-                from vortexnav.io.mcap_read_fast import iter_channel_messages
-
                 channels = summary.channels
                 ids = {c for c, ch in channels.items() if topics is None or ch.topic in topics}
                 for cid, t, payload in iter_channel_messages(f, summary, ids):
@@ -358,6 +357,18 @@ class Recording:
         df = pd.DataFrame.from_records(rows, columns=columns or None)
         df.insert(0, "t_ns", np.asarray(times, dtype=np.int64))
         return df
+
+
+def _chunk_scan() -> Any:
+    """:func:`vortexnav.io.mcap_read_fast.iter_channel_messages`, or None where this
+    mcap-python lacks the chunk reader it calls (``mcap.stream_reader.get_chunk_data_stream``,
+    not part of mcap's documented API): then mcap's own ``iter_messages`` reads, more slowly."""
+    try:
+        from vortexnav.io.mcap_read_fast import iter_channel_messages
+    except ImportError as err:
+        log.debug("the chunk scan is not available (%s): mcap's reader reads", err)
+        return None
+    return iter_channel_messages
 
 
 def decode_jpeg(data: bytes, *, source: str = "image") -> np.ndarray:
