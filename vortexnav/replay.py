@@ -427,7 +427,7 @@ def replay(
             sinks=sinks,
             inputs=(db_path, scn.source_path, scn.world.source_path),
         ) as rec,
-        Progress(db.n_keys, f"replay {scn.name}", "key", progress) as bar,
+        Progress(db.n_keys, f"replay {scn.name}", "keys", progress) as bar,
     ):
         platform = wrap_platform(sim_platform, options, rng, scn.world.scanner.range_m)
         spec = navigator.avoidance.spec
@@ -546,7 +546,7 @@ def replay_recording(
     clock = StageClock()
     with (
         Recorder(out, force=force, sinks=sinks, inputs=(db_path, recording)) as rec,
-        Progress(db.n_keys, "open loop", "key", progress) as bar,
+        Progress(db.n_keys, "open loop", "keys", progress) as bar,
     ):
         spec = navigator.avoidance.spec
         logger = RunLogger(

@@ -940,7 +940,7 @@ def _schedule(
         prepare()
     # teach tasks still out: they may submit more runs, so a short queue is not the tail yet
     teaching = len(teach_tasks)
-    with Progress(len(runs), f"sweep {spec.name}", "run", progress) as bar:
+    with Progress(len(runs), f"sweep {spec.name}", "runs", progress) as bar:
         while pending:
             if not teaching and len(pending) < workers:  # a worker is out of tasks
                 marks.setdefault("tail_cpu_s", time.process_time())

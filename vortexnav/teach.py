@@ -169,7 +169,7 @@ def teach(
             defer_images=defer,
         ) as platform,
         Recorder(out, force=force, inputs=(world_path,)) as rec,
-        Progress(expected, "teach", "step", progress) as bar,
+        Progress(expected, "teach", "steps", progress) as bar,
     ):
         logger = RunLogger([rec], dt=dt, feature_decimals=TEACH_FEATURE_DECIMALS, level=log_level)
         for step in range(max_steps):
