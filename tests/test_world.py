@@ -392,6 +392,14 @@ def test_feature_generator_spec(tmp_path):
     f.write_text(text.replace("[3.0, 6.0]", "[6.0, 3.0]"))
     with pytest.raises(ConfigError, match=r"features\.distance_m"):
         load_world(f)
+    # one height for every sphere: the same positions in the plane (the same draws)
+    f.write_text(text.replace("[0.5, 1.0]", "[0.8, 0.8]"))
+    level = load_world(f)
+    assert (level.features[:, 2] == 0.8).all()
+    assert np.array_equal(level.features[:, :2], w.features[:, :2])
+    f.write_text(text.replace("[0.5, 1.0]", "[1.0, 0.5]"))
+    with pytest.raises(ConfigError, match=r"features\.height_m.*low <= high"):
+        load_world(f)
 
 
 def test_python_built_scenario(world):

@@ -338,13 +338,22 @@ class _Reader:
         return np.array([self.vector(p, f"{where}[{i}]", dim) for i, p in enumerate(value)])
 
     def band(
-        self, value: Any, where: str, *, minimum: float = 0.0, maximum: float = MAX_COORD_M
+        self,
+        value: Any,
+        where: str,
+        *,
+        minimum: float = 0.0,
+        maximum: float = MAX_COORD_M,
+        point: bool = False,
     ) -> tuple[float, float]:
+        """[low, high] within [minimum, maximum]; ``point``: low == high allowed (one value)."""
         lo, hi = self.vector(value, where, 2)
-        if lo < minimum or hi <= lo or hi > maximum:
+        if lo < minimum or hi < lo or (hi == lo and not point) or hi > maximum:
+            less = "<=" if point else "<"
             raise self.fail(
                 where,
-                f"expected [low, high] with {minimum:g} <= low < high <= {maximum:g}, got {value}",
+                f"expected [low, high] with {minimum:g} <= low {less} high <= {maximum:g}, "
+                f"got {value}",
             )
         return lo, hi
 
@@ -685,8 +694,12 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
                 raise r.fail(f"features.{key}", "give either count/distance_m or outside/inside")
         if "height_m" not in ft:
             raise r.fail("features.height_m", "missing")
-        height = r.band(
-            ft["height_m"], "features.height_m", minimum=-MAX_HEIGHT_M, maximum=MAX_HEIGHT_M
+        height = r.band(  # [h, h]: every sphere at height h
+            ft["height_m"],
+            "features.height_m",
+            minimum=-MAX_HEIGHT_M,
+            maximum=MAX_HEIGHT_M,
+            point=True,
         )
         rng = np.random.default_rng(seed)
         groups = []
@@ -706,8 +719,12 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
                 raise r.fail(f"features.{key}", "missing (or give features.positions)")
         count = r.integer(ft["count"], "features.count", minimum=1, maximum=MAX_FEATURES)
         dist = r.band(ft["distance_m"], "features.distance_m", maximum=MAX_FEATURE_DISTANCE_M)
-        height = r.band(
-            ft["height_m"], "features.height_m", minimum=-MAX_HEIGHT_M, maximum=MAX_HEIGHT_M
+        height = r.band(  # [h, h]: every sphere at height h
+            ft["height_m"],
+            "features.height_m",
+            minimum=-MAX_HEIGHT_M,
+            maximum=MAX_HEIGHT_M,
+            point=True,
         )
         feats = _generate(
             r, "features", path, np.random.default_rng(seed), count, dist, height, "any"
