@@ -558,7 +558,10 @@ def run_d_study(dest: Path, draws: int | None, workers: int = 2) -> dict:
     from vortexnav.progress import ProgressMode
     from vortexnav.sweep import load_sweep, run_sweep
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    # as `vortexnav sweep` logs: the progress lines, and warnings (its forked workers inherit
+    # this; at INFO each of them would log every run's key images, ~27 lines a draw)
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(message)s")
+    logging.getLogger("vortexnav.progress").setLevel(logging.INFO)
     total = len(load_sweep(D_SPEC).feature_seeds)
     n = total if draws is None else min(draws, total)
     c0 = _children_cpu()
