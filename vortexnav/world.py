@@ -574,6 +574,13 @@ def _parse_posters(r: _Reader, data: Any, path: ClosedPath, seed: int) -> tuple[
     )
 
 
+def _height_band(r: _Reader, value: Any) -> tuple[float, float]:
+    """``features.height_m``: [low, high] [m], or [h, h] for every sphere at height h."""
+    return r.band(
+        value, "features.height_m", minimum=-MAX_HEIGHT_M, maximum=MAX_HEIGHT_M, point=True
+    )
+
+
 def _generate(r: _Reader, where: str, path: ClosedPath, rng, count, dist, height, side):
     """:func:`generate_features`, its failure naming the file and the field."""
     try:
@@ -694,13 +701,7 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
                 raise r.fail(f"features.{key}", "give either count/distance_m or outside/inside")
         if "height_m" not in ft:
             raise r.fail("features.height_m", "missing")
-        height = r.band(  # [h, h]: every sphere at height h
-            ft["height_m"],
-            "features.height_m",
-            minimum=-MAX_HEIGHT_M,
-            maximum=MAX_HEIGHT_M,
-            point=True,
-        )
+        height = _height_band(r, ft["height_m"])
         rng = np.random.default_rng(seed)
         groups = []
         for side in ("outside", "inside"):  # this order: the generator is shared
@@ -719,13 +720,7 @@ def _parse_world(text: str, data: dict[str, Any], label: str, source_path: str) 
                 raise r.fail(f"features.{key}", "missing (or give features.positions)")
         count = r.integer(ft["count"], "features.count", minimum=1, maximum=MAX_FEATURES)
         dist = r.band(ft["distance_m"], "features.distance_m", maximum=MAX_FEATURE_DISTANCE_M)
-        height = r.band(  # [h, h]: every sphere at height h
-            ft["height_m"],
-            "features.height_m",
-            minimum=-MAX_HEIGHT_M,
-            maximum=MAX_HEIGHT_M,
-            point=True,
-        )
+        height = _height_band(r, ft["height_m"])
         feats = _generate(
             r, "features", path, np.random.default_rng(seed), count, dist, height, "any"
         )
