@@ -104,10 +104,14 @@ def scenario_text(
     return "\n".join(lines) + "\n"
 
 
-def refine_d(path, db: Path, rounds: int = 6, out_dir: Path = HERE, world_rel=None) -> Obstacle:
+def refine_d(
+    path, db: Path, rounds: int = 6, out_dir: Path = HERE, world_rel=None, params=None
+) -> Obstacle:
     """Scenario D's wall, re-placed from closed-loop replays: centred on the robot's z' axis
     and orthogonal to it at the step the scanner first sees it (the replayed pose differs a
-    little from the taught one, and any asymmetry of the first hits gives |alpha| >> beta)."""
+    little from the taught one, and any asymmetry of the first hits gives |alpha| >> beta).
+    ``params``: the replays' controller parameters (the paper's by default; the grid's
+    ``cell_size`` changes which first hits are symmetric)."""
     import tempfile
 
     from vortexnav.io.reader import Recording
@@ -123,7 +127,8 @@ def refine_d(path, db: Path, rounds: int = 6, out_dir: Path = HERE, world_rel=No
         scn = parse_scenario(text, out_dir / "D.toml")
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "d.mcap"
-            replay(db, scn, out, options=ReplayOptions(max_time_s=3.0), progress=False)
+            opts = ReplayOptions(max_time_s=3.0, **({"params": params} if params else {}))
+            replay(db, scn, out, options=opts, progress=False)
             df = Recording.open(out).control_frame()
         seen = df[df.alpha_field != 0]
         if seen.empty:

@@ -38,6 +38,11 @@ CONFIGURATIONS: tuple[tuple[str, str], ...] = (
         "D's wall as placed for N = 44 (α ≠ 0 at detection)",
     ),
     ("tenth-46-d", "tenth-46 with D's wall re-placed on its database (α = 0 at detection)"),
+    (
+        "grid-fine",
+        "occupancy grid cells 2.5 cm instead of 10 cm, scanner rays 0.25° apart instead of 1°; "
+        "D's wall re-placed at that grid",
+    ),
 )
 
 

@@ -24,6 +24,12 @@ scenario folder.
     python datasets/scenarios/section5/explore.py seed1 --fseed 1 --spacing 1000 \
         --min-shared 0.85 --d-per-db
 
+The scanner and the occupancy grid, which the paper does not give: ``--rays`` (rays over the
+scanner's 180 deg; shipped 181, 1 deg apart) and ``--cell`` (grid cell side [m]; shipped 0.1),
+used by the replays and by D's wall placement:
+
+    python datasets/scenarios/section5/explore.py ref-r721 --rays 721 --cell 0.025 --d-per-db
+
 ``--report NAME`` also writes the evaluation of the run's A-D into ``reports/NAME`` (a
 configuration of the report's "Before and after" table, ``vortexnav.evaluate.compare``), with
 ``--note`` and the command line that made it as its preamble.
@@ -68,6 +74,7 @@ def world_text(args) -> str:
         r"^height_m = .*$": f"height_m = [{h0}, {h1}]",
         r"^hfov_deg = [0-9.]+": f"hfov_deg = {args.hfov}",
         r"^seed = .*$": f"seed = {args.fseed}",
+        r"^n_rays = \d+": f"n_rays = {args.rays}",
     }
     for pattern, repl in subs.items():
         text = re.sub(pattern, repl, text, flags=re.M)
@@ -82,6 +89,7 @@ def run(args) -> dict:
     from vortexnav.database import SelectionRule, build_database, load_database
     from vortexnav.evaluate import load_claims
     from vortexnav.evaluate.recordings import claims_of, load_run, metrics_of
+    from vortexnav.params import Params
     from vortexnav.replay import ReplayOptions, replay
     from vortexnav.teach import teach
     from vortexnav.world import load_world
@@ -108,6 +116,7 @@ def run(args) -> dict:
     default = SelectionRule()
     rule = SelectionRule(spacing_m=args.spacing, max_e_px=args.max_e, min_shared=args.min_shared)
     rtag = f"{args.spacing:.3f}"
+    params = Params(cell_size=args.cell)
     if (rule.max_e_px, rule.min_shared) != (default.max_e_px, default.min_shared):
         rtag += f"-e{rule.max_e_px:g}-s{rule.min_shared:g}"
     t0 = time.process_time()
@@ -118,7 +127,8 @@ def run(args) -> dict:
     if not (db / "database.json").is_file():
         build_database(teach_f, db, rule=rule, force=True)
     path = load_world(wfile).path
-    sdir = out / (f"scen-{scen}-{args.vision}" + (f"-db{rtag}" if args.d_per_db else ""))
+    ctag = "" if args.cell == Params().cell_size else f"-c{args.cell:g}"  # D's wall differs
+    sdir = out / (f"scen-{scen}-{args.vision}" + (f"-db{rtag}" if args.d_per_db else "") + ctag)
     sdir.mkdir(exist_ok=True)
     table = load_claims(ROOT / "datasets" / "claims" / "section5.toml")
     dbo = load_database(db)
@@ -129,12 +139,14 @@ def run(args) -> dict:
             purple = None
             if name == "D":  # the wall re-placed from replays (the reference generator's rule)
                 with contextlib.redirect_stdout(io.StringIO()):
-                    purple = mps.refine_d(path, db, out_dir=sdir, world_rel="../world.toml")
+                    purple = mps.refine_d(
+                        path, db, out_dir=sdir, world_rel="../world.toml", params=params
+                    )
             sf.write_text(mps.scenario_text(path, name, purple, "../world.toml"))
         dd = "-dd" if args.d_per_db and name == "D" else ""  # D's wall differs with it
-        rec = out / f"{name}-{scen}-{rtag}-{args.vision}{dd}.mcap"
+        rec = out / f"{name}-{scen}-{rtag}-{args.vision}{dd}{ctag}.mcap"
         if not rec.is_file():
-            opts = ReplayOptions(vision=args.vision)
+            opts = ReplayOptions(vision=args.vision, params=params)
             replay(db, sf, rec, options=opts, force=True, progress=False)
         lrun = load_run(rec, dbo)
         m = metrics_of(lrun, dbo)
@@ -151,7 +163,10 @@ def run(args) -> dict:
         recs.append(rec)
     summary = {
         "tag": args.tag,
-        "world": {k: getattr(args, k) for k in ("outside", "inside", "height", "hfov", "cw")},
+        "world": {
+            k: getattr(args, k) for k in ("outside", "inside", "height", "hfov", "cw", "rays")
+        },
+        "cell_size": args.cell,
         "scenarios": scen,
         "base": args.base,
         "override": args.override,
@@ -166,7 +181,8 @@ def run(args) -> dict:
         "failed": fails,
         "cpu_s": time.process_time() - t0,
     }
-    name = f"summary-{scen}-{rtag}-{args.vision}" + ("-dd" if args.d_per_db else "") + ".json"
+    name = f"summary-{scen}-{rtag}-{args.vision}" + ("-dd" if args.d_per_db else "") + ctag
+    name += ".json"
     (out / name).write_text(json.dumps(summary, indent=1))
     if args.report:
         write_report(args, recs, db)
@@ -220,13 +236,30 @@ def _rule(s: dict) -> str:
     return ", ".join(parts) + n + d
 
 
+def _grid(s: dict) -> str:
+    """The scanner and grid of a summary when they differ from the shipped ones."""
+    rays, cell = s["world"].get("rays", 181), s.get("cell_size", 0.1)
+    return (f"; {rays} rays" if rays != 181 else "") + (
+        f"; cells {cell:g} m" if cell != 0.1 else ""
+    )
+
+
 def table() -> None:
-    rows = [
+    """Collect the summaries under ``runs/explore`` into ``reports/claims/exploration.md``; the
+    committed rows of configurations no longer on disk are kept (a row is keyed by its first
+    five cells: tag, world, scenarios, key images, vision)."""
+    out = ROOT / "reports" / "claims" / "exploration.md"
+    header = [
         "| tag | world (outside, inside: count, m; height m; FOV; loop; features' seed) "
         "| scenarios | key images (spacing [m], rule) "
         "| vision | claims held | A | B | C | D |",
         "| --- | --- | --- | ---: | --- | ---: | --- | --- | --- | --- |",
     ]
+    rows: dict[tuple[str, ...], str] = {}
+    if out.is_file():
+        for row in out.read_text().splitlines():
+            if row.startswith("| ") and row not in header:
+                rows[tuple(c.strip() for c in row.split("|")[1:6])] = row
     for f in sorted(RUNS.glob("*/summary-*.json")):
         s = json.loads(f.read_text())
         w = s["world"]
@@ -240,16 +273,16 @@ def table() -> None:
             else "—"
             for r in (s["runs"].get(k) for k in "ABCD")
         ]
-        rows.append(
+        row = (
             f"| {s['tag']} | {w['outside']}; {w['inside']}; {w['height']}; {w['hfov']:g}°; {loop}; "
-            f"{seed.group(1)} "
+            f"{seed.group(1)}{_grid(s)} "
             f"| {sc} | {_rule(s)} | {s['vision']} | {s['held']}/{s['total']} | "
             + " | ".join(cells)
             + " |"
         )
-    out = ROOT / "reports" / "claims" / "exploration.md"
+        rows[tuple(c.strip() for c in row.split("|")[1:6])] = row
     head = (ROOT / "reports" / "claims" / "exploration-head.md").read_text()
-    out.write_text(head + "\n" + "\n".join(rows) + "\n")
+    out.write_text(head + "\n" + "\n".join([*header, *(rows[k] for k in sorted(rows))]) + "\n")
     print(f"wrote {out}")
 
 
@@ -263,6 +296,8 @@ def main() -> None:
     p.add_argument("--hfov", type=float, default=100.0, help="horizontal FOV [deg]")
     p.add_argument("--fseed", type=int, default=7, help="the features' seed")
     p.add_argument("--cw", action="store_true", help="drive the loop clockwise")
+    p.add_argument("--rays", type=int, default=181, help="scanner rays over its 180 deg")
+    p.add_argument("--cell", type=float, default=0.1, help="occupancy grid cell side [m]")
     p.add_argument("--scen", default="ref", choices=("ref", "section5"))
     p.add_argument("--spacing", type=float, default=60 / 32, help="key-image spacing [m]")
     p.add_argument("--min-shared", type=float, default=0.5, help="key rule: overlap fraction")

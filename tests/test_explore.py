@@ -1,0 +1,100 @@
+"""``datasets/scenarios/section5/explore.py``: a world variant changes only what its options
+say, and ``--table`` keeps the committed rows of configurations whose runs are gone."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from vortexnav.world import parse_world
+
+ROOT = Path(__file__).resolve().parent.parent
+EXPLORE = ROOT / "datasets" / "scenarios" / "section5" / "explore.py"
+
+
+@pytest.fixture(scope="module")
+def explore():
+    spec = importlib.util.spec_from_file_location("explore_under_test", EXPLORE)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["explore_under_test"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _args(**kw) -> argparse.Namespace:
+    base = dict(
+        outside="300,6,25", inside="80,3,20", height="0.4,1.3", hfov=100.0, fseed=7, cw=False
+    )
+    base["rays"] = 181
+    return argparse.Namespace(**{**base, **kw})
+
+
+def test_rays_change_only_the_scanner(explore, tmp_path):
+    """The default options give the shipped world; --rays only its scanner's ray count."""
+    shipped = parse_world((ROOT / "datasets" / "worlds" / "paper.toml").read_text(), tmp_path)
+    same = parse_world(explore.world_text(_args()), tmp_path)
+    fine = parse_world(explore.world_text(_args(rays=721)), tmp_path)
+    assert same.scanner == shipped.scanner and same.camera == shipped.camera
+    assert fine.scanner.n_rays == 721 and shipped.scanner.n_rays == 181
+    assert fine.scanner.range_m == shipped.scanner.range_m
+    assert fine.scanner.fov_deg == shipped.scanner.fov_deg
+    for w in (same, fine):
+        assert (w.features == shipped.features).all()
+        assert (w.path.points == shipped.path.points).all()
+
+
+def _summary(tag: str, held: int, rays: int, cell: float) -> dict:
+    run = {"held": 5, "total": 8, "e_mean_px": 12.9, "delta_cm": 25.8, "ok": True}
+    return {
+        "tag": tag,
+        "world": {
+            "outside": "300,6,25",
+            "inside": "80,3,20",
+            "height": "0.4,1.3",
+            "hfov": 100.0,
+            "cw": False,
+            "rays": rays,
+        },
+        "cell_size": cell,
+        "scenarios": "ref",
+        "base": "",
+        "override": "",
+        "spacing_m": 1.875,
+        "n_keys": 32,
+        "d_per_db": True,
+        "vision": "rendered",
+        "runs": {"D": {**run, "min_matched": 25}},
+        "held": held,
+        "total": 8,
+    }
+
+
+def test_table_keeps_rows_whose_runs_are_gone(explore, tmp_path, monkeypatch):
+    root, runs = tmp_path / "repo", tmp_path / "repo" / "runs" / "explore"
+    claims = root / "reports" / "claims"
+    claims.mkdir(parents=True)
+    (claims / "exploration-head.md").write_text("# head\n")
+    old = "| gone | w | ref | 1.875 | rendered | 25/45 | a | b | c | d |"
+    (claims / "exploration.md").write_text(f"# head\n\n| tag | x |\n{old}\n")
+    monkeypatch.setattr(explore, "ROOT", root)
+    monkeypatch.setattr(explore, "RUNS", runs)
+    (runs / "fine").mkdir(parents=True)
+    (runs / "fine" / "world.toml").write_text("seed = 7\n")
+    summary = runs / "fine" / "summary-ref-1.875-rendered-dd-c0.025.json"
+    summary.write_text(json.dumps(_summary("fine", 5, 721, 0.025)))
+    explore.table()
+    rows = [r for r in (claims / "exploration.md").read_text().splitlines() if r.startswith("| ")]
+    assert old in rows
+    new = [r for r in rows if r.startswith("| fine |")]
+    assert len(new) == 1 and "7; 721 rays; cells 0.025 m" in new[0] and "| 5/8 |" in new[0]
+    # the same configuration run again replaces its row, it does not add one
+    summary.write_text(json.dumps(_summary("fine", 6, 721, 0.025)))
+    explore.table()
+    rows = [r for r in (claims / "exploration.md").read_text().splitlines() if r.startswith("| ")]
+    new = [r for r in rows if r.startswith("| fine |")]
+    assert len(new) == 1 and "| 6/8 |" in new[0] and old in rows
