@@ -9,6 +9,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from vortexnav.world import parse_world
@@ -98,3 +99,59 @@ def test_table_keeps_rows_whose_runs_are_gone(explore, tmp_path, monkeypatch):
     rows = [r for r in (claims / "exploration.md").read_text().splitlines() if r.startswith("| ")]
     new = [r for r in rows if r.startswith("| fine |")]
     assert len(new) == 1 and "| 6/8 |" in new[0] and old in rows
+
+
+@pytest.fixture(scope="module")
+def lateral():
+    path = EXPLORE.parent / "lateral_model.py"
+    spec = importlib.util.spec_from_file_location("lateral_under_test", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["lateral_under_test"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_lateral_model_reference_values(lateral):
+    """Features on the optical axis: L is the harmonic mean of their depths, the residual
+    error is half the spread of 1/Z (two features), none for one depth."""
+    pose, fov, fx = (0.0, 0.0, 0.0), np.radians(100), 100.0
+    one = lateral.lateral_model(np.array([[5.0, 0.0], [5.0, 0.0]]), pose, fov, fx, delta_m=0)
+    assert one.L_m == pytest.approx(5.0) and one.y_max_m == np.inf and one.n_visible == 2
+    feats = np.array([[4.0, 0.0], [12.0, 0.0], [-3.0, 0.0]])
+    two = lateral.lateral_model(feats, pose, fov, fx, delta_m=0)
+    assert two.n_visible == 2  # the one behind is not seen
+    assert two.L_m == pytest.approx(1 / ((1 / 4 + 1 / 12) / 2))
+    assert two.y_max_m == pytest.approx(10.0 / (fx * (1 / 4 - 1 / 12) / 2))
+    # the camera delta ahead of R: depths from the camera, and L grows by delta
+    moved = lateral.lateral_model(feats + np.array([0.7, 0.0]), pose, fov, fx, delta_m=0.7)
+    assert moved.L_m == pytest.approx(two.L_m + 0.7)
+
+
+def test_lateral_model_heading_restores_the_centroid(lateral):
+    """The heading the model settles at, θ = -y / L (y to the left, θ counter-clockwise: back
+    towards the path), keeps the centroid of X where it was, to first order in y (checked
+    against exact projections of random features)."""
+    rng = np.random.default_rng(3)
+    feats = rng.uniform([2.0, -12.0], [30.0, 12.0], size=(200, 2))
+    pose, fov = (0.0, 0.0, 0.0), np.radians(100)
+    m = lateral.lateral_model(feats, pose, fov, 134.0)
+    rel = feats - (0.7, 0.0)  # from the camera, 0.7 m ahead of R
+    seen = feats[np.abs(np.arctan2(-rel[:, 1], rel[:, 0])) < fov / 2]
+    assert m.n_visible == len(seen)
+
+    def centroid(dy: float, th: float) -> float:  # R moved dy to the left, turned th about R
+        d = seen - (0.7 * np.cos(th), dy + 0.7 * np.sin(th))
+        z = d @ (np.cos(th), np.sin(th))
+        right = d @ (np.sin(th), -np.cos(th))
+        return float(np.mean(right / z))
+
+    y = 1e-4
+    moved = centroid(y, 0.0) - centroid(0.0, 0.0)
+    restored = centroid(y, -y / m.L_m) - centroid(0.0, 0.0)  # turn right by y / L
+    assert abs(moved) > 1e-6 and abs(restored) < 1e-3 * abs(moved)
+
+
+def test_lateral_model_along_the_shipped_path(lateral):
+    m = lateral.along_path(str(ROOT / "datasets" / "worlds" / "paper.toml"))
+    assert m["hfov_deg"] == 100.0 and m["fx_px"] == pytest.approx(134.3, abs=0.1)
+    assert m["L_m"] > 10 and m["L_over_y_max"] > 3  # see reports/claims/conflicts.md
