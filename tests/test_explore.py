@@ -32,6 +32,7 @@ def _args(**kw) -> argparse.Namespace:
         outside="300,6,25", inside="80,3,20", height="0.4,1.3", hfov=100.0, fseed=7, cw=False
     )
     base["rays"] = 181
+    base["points"] = ""
     return argparse.Namespace(**{**base, **kw})
 
 
@@ -47,6 +48,18 @@ def test_rays_change_only_the_scanner(explore, tmp_path):
     for w in (same, fine):
         assert (w.features == shipped.features).all()
         assert (w.path.points == shipped.path.points).all()
+
+
+def test_points_replace_only_the_loop(explore, tmp_path):
+    """--points: the shipped stadium's control points, everything else the shipped world's."""
+    pts_file = EXPLORE.parent / "stadium55.json"
+    shipped = parse_world((ROOT / "datasets" / "worlds" / "paper.toml").read_text(), tmp_path)
+    loop = parse_world(explore.world_text(_args(points=str(pts_file))), tmp_path)
+    pts = np.array(json.loads(pts_file.read_text()))
+    assert np.allclose(loop.path.control_points, pts, atol=5e-4)
+    assert loop.path.length == pytest.approx(60.0, abs=0.01)
+    assert loop.scanner == shipped.scanner and loop.camera == shipped.camera
+    assert len(loop.features) == len(shipped.features)
 
 
 def _summary(tag: str, held: int, rays: int, cell: float) -> dict:

@@ -30,6 +30,14 @@ used by the replays and by D's wall placement:
 
     python datasets/scenarios/section5/explore.py ref-r721 --rays 721 --cell 0.025 --d-per-db
 
+``--points FILE`` replaces the loop's control points (a JSON list of [x, y]; the boxes are
+placed on the new loop by the same arc lengths). ``stadium55.json``: a 60 m stadium, straights
+of 12.7 m joined by half circles of 5.5 m radius, started 3 m into the bottom straight so that
+purple (s = 7 m) and gray (s = 31 m) stand on straights:
+
+    python datasets/scenarios/section5/explore.py stadium-f140-r181 --hfov 140 \
+        --points datasets/scenarios/section5/stadium55.json --spacing 1.375 --d-per-db
+
 ``--report NAME`` also writes the evaluation of the run's A-D into ``reports/NAME`` (a
 configuration of the report's "Before and after" table, ``vortexnav.evaluate.compare``), with
 ``--note`` and the command line that made it as its preamble.
@@ -78,6 +86,11 @@ def world_text(args) -> str:
     }
     for pattern, repl in subs.items():
         text = re.sub(pattern, repl, text, flags=re.M)
+    if args.points:  # another loop: its control points from a JSON list of [x, y]
+        pts = json.loads(Path(args.points).read_text())
+        rows = "\n".join(f"    [{float(x):.3f}, {float(y):.3f}]," for x, y in pts)
+        m = re.search(r"control_points = \[\n(.*?)\n\]", text, flags=re.S)
+        text = text[: m.start(1)] + rows + text[m.end(1) :]
     if args.cw:  # the same loop driven clockwise: same start, the other points reversed
         m = re.search(r"control_points = \[\n(.*?)\n\]", text, flags=re.S)
         rows = [r for r in m.group(1).split("\n") if r.strip()]
@@ -164,7 +177,8 @@ def run(args) -> dict:
     summary = {
         "tag": args.tag,
         "world": {
-            k: getattr(args, k) for k in ("outside", "inside", "height", "hfov", "cw", "rays")
+            k: getattr(args, k)
+            for k in ("outside", "inside", "height", "hfov", "cw", "rays", "points")
         },
         "cell_size": args.cell,
         "scenarios": scen,
@@ -237,10 +251,13 @@ def _rule(s: dict) -> str:
 
 
 def _grid(s: dict) -> str:
-    """The scanner and grid of a summary when they differ from the shipped ones."""
+    """The scanner, grid and loop of a summary when they differ from the shipped ones."""
     rays, cell = s["world"].get("rays", 181), s.get("cell_size", 0.1)
-    return (f"; {rays} rays" if rays != 181 else "") + (
-        f"; cells {cell:g} m" if cell != 0.1 else ""
+    loop = Path(s["world"]["points"]).stem if s["world"].get("points") else ""
+    return (
+        (f"; {rays} rays" if rays != 181 else "")
+        + (f"; cells {cell:g} m" if cell != 0.1 else "")
+        + (f"; loop {loop}" if loop else "")
     )
 
 
@@ -296,6 +313,7 @@ def main() -> None:
     p.add_argument("--hfov", type=float, default=100.0, help="horizontal FOV [deg]")
     p.add_argument("--fseed", type=int, default=7, help="the features' seed")
     p.add_argument("--cw", action="store_true", help="drive the loop clockwise")
+    p.add_argument("--points", default="", help="JSON file: the loop's control points")
     p.add_argument("--rays", type=int, default=181, help="scanner rays over its 180 deg")
     p.add_argument("--cell", type=float, default=0.1, help="occupancy grid cell side [m]")
     p.add_argument("--scen", default="ref", choices=("ref", "section5"))
