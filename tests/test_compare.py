@@ -40,10 +40,24 @@ def test_counts_goal_and_best_configuration(tmp_path):
     assert "### Conflicts\n\n- x breaks y\n" in text
     # claim by claim beside the best one ("two"), the paper's | escaped
     assert "[two](../two/report.md): second" in text
-    assert "| C-0 | p\\|q | C 0 | no | C 0 | yes |" in text
+    assert "| C-0 | p\\|q | C 0 | no | C 0 | yes | 1: two |" in text
+    assert "held in (of the 2 configurations)" in text
+    assert "| A-0 | p\\|q | A 0 | yes | A 0 | yes | 2: one, two |" in text
 
 
 def test_nothing_beside_the_reference_adds_nothing(tmp_path):
     _report(tmp_path / "paper", {"A": [True]}, {"A": (9.0, 1.0)})
     assert render_comparison(tmp_path / "paper", (("one", "x"),)) == []
     assert render_comparison(tmp_path / "missing", (("paper", "x"),)) == []
+
+
+def test_held_in_names_up_to_four():
+    from vortexnav.evaluate.compare import _held_in
+
+    def cfg(name: str, held: bool):
+        return (name, "", ([{"id": "X", "held": held}, {"id": "Y", "held": False}], {}))
+
+    found = [cfg(f"c{i}", i % 2 == 0) for i in range(6)]
+    assert _held_in("X", found) == "3: c0, c2, c4"
+    assert _held_in("Y", found) == "none"
+    assert _held_in("X", [cfg(f"c{i}", True) for i in range(5)]) == "5"

@@ -93,7 +93,8 @@ def render_comparison(
     """Markdown lines: the claim counts of the reference (folder ``reference``) and of every
     configuration found beside it, the conflicts between claims (``reports/`` + CONFLICTS, when
     there), then claim by claim the reference beside the configuration that holds the most
-    claims. Empty when no configuration is there."""
+    claims, and in which configurations each claim holds. Empty when no configuration is
+    there."""
     ref = _load(reference)
     found = [(n, d, r) for n, d in configurations if (r := _load(reference.parent / n))]
     if ref is None or not found:
@@ -129,13 +130,24 @@ def render_comparison(
         f"Claim by claim, the reference beside the configuration holding the most claims "
         f"([{best[0]}](../{best[0]}/report.md): {best[1]}):",
         "",
-        f"| claim | paper (Section V) | reference | holds | {best[0]} | holds |",
-        "| --- | --- | --- | :---: | --- | :---: |",
+        f"| claim | paper (Section V) | reference | holds | {best[0]} | holds "
+        f"| held in (of the {len(found)} configurations) |",
+        "| --- | --- | --- | :---: | --- | :---: | --- |",
     ]
     for r in ref[0]:
         b = by_id.get(r["id"])
         lines.append(
             f"| {r['id']} | {_cell(r['paper'])} | {_cell(r['ours'])} | {_word(r['held'])} | "
             + (f"{_cell(b['ours'])} | {_word(b['held'])} |" if b else "— | — |")
+            + f" {_held_in(r['id'], found)} |"
         )
     return lines
+
+
+def _held_in(claim_id: str, found: Sequence[tuple[str, str, tuple[list[dict], dict]]]) -> str:
+    """Where a claim holds among the configurations: "none", "3: a, b, c" (named up to 4),
+    or "11" (their number only)."""
+    names = [n for n, _, (claims, _) in found for c in claims if c["id"] == claim_id and c["held"]]
+    if not names:
+        return "none"
+    return f"{len(names)}: {', '.join(names)}" if len(names) <= 4 else str(len(names))
