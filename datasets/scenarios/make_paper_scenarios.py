@@ -115,6 +115,7 @@ def refine_d(
     import tempfile
 
     from vortexnav.io.reader import Recording
+    from vortexnav.params import Params
     from vortexnav.replay import ReplayOptions, replay
     from vortexnav.world import parse_scenario
 
@@ -127,7 +128,7 @@ def refine_d(
         scn = parse_scenario(text, out_dir / "D.toml")
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "d.mcap"
-            opts = ReplayOptions(max_time_s=3.0, **({"params": params} if params else {}))
+            opts = ReplayOptions(max_time_s=3.0, params=params or Params())
             replay(db, scn, out, options=opts, progress=False)
             df = Recording.open(out).control_frame()
         seen = df[df.alpha_field != 0]
