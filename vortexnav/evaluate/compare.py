@@ -43,6 +43,10 @@ CONFIGURATIONS: tuple[tuple[str, str], ...] = (
         "occupancy grid cells 2.5 cm instead of 10 cm, scanner rays 0.25° apart instead of 1°; "
         "D's wall re-placed at that grid",
     ),
+    (
+        "fov140-44",
+        "the shipped features seen with a 140° FOV instead of 100°, key images every 1.375 m",
+    ),
 )
 
 
