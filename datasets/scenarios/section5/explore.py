@@ -86,13 +86,14 @@ def world_text(args) -> str:
     }
     for pattern, repl in subs.items():
         text = re.sub(pattern, repl, text, flags=re.M)
+    ctrl = re.compile(r"control_points = \[\n(.*?)\n\]", flags=re.S)  # its rows: group 1
     if args.points:  # another loop: its control points from a JSON list of [x, y]
         pts = json.loads(Path(args.points).read_text())
         rows = "\n".join(f"    [{float(x):.3f}, {float(y):.3f}]," for x, y in pts)
-        m = re.search(r"control_points = \[\n(.*?)\n\]", text, flags=re.S)
+        m = ctrl.search(text)
         text = text[: m.start(1)] + rows + text[m.end(1) :]
     if args.cw:  # the same loop driven clockwise: same start, the other points reversed
-        m = re.search(r"control_points = \[\n(.*?)\n\]", text, flags=re.S)
+        m = ctrl.search(text)
         rows = [r for r in m.group(1).split("\n") if r.strip()]
         text = text[: m.start(1)] + "\n".join([rows[0], *rows[1:][::-1]]) + text[m.end(1) :]
     return text
@@ -250,7 +251,7 @@ def _rule(s: dict) -> str:
     return ", ".join(parts) + n + d
 
 
-def _grid(s: dict) -> str:
+def _world_extras(s: dict) -> str:
     """The scanner, grid and loop of a summary when they differ from the shipped ones."""
     rays, cell = s["world"].get("rays", 181), s.get("cell_size", 0.1)
     loop = Path(s["world"]["points"]).stem if s["world"].get("points") else ""
@@ -292,7 +293,7 @@ def table() -> None:
         ]
         row = (
             f"| {s['tag']} | {w['outside']}; {w['inside']}; {w['height']}; {w['hfov']:g}°; {loop}; "
-            f"{seed.group(1)}{_grid(s)} "
+            f"{seed.group(1)}{_world_extras(s)} "
             f"| {sc} | {_rule(s)} | {s['vision']} | {s['held']}/{s['total']} | "
             + " | ".join(cells)
             + " |"

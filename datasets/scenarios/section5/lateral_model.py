@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vortexnav.geometry import to_robot_frame
 from vortexnav.world import load_world
 
 
@@ -56,12 +57,10 @@ def lateral_model(
     (x, y of R [m], heading [rad]) by a camera ``delta_m`` ahead of R, looking along the
     heading (φ = 0)."""
     x, y, th = pose
-    cam = (x + delta_m * np.cos(th), y + delta_m * np.sin(th))
-    d = np.asarray(features_xy, dtype=float) - cam
-    z = d @ (np.cos(th), np.sin(th))  # depth along the heading
-    right = d @ (np.sin(th), -np.cos(th))  # x' (to the right)
+    cam_xy = (x + delta_m * np.cos(th), y + delta_m * np.sin(th))
+    right, z = to_robot_frame(features_xy, *cam_xy, th).T  # x' to the right, z' the depth
     vis = (z > 0.3) & (np.abs(np.arctan2(right, z)) < hfov_rad / 2)
-    vis &= np.hypot(d[:, 0], d[:, 1]) < max_range_m
+    vis &= np.hypot(right, z) < max_range_m
     if not vis.any():
         return LateralModel(np.inf, 0.0, 0)
     X, inv_z = right[vis] / z[vis], 1.0 / z[vis]
