@@ -373,6 +373,15 @@ def build_db(
     "(0: none; default 2).",
 )
 @option(
+    VISION,
+    "--image-tracking/--no-image-tracking",
+    default=True,
+    show_default=True,
+    help="With an ORB/SIFT database: carry the matched pairs over from frame to frame between "
+    "full matches (pyramidal Lucas-Kanade, every point refined against the key image again; "
+    "vortexnav.vision.tracking); --no-image-tracking matches every frame in full.",
+)
+@option(
     LOGGING,
     "--log",
     "log_level",
@@ -402,6 +411,7 @@ def replay(
     port: int,
     vision: str,
     image_rate: float | None,
+    image_tracking: bool,
     log_level: str,
     force: bool,
     reorder_stamps: bool,
@@ -425,7 +435,7 @@ def replay(
     opts = _replay_options(
         params=params, noise=noise, seed=seed, no_avoidance=no_avoidance, max_time=max_time,
         switch_rule=switch_rule, safety_stop=safety_stop, primary=primary, actuators=actuators,
-        vision=vision, image_rate=image_rate, log_level=log_level,
+        vision=vision, image_rate=image_rate, log_level=log_level, image_tracking=image_tracking,
     )  # fmt: skip
     if scenario is not None:
         scenario = str(resources.resolve(scenario))
@@ -478,6 +488,7 @@ def _replay_options(
     vision: str,
     image_rate: float | None,
     log_level: str,
+    image_tracking: bool = True,
 ):
     """The :class:`vortexnav.pipeline.replay.ReplayOptions` of ``replay``'s options."""
     from vortexnav.nav.actuators import ActuatorLimits
@@ -498,6 +509,7 @@ def _replay_options(
         noise=noise_spec,
         primary=primary,
         log=log_level,
+        image_tracking=image_tracking,
     )
 
 

@@ -1,11 +1,15 @@
 """The robust switching rule beside the paper's on the textured world, image front-ends.
 
 Teach the textured world once, build its ideal, ORB and SIFT databases, then replay scenarios
-A-D (``datasets/scenarios/textured``) with each (front-end, rule) of ``RUNS``, one replay at a
-time (each a ``vortexnav replay`` process under a time limit), and measure: completed,
-collisions, Δ [cm], ē [px], the mean distance to the taught path over the whole run and away
-from the boxes (the positions farther than 3 m of path length from every box, as the Section V
-claim ``*-path`` measures it). Writes ``metrics.json`` and ``report.md`` to ``--out``.
+A-D (``datasets/scenarios/textured``) with each (front-end, rule, image tracking) of ``RUNS``,
+one replay at a time (each a ``vortexnav replay`` process under a time limit), and measure:
+completed, collisions, Δ [cm], ē [px], the mean distance to the taught path over the whole run
+and away from the boxes (the positions farther than 3 m of path length from every box, as the
+Section V claim ``*-path`` measures it); for the image runs, the whole call's real-time factor,
+the share of tracked frames, the median matching time and the match precision against the
+rendered scene (:func:`vortexnav.studies.precision.match_precision`, matched as the replay
+did). A run named ``...-full`` matches every frame in full (``--no-image-tracking``). Writes
+``metrics.json`` and ``report.md`` to ``--out``.
 
     python -m experiments.variants.robust_switch --work runs/robust-switch \\
         --out reports/robust-switch
@@ -17,6 +21,7 @@ import argparse
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -26,15 +31,37 @@ RUNS = [
     (s, fe, rule)
     for s in "ABCD"
     for fe, rule in (
-        ("ideal", "raw"), ("orb", "raw"), ("orb", "robust"), ("sift", "raw"), ("sift", "robust")
+        ("ideal", "raw"), ("orb", "raw"), ("orb", "robust"), ("orb", "raw-full"),
+        ("orb", "robust-full"), ("sift", "raw"), ("sift", "robust"), ("sift", "robust-full"),
     )
 ]  # fmt: skip
+"""(scenario, front-end, rule): a rule ending in ``-full`` runs without image tracking."""
 TIME_LIMIT_S = 900
 
 
-def _cli(*args: str) -> None:
+def _cli(*args: str) -> float:
+    """Run ``vortexnav ARGS``; its wall time [s]."""
     cmd = [sys.executable, "-m", "vortexnav.cli.main", "--no-progress", *args]
+    t0 = time.perf_counter()
     subprocess.run(cmd, check=True, timeout=TIME_LIMIT_S, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def image_measures(recording: Path, db_dir: Path, tracked: bool, wall_s: float) -> dict:
+    """Real-time factor of the whole call, tracked share, median match time and precision."""
+    from vortexnav.io.reader import Recording
+    from vortexnav.studies.precision import match_precision
+    from vortexnav.vision.tracking import TrackSpec
+
+    df = Recording.open(recording).control_frame()
+    prec = match_precision(recording, db_dir, every=3, tracking=TrackSpec() if tracked else None)
+    return {
+        "realtime_factor": float(df["t"].iloc[-1]) / wall_s,
+        "tracked_share": float(df["tracked"].mean()) if "tracked" in df else 0.0,
+        "match_ms_median": float(df["match_ms"].median()),
+        "inliers_median": float(df["n_inliers"].median()),
+        "precision": prec.to_dict(),
+    }
 
 
 def prepare(work: Path) -> None:
@@ -103,7 +130,9 @@ def report(runs: dict) -> str:
         "# Robust switching on the textured world",
         "",
         "The paper's switching rule (`raw`) and the opt-in `robust` rule on the same databases "
-        "(ideal matching as the reference). Path: mean distance to the taught path over the "
+        "(ideal matching as the reference). Image runs track their matched pairs from frame to "
+        "frame between full matches (the default); a rule marked *full* matches every frame "
+        "in full (`--no-image-tracking`). Path: mean distance to the taught path over the "
         f"run, and away from the boxes (farther than {NEAR_OBSTACLE_M:g} m of path length from "
         "every box).",
         "",
@@ -115,11 +144,45 @@ def report(runs: dict) -> str:
         s, fe, rule = name.split("-", 2)
         done = "yes" if r["completed"] else f"no ({r['stop_reason']})"
         lines.append(
-            f"| {s} | {fe} | {rule} | {done} | {r['collisions']} | {r['delta_cm']:.0f} | "
+            f"| {s} | {fe} | {_rule(rule)} | {done} | {r['collisions']} | {r['delta_cm']:.0f} | "
             f"{r['e_mean_px']:.1f} | {r['key_images_reached']}/{r['n_keys']} | "
             f"{r['path_dev_mean_m']:.2f} | {r['away_from_boxes_m']:.2f} |"
         )
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + _image_table(runs)) + "\n"
+
+
+def _rule(rule: str) -> str:
+    return rule.replace("-full", " (full)")
+
+
+def _image_table(runs: dict) -> list[str]:
+    """The image runs' speed and precision (runs measured before these columns: none)."""
+    rows = [(n, r) for n, r in runs.items() if "precision" in r]
+    if not rows:
+        return []
+    lines = [
+        "",
+        "## Image runs: speed and match precision",
+        "",
+        "Real-time factor of the whole `vortexnav replay` call (simulated time over wall time, "
+        "start-up included; one reading, on a machine shared with other work, so a lower bound); "
+        "share of frames whose pairs were tracked; median matching time per frame; median "
+        "inliers; precision: the inliers of every third step within 2 px of the ground-truth "
+        "reprojection (the step matched as the replay matched it).",
+        "",
+        "| scenario | front-end | rule | real time | tracked | match [ms] | inliers "
+        "| within 2 px | median error [px] |",
+        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for name, r in rows:
+        s, fe, rule = name.split("-", 2)
+        p = r["precision"]
+        lines.append(
+            f"| {s} | {fe} | {_rule(rule)} | {r['realtime_factor']:.2f}× | "
+            f"{100 * r['tracked_share']:.0f} % | {r['match_ms_median']:.1f} | "
+            f"{r['inliers_median']:.0f} | {100 * p['within_2px']:.1f} % | {p['median_px']:.2f} |"
+        )
+    return lines
 
 
 def main() -> None:
@@ -141,11 +204,15 @@ def main() -> None:
             continue
         scenario = f"datasets/scenarios/textured/{s}.toml"
         rec = a.work / f"{name}.mcap"
-        _cli(
+        tracked = not rule.endswith("-full")
+        wall = _cli(
             "replay", "--db", str(a.work / f"db-{fe}"), "--scenario", scenario,
-            "--out", str(rec), "--force", "--switch-rule", rule,
+            "--out", str(rec), "--force", "--switch-rule", rule.removesuffix("-full"),
+            *(() if tracked else ("--no-image-tracking",)),
         )  # fmt: skip
         runs[name] = measure(rec, a.work / f"db-{fe}", scenario, taught)
+        if fe != "ideal":
+            runs[name] |= image_measures(rec, a.work / f"db-{fe}", tracked, wall)
         print(name, json.dumps(runs[name]), flush=True)
         a.out.mkdir(parents=True, exist_ok=True)
         order = {f"{s}-{fe}-{r}": i for i, (s, fe, r) in enumerate(RUNS)}

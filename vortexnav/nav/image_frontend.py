@@ -26,12 +26,17 @@ class ImageFrontEnd:
     Args:
         db: a database with an image front-end (``db.frontend`` orb/sift, ``db.vision`` its
             detector and matcher settings, ``db.camera`` the intrinsics of the key images).
+        tracking: between full matches, carry the pairs over from frame to frame
+            (:mod:`vortexnav.vision.tracking`; ``None``: match every frame in full, as
+            key-image selection does). Only with the matcher's refinement on (``refine_px``
+            > 0), which measures every tracked point against its key image again.
     """
 
-    def __init__(self, db) -> None:
+    def __init__(self, db, tracking=None) -> None:
         from vortexnav.vision.features import DetectorSpec, Keypoints
         from vortexnav.vision.frontend import ImageMatcher, Intrinsics
         from vortexnav.vision.match import MatchSpec
+        from vortexnav.vision.tracking import PairTracker
 
         if db.frontend not in ("orb", "sift"):
             raise ValueError(f"database front-end {db.frontend!r} is not an image front-end")
@@ -45,7 +50,12 @@ class ImageFrontEnd:
         self._keys = {k.index: Keypoints(k.uv_px, k.descriptors, k.raw_uv_px) for k in db.keys}
         self._db = db
         self._key_gray: dict[int, np.ndarray] = {}
-        self._current: tuple | None = None  # (observation, gray, keypoints)
+        self._current: tuple | None = None  # (observation, gray, keypoints or None)
+        self._previous_gray: np.ndarray | None = None  # the frame before the current one
+        use = tracking is not None and tracking.enabled and self._matcher.matcher.spec.refine_px
+        self.tracking = tracking if use else None
+        self._trackers: dict[int, tuple[PairTracker, int]] = {}  # key -> (tracker, frame)
+        self._frame = -1
         tracks = getattr(db, "tracks", None)  # version 3: the track of each key keypoint
         self._tracks = None if tracks is None else {
             k.index: tracks.keypoint_tracks(k.index, len(k.uv_px)) for k in db.keys
@@ -62,31 +72,74 @@ class ImageFrontEnd:
             self._key_gray[index] = to_gray(rgb)
         return self._key_gray[index]
 
-    def _keypoints(self, obs: Observation):
-        """The observation's grayscale and keypoints, detected once per observation (the
-        fallback switching rule matches one observation with two key images)."""
+    def _gray(self, obs: Observation) -> tuple[np.ndarray, float]:
+        """The observation's grayscale image, made once per observation (the fallback
+        switching rule matches one observation with two key images), and its cost [ms]."""
         import time
 
         from vortexnav.vision.features import to_gray
 
         if self._current is not None and self._current[0] is obs:
-            return self._current[1], self._current[2], 0.0
+            return self._current[1], 0.0
         if obs.image is None:
             raise ValueError("the image front-end needs an observation with an image")
         t0 = time.perf_counter()
         gray = to_gray(obs.image)
-        kp = self._matcher.keypoints(gray)
-        self._current = (obs, gray, kp)
-        return gray, kp, (time.perf_counter() - t0) * 1e3
+        self._previous_gray = None if self._current is None else self._current[1]
+        self._current = (obs, gray, None)
+        self._frame += 1
+        return gray, (time.perf_counter() - t0) * 1e3
 
-    def match(self, observation: Observation, key) -> Matches:
+    def _keypoints(self, obs: Observation):
+        """The observation's grayscale and keypoints, detected once per observation, and
+        the cost of what was done now [ms]."""
         import time
 
-        gray, cur, detect_ms = self._keypoints(observation)
-        key_gray = self._key_image(key.index)
+        gray, ms = self._gray(obs)
+        if self._current[2] is not None:
+            return gray, self._current[2], ms
         t0 = time.perf_counter()
-        pairs = self._matcher.matcher.match(cur, self._keys[key.index], gray, key_gray)
-        ms = detect_ms + (time.perf_counter() - t0) * 1e3
+        kp = self._matcher.keypoints(gray)
+        self._current = (obs, gray, kp)
+        return gray, kp, ms + (time.perf_counter() - t0) * 1e3
+
+    def _tracked(self, obs: Observation, key_index: int, gray, key_gray):
+        """The key image's pairs tracked from the previous frame, or None (a full match)."""
+        entry = self._trackers.get(key_index)
+        if entry is None or entry[1] != self._frame - 1 or self._previous_gray is None:
+            return None
+        pairs = entry[0].track(self._previous_gray, gray, self._keys[key_index], key_gray)
+        if pairs is not None:
+            self._trackers[key_index] = (entry[0], self._frame)
+        return pairs
+
+    def _pairs(self, obs: Observation, key_index: int):
+        """(checked pairs, cost [ms], tracked?) of the observation with a key image."""
+        import time
+
+        from vortexnav.vision.tracking import PairTracker
+
+        gray, ms = self._gray(obs)
+        key_gray = self._key_image(key_index)
+        if self.tracking is not None:
+            t0 = time.perf_counter()
+            pairs = self._tracked(obs, key_index, gray, key_gray)
+            ms += (time.perf_counter() - t0) * 1e3
+            if pairs is not None:
+                return pairs, ms, True
+        gray, cur, detect_ms = self._keypoints(obs)
+        t0 = time.perf_counter()
+        matcher = self._matcher.matcher
+        pairs, candidates = matcher.match_candidates(cur, self._keys[key_index], gray, key_gray)
+        if self.tracking is not None:
+            tracker = PairTracker(matcher, self.tracking)
+            tracker.start(candidates, pairs.n_inliers)
+            self._trackers = {k: e for k, e in self._trackers.items() if e[1] >= self._frame - 1}
+            self._trackers[key_index] = (tracker, self._frame)
+        return pairs, ms + detect_ms + (time.perf_counter() - t0) * 1e3, False
+
+    def match(self, observation: Observation, key) -> Matches:
+        pairs, ms, tracked = self._pairs(observation, key.index)
         order = np.argsort(pairs.key_index, kind="stable")  # ids increasing
         intr = self._matcher.intrinsics
         uv = pairs.uv_px[order]
@@ -103,6 +156,7 @@ class ImageFrontEnd:
                 "n_putative": int(pairs.n_matched),
                 "n_inliers": int(pairs.n_inliers),
                 "match_ms": float(ms),
+                **({} if self.tracking is None else {"tracked": bool(tracked)}),
             },
             track_ids=None if self._tracks is None else self._tracks[key.index][ids],
         )

@@ -86,6 +86,9 @@ class ReplayOptions:
             obstacles and the metadata: what evaluation and the sweep reports read; for sweeps
             and Monte-Carlo studies). The run itself is the same. Recorded in the metadata
             under ``log`` when light. An analytic light replay renders no image.
+        image_tracking: with an image database, carry the checked pairs over from frame to
+            frame between full matches (:mod:`vortexnav.vision.tracking`, the default); False
+            matches every frame in full. No effect with ideal features.
     """
 
     params: Params = field(default_factory=Params)
@@ -103,6 +106,7 @@ class ReplayOptions:
     noise: NoiseSpec | None = None
     primary: str = "paper"
     log: str = "full"
+    image_tracking: bool = True
 
     def __post_init__(self) -> None:
         if self.vision not in VISION_MODES:
@@ -268,7 +272,12 @@ def make_navigator(db, options: ReplayOptions, world=None) -> Navigator:
             f"vision 'analytic' gives ideal features only, but the database {db.path} was "
             f"built with --features {db.frontend}: replay it with vision 'rendered'"
         )
-    frontend = IdentityFrontEnd() if db.frontend == "ideal" else ImageFrontEnd(db)
+    if db.frontend == "ideal":
+        frontend = IdentityFrontEnd()
+    else:
+        from vortexnav.vision.tracking import TrackSpec
+
+        frontend = ImageFrontEnd(db, TrackSpec() if options.image_tracking else None)
     safety = None
     if options.safety_stop:
         from vortexnav.nav.safety import SafetySpec, SafetyStop
@@ -304,9 +313,21 @@ def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
             "n_keys": str(db.n_keys),
             "frontend": db.frontend,
         }
+        | _tracking_metadata(options, db)
         | ({"actuators": repr(options.actuators)} if options.actuators else {})
         | _noise_metadata(options)
     )
+
+
+def _tracking_metadata(options: ReplayOptions, db) -> dict[str, str]:
+    """``image_tracking`` (the tracker's settings, JSON, or "off") with an image database."""
+    if db.frontend == "ideal":
+        return {}
+    if not options.image_tracking:
+        return {"image_tracking": "off"}
+    from vortexnav.vision.tracking import TrackSpec
+
+    return {"image_tracking": json.dumps(TrackSpec().to_dict(), sort_keys=True)}
 
 
 def _noise_metadata(options: ReplayOptions) -> dict[str, str]:

@@ -25,6 +25,7 @@ import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -113,19 +114,25 @@ def reproject(
 
 
 def match_precision(
-    recording: str | Path, db_path: str | Path, *, every: int = 1, matcher=None
+    recording: str | Path,
+    db_path: str | Path,
+    *,
+    every: int = 1,
+    matcher=None,
+    tracking=None,
 ) -> Precision:
     """Reproject the inliers of every ``every``-th step of an image-front-end replay (see the
     module docstring). ``matcher``: a :class:`~vortexnav.vision.MatchSpec` to match with
     instead of the database's (to compare matchers on the same poses; the steps' e then
-    differ from the logged ones, and ``e_mismatch`` counts them)."""
+    differ from the logged ones, and ``e_mismatch`` counts them). ``tracking``: a
+    :class:`~vortexnav.vision.tracking.TrackSpec` to match as a replay's front-end with
+    tracking does (:class:`~vortexnav.nav.image_frontend.ImageFrontEnd`: every step is
+    matched in order, since a tracked step depends on the ones before; ``every`` then only
+    thins the steps checked); None matches each checked step in full."""
     from vortexnav.database.store import load_database
     from vortexnav.errors import DatabaseError
-    from vortexnav.io.reader import Recording, decode_jpeg
+    from vortexnav.io.reader import Recording
     from vortexnav.sim.simulator import Simulator
-    from vortexnav.vision.features import DetectorSpec, Keypoints
-    from vortexnav.vision.frontend import ImageMatcher, Intrinsics
-    from vortexnav.vision.match import MatchSpec
     from vortexnav.world.files import parse_scenario, parse_world
 
     db = load_database(db_path)
@@ -136,59 +143,74 @@ def match_precision(
     world = parse_world(meta["world"], meta.get("scenario_file", "world"))
     scn = parse_scenario(meta["scenario"], meta["scenario_file"], world=world)
     df = rec.control_frame()
-    vision = db.vision or {}
-    matcher = ImageMatcher(
-        Intrinsics.from_dict(db.camera),
-        DetectorSpec(**vision.get("detector", {})),
-        matcher if matcher is not None else MatchSpec(**vision.get("matcher", {})),
-    )
+    frontend = _frontend(db, matcher, tracking)
+    every = max(1, int(every))
+    stride = 1 if tracking is not None else every
     cam = world.camera
-    K = cam.K
     key_views: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = {}
-    key_images: dict[int, np.ndarray] = {}
     errors: list[np.ndarray] = []
     occluded = skipped = mismatch = steps = 0
     with Simulator(world) as teach_sim, Simulator(world, scn.obstacles) as sim:
-        for row in df.iloc[:: max(1, int(every))].itertuples():
+        for i, row in enumerate(df.iloc[::stride].itertuples()):
             k = int(row.key_index)
+            sim.reset(float(row.x), float(row.y), float(row.theta), float(row.phi))
+            rgb, _ = sim.capture()
+            m = frontend.match(SimpleNamespace(image=rgb), db.keys[k])
+            if (i * stride) % every:
+                continue
             if k not in key_views:
                 x, y, th = db.keys[k].pose
                 teach_sim.reset(x, y, th, 0.0)
                 key_views[k] = (teach_sim.depth_image(), teach_sim.camera_pose_world())
-            sim.reset(float(row.x), float(row.y), float(row.theta), float(row.phi))
-            rgb, _ = sim.capture()
-            key = db.keys[k]
-            if k not in key_images:
-                key_images[k] = decode_jpeg(db.key_image_bytes(k), source=f"key image {k}")
-            m = matcher.match_image(rgb, Keypoints(key.uv_px, key.descriptors), key_images[k])
             steps += 1
-            if abs(m.error.e_px - float(row.e_px)) > 1e-6 or m.error.n_matched != row.n_matched:
+            e = m.error()
+            if abs(e.e_px - float(row.e_px)) > 1e-6 or e.n_matched != row.n_matched:
                 mismatch += 1
-            if m.error.n_matched == 0:
+            if e.n_matched == 0:
                 continue
             key_depth, key_pose = key_views[k]
             proj, zc, valid = reproject(
-                m.pairs.key_uv_px, key_depth, key_pose, sim.camera_pose_world(), K, cam.far
+                m.key_uv_px, key_depth, key_pose, sim.camera_pose_world(), cam.K, cam.far
             )
             skipped += int(np.sum(~valid))
-            inside = (
-                valid
-                & (proj[:, 0] >= 0)
-                & (proj[:, 0] <= cam.width - 1)
-                & (proj[:, 1] >= 0)
-                & (proj[:, 1] <= cam.height - 1)
-            )
-            cur_depth = sim.depth_image()
-            idx = np.flatnonzero(inside)
-            r = np.round(proj[idx, 1]).astype(int)
-            c = np.round(proj[idx, 0]).astype(int)
-            hidden = cur_depth[r, c] < zc[idx] - (0.05 * zc[idx] + 0.1)
-            occluded += int(hidden.sum())
-            good = idx[~hidden]
-            errors.append(np.hypot(*(m.pairs.uv_px[good] - proj[good]).T))
-            outside = valid & ~inside  # a reprojection outside the image is a wrong match
-            errors.append(np.full(int(outside.sum()), np.inf))
+            errs, hidden = _errors(m.uv_px, proj, zc, valid, sim.depth_image(), cam)
+            occluded += hidden
+            errors.append(errs)
     errs = np.concatenate(errors) if errors else np.zeros(0)
     if mismatch:
         log.warning("%s: %d of %d steps re-matched to a different e", recording, mismatch, steps)
     return Precision(errs, steps, occluded, skipped, mismatch)
+
+
+def _frontend(db, matcher, tracking):
+    """The image front-end of a replay of ``db``, its matcher settings replaced by
+    ``matcher`` (a MatchSpec) when given."""
+    import dataclasses
+
+    from vortexnav.nav.image_frontend import ImageFrontEnd
+
+    if matcher is not None:
+        vision = dict(db.vision or {})
+        vision["matcher"] = matcher.to_dict()
+        db = dataclasses.replace(db, vision=vision)
+    return ImageFrontEnd(db, tracking)
+
+
+def _errors(uv_px, proj, zc, valid, cur_depth, cam) -> tuple[np.ndarray, int]:
+    """(errors (k,) [px] of the visible reprojections, inf for one outside the image: a wrong
+    match; the number hidden behind a nearer surface)."""
+    inside = (
+        valid
+        & (proj[:, 0] >= 0)
+        & (proj[:, 0] <= cam.width - 1)
+        & (proj[:, 1] >= 0)
+        & (proj[:, 1] <= cam.height - 1)
+    )
+    idx = np.flatnonzero(inside)
+    r = np.round(proj[idx, 1]).astype(int)
+    c = np.round(proj[idx, 0]).astype(int)
+    hidden = cur_depth[r, c] < zc[idx] - (0.05 * zc[idx] + 0.1)
+    good = idx[~hidden]
+    outside = valid & ~inside  # a reprojection outside the image is a wrong match
+    errs = np.concatenate([np.hypot(*(uv_px[good] - proj[good]).T), np.full(outside.sum(), np.inf)])
+    return errs, int(hidden.sum())

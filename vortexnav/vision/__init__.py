@@ -10,11 +10,13 @@ from vortexnav.vision.features import (
     Keypoints,
 )
 from vortexnav.vision.frontend import ImageMatch, ImageMatcher, Intrinsics
-from vortexnav.vision.match import Matcher, MatchSpec, PairMatches
+from vortexnav.vision.match import Candidates, Matcher, MatchSpec, PairMatches
+from vortexnav.vision.tracking import PairTracker, TrackSpec
 
 __all__ = [
     "FRONTENDS",
     "IMAGE_FRONTENDS",
+    "Candidates",
     "Detector",
     "DetectorSpec",
     "ImageMatch",
@@ -24,4 +26,6 @@ __all__ = [
     "MatchSpec",
     "Matcher",
     "PairMatches",
+    "PairTracker",
+    "TrackSpec",
 ]

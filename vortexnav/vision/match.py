@@ -143,10 +143,32 @@ class PairMatches:
     key_index: np.ndarray
     n_matched: int
     cur_index: np.ndarray | None = None
+    raw_uv_px: np.ndarray | None = None
+    """(k, 2) the points in the recorded image of a distorted camera (None: ``uv_px``)"""
 
     @property
     def n_inliers(self) -> int:
         return len(self.uv_px)
+
+    @property
+    def image_uv_px(self) -> np.ndarray:
+        """(k, 2) the current points in the recorded image [px] (where patches are read)."""
+        return self.uv_px if self.raw_uv_px is None else self.raw_uv_px
+
+
+@dataclass(frozen=True, eq=False)
+class Candidates:
+    """The pairs of a geometric check, refined or not: raw_px (m, 2) positions in the current
+    recorded image [px], key_index (m,), cur_index (m,) keypoint indices."""
+
+    raw_px: np.ndarray
+    key_index: np.ndarray
+    cur_index: np.ndarray
+
+    @classmethod
+    def empty(cls) -> Candidates:
+        none = np.zeros(0, dtype=np.int64)
+        return cls(np.zeros((0, 2), dtype=np.float64), none, none.copy())
 
 
 def _norm(descriptors: np.ndarray) -> int:
@@ -196,12 +218,40 @@ class Matcher:
     ) -> PairMatches:
         """Checked pairs between the current image's and the key image's keypoints; refined
         when both (H, W) uint8 grayscale images are given and ``refine_px`` > 0."""
-        import cv2
+        return self.match_candidates(cur, key, cur_gray, key_gray)[0]
 
+    def match_candidates(
+        self,
+        cur: Keypoints,
+        key: Keypoints,
+        cur_gray: np.ndarray | None = None,
+        key_gray: np.ndarray | None = None,
+    ) -> tuple[PairMatches, Candidates]:
+        """:meth:`match`, and the candidates behind its pairs: every pair of the first
+        geometric check, at its refined position where the refinement kept it (what
+        :class:`vortexnav.vision.tracking.PairTracker` carries to the next frame)."""
         i_cur, i_key = self.descriptor_matches(cur, key)
         n = len(i_cur)
-        if n < MIN_GEOMETRIC:
-            return _empty(n)
+        keep = self._geometric(cur, key, i_cur, i_key) if n >= MIN_GEOMETRIC else None
+        if keep is None:
+            return _empty(n), Candidates.empty()
+        ik, ic = i_key[keep], i_cur[keep]
+        ra = np.asarray(cur.image_uv_px, dtype=np.float64)[ic]
+        if self.spec.refine_px and cur_gray is not None and key_gray is not None and len(ik):
+            a, raw, ok = self.refine_mask(ra, key, ik, cur_gray, key_gray)
+            b = np.asarray(key.uv_px, dtype=np.float64)[ik[ok]]
+            pairs = PairMatches(a[ok], b, ik[ok], n, ic[ok], None if raw is a else raw[ok])
+            return pairs, Candidates(np.where(ok[:, None], raw, ra), ik, ic)
+        a = np.asarray(cur.uv_px, dtype=np.float64)[ic]
+        b = np.asarray(key.uv_px, dtype=np.float64)[ik]
+        pairs = PairMatches(a, b, ik, n, ic, None if cur.raw_uv_px is None else ra)
+        return pairs, Candidates(ra, ik, ic)
+
+    def _geometric(self, cur: Keypoints, key: Keypoints, i_cur, i_key) -> np.ndarray | None:
+        """kept (m,) bool of the descriptor matches: the inliers of the fundamental matrix
+        (None: no model)."""
+        import cv2
+
         a = np.asarray(cur.uv_px, dtype=np.float64)[i_cur]
         b = np.asarray(key.uv_px, dtype=np.float64)[i_key]
         mask = None
@@ -219,30 +269,24 @@ class Matcher:
                 )
             except cv2.error:  # degenerate sets have no model
                 mask = None
-        if mask is None:
-            return _empty(n)
-        keep = mask.ravel().astype(bool)
-        a, b, ik, ic = a[keep], b[keep], i_key[keep], i_cur[keep]
-        if self.spec.refine_px and cur_gray is not None and key_gray is not None and len(a):
-            a, ok = self._refine_points(a, b, cur, key, ic, ik, cur_gray, key_gray)
-            a, b, ik, ic = a[ok], b[ok], ik[ok], ic[ok]
-            if self.spec.recheck_px and len(a) >= MIN_RECHECK:
-                ok = self._recheck(a, b)
-                a, b, ik, ic = a[ok], b[ok], ik[ok], ic[ok]
-        return PairMatches(a, b, ik, n, ic)
+        return None if mask is None else mask.ravel().astype(bool)
 
-    def _refine_points(self, a, b, cur: Keypoints, key: Keypoints, i_cur, i_key, cur_gray,
-                       key_gray):  # fmt: skip
-        """:meth:`_refine` of the image points ``a`` (current) and ``b`` (key), at their raw
-        positions when the keypoints have them; the refined points undistorted."""
-        if cur.raw_uv_px is None and key.raw_uv_px is None:
-            return self._refine(a, b, cur_gray, key_gray)
-        ra = np.asarray(cur.image_uv_px, dtype=np.float64)[i_cur]
+    def refine_mask(self, raw_px, key: Keypoints, i_key, cur_gray, key_gray):
+        """Refine current points against the key image's patches and check them: ``raw_px``
+        (n, 2) first guesses [px] in the current recorded image of the key keypoints
+        ``i_key`` (n,). Returns (image points (n, 2), refined raw positions (n, 2: the same
+        array without distortion), kept (n,) bool by :meth:`_refine` and the second geometric
+        check)."""
         rb = np.asarray(key.image_uv_px, dtype=np.float64)[i_key]
-        refined, ok = self._refine(ra, rb, cur_gray, key_gray)
-        if self.camera is not None:
-            refined = self.camera.undistort_px(refined)
-        return refined, ok & np.isfinite(refined).all(1)
+        raw, ok = self._refine(np.asarray(raw_px, np.float64), rb, cur_gray, key_gray)
+        distorted = self.camera is not None and self.camera.distorted
+        a = self.camera.undistort_px(raw) if distorted else raw
+        if distorted:
+            ok &= np.isfinite(a).all(1)
+        if self.spec.recheck_px and ok.sum() >= MIN_RECHECK:
+            b = np.asarray(key.uv_px, dtype=np.float64)[i_key]
+            ok[ok] = self._recheck(a[ok], b[ok])
+        return a, raw, ok
 
     def _recheck(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """kept (n,) bool: the refined pairs within ``recheck_px`` of the epipolar lines of a

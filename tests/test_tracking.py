@@ -1,0 +1,130 @@
+"""Frame-to-frame tracking of the image front-end's pairs (vortexnav.vision.tracking)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from vortexnav.errors import ParameterError
+from vortexnav.vision.features import DetectorSpec
+from vortexnav.vision.frontend import ImageMatcher, Intrinsics
+from vortexnav.vision.tracking import PairTracker, TrackSpec
+from vortexnav.world.textures import poster_texture
+
+INTR = Intrinsics(fx=134.3, fy=134.3, cx=159.5, cy=119.5, width=320, height=240)
+
+
+def _scene(seed: int = 1) -> np.ndarray:
+    """A 240 x 320 grayscale picture of three generated textures side by side on grey."""
+    img = np.full((240, 320, 3), 128, np.uint8)
+    for i in range(3):
+        tex = cv2.resize(poster_texture((seed, i), 128, 24), (96, 96), interpolation=cv2.INTER_AREA)
+        img[60:156, 10 + 104 * i : 106 + 104 * i] = tex
+    return cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+
+
+def _shifted(img: np.ndarray, dx: float, dy: float) -> np.ndarray:
+    m = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]])
+    return cv2.warpAffine(img, m, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
+
+
+def _start(key_gray, first_gray, spec=None, kind="orb"):
+    fe = ImageMatcher(INTR, DetectorSpec(kind))
+    key = fe.keypoints(key_gray)
+    pairs, cand = fe.matcher.match_candidates(fe.keypoints(first_gray), key, first_gray, key_gray)
+    tracker = PairTracker(fe.matcher, spec)
+    tracker.start(cand, pairs.n_inliers)
+    return fe, key, pairs, tracker
+
+
+@pytest.mark.parametrize("kind", ["orb", "sift"])
+def test_tracked_pairs_follow_a_known_motion(kind: str) -> None:
+    """A picture drifting by (1.3, 0.4) px a frame: every tracked frame's pairs are displaced
+    from their key points by the frame's shift (95 % within 0.5 px, refined against the key
+    image, so the error does not grow with the frames), as many as a full match keeps."""
+    key_gray = _scene()
+    frames = [_shifted(key_gray, 1.3 * t, 0.4 * t) for t in range(1, 10)]
+    _, key, pairs, tracker = _start(key_gray, frames[0], TrackSpec(max_frames=20), kind)
+    assert pairs.n_inliers >= 20
+    for t, (prev, cur) in enumerate(itertools.pairwise(frames), start=2):
+        p = tracker.track(prev, cur, key, key_gray)
+        assert p is not None, f"tracking gave up at frame {t}"
+        d = p.uv_px - p.key_uv_px
+        err = np.hypot(d[:, 0] - 1.3 * t, d[:, 1] - 0.4 * t)
+        assert np.mean(err < 0.5) >= 0.95, (t, np.median(err))
+        assert p.n_inliers >= 0.8 * pairs.n_inliers
+        assert p.cur_index is not None and len(p.cur_index) == p.n_inliers
+
+
+def test_tracking_gives_up_when_it_must() -> None:
+    """After max_frames frames, on an unrelated picture, and once reset, track() returns None
+    (a full match is due); a tracker never started tracks nothing."""
+    key_gray = _scene()
+    f1, f2, f3 = (_shifted(key_gray, s, 0.0) for s in (1.0, 2.0, 3.0))
+    fe, key, _, tracker = _start(key_gray, f1, TrackSpec(max_frames=1))
+    assert tracker.track(f1, f2, key, key_gray) is not None
+    assert tracker.track(f2, f3, key, key_gray) is None  # age 1 = max_frames
+    fe, key, _, tracker = _start(key_gray, f1)
+    noise = np.random.default_rng(5).integers(0, 256, key_gray.shape, dtype=np.uint8)
+    assert tracker.track(f1, cv2.GaussianBlur(noise, (0, 0), 1.5), key, key_gray) is None
+    fe, key, _, tracker = _start(key_gray, f1)
+    tracker.reset()
+    assert tracker.track(f1, f2, key, key_gray) is None
+    assert PairTracker(fe.matcher).track(f1, f2, key, key_gray) is None
+
+
+def test_track_spec_validation() -> None:
+    assert TrackSpec().enabled and not TrackSpec(max_frames=0).enabled
+    for bad in ({"max_frames": -1}, {"min_fraction": 1.5}, {"min_fraction": True},
+                {"win_px": 1}, {"levels": 9}, {"min_pairs": 0}):  # fmt: skip
+        with pytest.raises(ParameterError):
+            TrackSpec(**bad)
+    assert TrackSpec(**TrackSpec().to_dict()) == TrackSpec()
+
+
+def test_full_match_unchanged_by_candidates() -> None:
+    """match() is match_candidates()'s pairs; the candidates hold every pair of the first
+    geometric check, at the refined point where the refinement kept it."""
+    key_gray = _scene()
+    cur_gray = _shifted(key_gray, 4.0, 1.0)
+    fe = ImageMatcher(INTR)
+    key, cur = fe.keypoints(key_gray), fe.keypoints(cur_gray)
+    a = fe.matcher.match(cur, key, cur_gray, key_gray)
+    b, cand = fe.matcher.match_candidates(cur, key, cur_gray, key_gray)
+    assert np.array_equal(a.uv_px, b.uv_px) and np.array_equal(a.key_index, b.key_index)
+    assert len(cand.raw_px) >= b.n_inliers
+    pos = {int(k): tuple(cand.raw_px[i]) for i, k in enumerate(cand.key_index)}
+    assert all(pos[int(k)] == tuple(b.uv_px[i]) for i, k in enumerate(b.key_index))
+
+
+def test_replay_with_tracking_is_what_its_precision_check_sees(orb_db, small_teach, tmp_path):
+    """A short closed-loop replay of the small textured world with tracking (the default):
+    most frames are tracked; matching the logged poses again in order, as the replay did,
+    gives every step's e exactly (the tracker is deterministic and depends on nothing but the
+    images), and >= 95 % of the inliers lie within 2 px of the ground-truth reprojection.
+    With --no-image-tracking no frame is tracked and the metadata says so."""
+    from vortexnav.io.reader import Recording
+    from vortexnav.pipeline.replay import ReplayOptions, replay
+    from vortexnav.studies.precision import match_precision
+    scn = tmp_path / "small.toml"
+    world = (small_teach.parent / "small.toml").as_posix()
+    scn.write_text(f'name = "small"\ndescription = "no obstacle"\nworld = "{world}"\n')
+    opts = ReplayOptions(max_time_s=4.0)
+    replay(orb_db.path, scn, tmp_path / "t.mcap", options=opts, progress=False)
+    rec = Recording.open(tmp_path / "t.mcap")
+    df = rec.control_frame()
+    assert df["tracked"].mean() >= 0.5 and df["n_inliers"].median() >= 10
+    assert json.loads(rec.metadata["vortexnav"]["image_tracking"]) == TrackSpec().to_dict()
+    prec = match_precision(tmp_path / "t.mcap", orb_db.path, every=2, tracking=TrackSpec())
+    assert prec.e_mismatch == 0 and prec.steps == (len(df) + 1) // 2
+    assert prec.within(2.0) >= 0.95, prec.to_dict()
+    opts = ReplayOptions(max_time_s=1.0, image_tracking=False)
+    replay(orb_db.path, scn, tmp_path / "f.mcap", options=opts, progress=False)
+    rec = Recording.open(tmp_path / "f.mcap")
+    assert "tracked" not in rec.control_frame().columns
+    assert rec.metadata["vortexnav"]["image_tracking"] == "off"
