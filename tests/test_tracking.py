@@ -111,6 +111,7 @@ def test_replay_with_tracking_is_what_its_precision_check_sees(orb_db, small_tea
     from vortexnav.io.reader import Recording
     from vortexnav.pipeline.replay import ReplayOptions, replay
     from vortexnav.studies.precision import match_precision
+
     scn = tmp_path / "small.toml"
     world = (small_teach.parent / "small.toml").as_posix()
     scn.write_text(f'name = "small"\ndescription = "no obstacle"\nworld = "{world}"\n')
