@@ -200,7 +200,90 @@ def const(*parts):
     return lambda e: parts
 
 
+MOVING = WORLD.parent.parent / "scenarios" / "moving" / "crossing.toml"
+
+
+def moving_replay(name: str, old: str, new: str):
+    """``replay`` in the shipped crossing scenario with ``old`` replaced by ``new`` in its text
+    (written as ``name`` beside the corpus' world)."""
+
+    def build(e):
+        text = MOVING.read_text().replace("../../worlds/paper.toml", "world.toml")
+        assert old in text, old
+        (e["root"] / name).write_text(text.replace(old, new, 1))
+        args = replay_db(lambda e: e["db"])(e)
+        args[args.index("--scenario") + 1] = e["root"] / name
+        return args
+
+    return build
+
+
+def _moving_case(label: str, old: str, new: str, field: str) -> Case:
+    name = "moving-" + "".join(c if c.isalnum() else "-" for c in label) + ".toml"
+    return Case(f"moving scenario: {label}", moving_replay(name, old, new), const(name, field))
+
+
+MOVING_CASES = [
+    _moving_case("unknown motion key", "speed_mps = 1", "speed = 1", "obstacles[0].speed"),
+    _moving_case("negative speed", "speed_mps = 1", "speed_mps = -1", "obstacles[0].speed_mps"),
+    _moving_case("zero speed", "speed_mps = 1", "speed_mps = 0", "obstacles[0].speed_mps"),
+    _moving_case("NaN speed", "speed_mps = 1", "speed_mps = nan", "obstacles[0].speed_mps"),
+    _moving_case("speed as text", "speed_mps = 1", 'speed_mps = "1"', "obstacles[0].speed_mps"),
+    _moving_case(
+        "one speed per leg, too many",
+        "speed_mps = 1",
+        "speed_mps = [1.0, 2.0]",
+        "obstacles[0].speed_mps",
+    ),
+    _moving_case(
+        "inf in a per-leg speed", "speed_mps = 1", "speed_mps = [inf]", "obstacles[0].speed_mps[0]"
+    ),
+    _moving_case(
+        "waypoint with NaN", "waypoints = [[", "waypoints = [[nan, 0.0], [", "waypoints[0][0]"
+    ),
+    _moving_case("waypoints empty", "waypoints = [[7.433, 7.278]]", "waypoints = []", "waypoints"),
+    _moving_case("unknown end", "speed_mps = 1", 'speed_mps = 1\nend = "bounce"', "end"),
+    _moving_case(
+        "velocity beside waypoints",
+        "speed_mps = 1",
+        "speed_mps = 1\nvelocity_mps = [1.0, 0.0]",
+        "obstacles[0].waypoints",
+    ),
+    _moving_case(
+        "velocity of 3 numbers",
+        "waypoints = [[7.433, 7.278]]\nspeed_mps = 1",
+        "velocity_mps = [1.0, 0.0, 0.0]",
+        "obstacles[0].velocity_mps",
+    ),
+    _moving_case(
+        "infinite velocity",
+        "waypoints = [[7.433, 7.278]]\nspeed_mps = 1",
+        "velocity_mps = [inf, 0.0]",
+        "obstacles[0].velocity_mps[0]",
+    ),
+    _moving_case(
+        "negative trigger distance",
+        "trigger_distance_m = 10.43",
+        "trigger_distance_m = -1.0",
+        "obstacles[0].trigger_distance_m",
+    ),
+    _moving_case(
+        "trigger distance as text",
+        "trigger_distance_m = 10.43",
+        'trigger_distance_m = "near"',
+        "obstacles[0].trigger_distance_m",
+    ),
+    _moving_case(
+        "trigger without a motion",
+        "waypoints = [[7.433, 7.278]]\nspeed_mps = 1\n",
+        "",
+        "obstacles[0].trigger_distance_m",
+    ),
+]
+
+
 CASES: list[Case] = [
+    *MOVING_CASES,
     # --- bags: calibration
     Case(
         "bag camera_info K all zeros",

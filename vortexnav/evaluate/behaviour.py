@@ -13,6 +13,9 @@ in pybullet's 3-D cast may miss in ours). An obstacle is *detected* at the first
 step with any in-grid hit of its own, and *activates* H on the steps attributed to it with
 H > ``h_threshold``.
 
+Moving obstacles are cast where the recording's ``/obstacles`` has them at each step (the
+``shifts`` of :func:`analyse_run`); ``s_of_obstacle`` is then where they stood at the start.
+
 The evaluation does not re-run the simulator: it recomputes geometry only. pybullet's rays hit
 the boxes' 3-D faces at the scan height, ours hit their footprints: the same for upright boxes.
 """
@@ -66,19 +69,30 @@ class SensorGeometry:
 
 
 def grid_hits(
-    x: np.ndarray, y: np.ndarray, theta: np.ndarray, boxes: Sequence[Box], sensor: SensorGeometry
+    x: np.ndarray,
+    y: np.ndarray,
+    theta: np.ndarray,
+    boxes: Sequence[Box],
+    sensor: SensorGeometry,
+    shifts: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(n_steps, n_boxes) number of scanner hits of each box that fall inside the grid."""
+    """(n_steps, n_boxes) number of scanner hits of each box that fall inside the grid;
+    ``shifts`` (n_steps, n_boxes, 2) [m]: where moving boxes are at each step, as the offset
+    of their centre from the scenario's (None: every box where the scenario puts it)."""
     out = np.zeros((len(x), len(boxes)), dtype=int)
     if not boxes:
         return out
-    polys = [b.corners for b in boxes]
+    built = [b.corners for b in boxes]
     reach = sensor.range_m + abs(sensor.mount_forward)
-    centres = np.array([p.mean(axis=0) for p in polys])
-    radii = np.array([np.hypot(*(p - p.mean(axis=0)).T).max() for p in polys])
+    centres0 = np.array([p.mean(axis=0) for p in built])
+    radii = np.array([np.hypot(*(p - p.mean(axis=0)).T).max() for p in built])
     for i, (xi, yi, ti) in enumerate(zip(x, y, theta, strict=True)):
         if not (math.isfinite(xi) and math.isfinite(yi) and math.isfinite(ti)):
             continue
+        polys, centres = built, centres0
+        if shifts is not None:
+            polys = [p + d for p, d in zip(built, shifts[i], strict=True)]
+            centres = centres0 + shifts[i]
         near = np.hypot(centres[:, 0] - xi, centres[:, 1] - yi) <= reach + radii
         if not near.any():
             continue
@@ -123,6 +137,7 @@ def _nearest_fallback(
     y: np.ndarray,
     boxes: Sequence[Box],
     sensor: SensorGeometry,
+    shifts: np.ndarray | None = None,
 ) -> np.ndarray:
     """An active step whose grid our rays leave empty (a ray grazing a corner that pybullet's
     3-D ray caught) goes to the nearest box within the scanner's reach, if any."""
@@ -132,7 +147,11 @@ def _nearest_fallback(
         return out
     reach = sensor.range_m + abs(sensor.mount_forward)
     for i in todo:
-        d = [float(np.hypot(*(b.corners - (x[i], y[i])).T).min()) for b in boxes]
+        off = np.zeros((len(boxes), 2)) if shifts is None else shifts[i]
+        d = [
+            float(np.hypot(*(b.corners + o - (x[i], y[i])).T).min())
+            for b, o in zip(boxes, off, strict=True)
+        ]
         k = int(np.argmin(d))
         if d[k] <= reach + 0.1:
             out[i] = k
@@ -180,8 +199,11 @@ def analyse_run(
     taught_xy: np.ndarray | None = None,
     sensor: SensorGeometry | None = None,
     h_threshold: float = 0.01,
+    shifts: np.ndarray | None = None,
 ) -> RunBehaviour:
-    """The :class:`RunBehaviour` of one replay (``obstacles``: Obstacle objects or :class:`Box`)."""
+    """The :class:`RunBehaviour` of one replay (``obstacles``: Obstacle objects or :class:`Box`;
+    ``shifts`` (n_steps, n_boxes, 2) [m]: the moving ones' offsets from their scenario centres
+    at each step, read from the recording's ``/obstacles``, or None: none moves)."""
     for col in ("x", "y", "theta", "H"):
         if col not in control.columns:
             raise EvaluationError(f"control table lacks column {col!r}")
@@ -190,10 +212,10 @@ def analyse_run(
     names = tuple(b.name for b in boxes)
     x, y, th = (control[c].to_numpy(float) for c in ("x", "y", "theta"))
     h = control["H"].to_numpy(float)
-    hits = grid_hits(x, y, th, boxes, sensor)
+    hits = grid_hits(x, y, th, boxes, sensor, shifts)
     owner = attribute(hits, sensor.K)
     active = h > h_threshold
-    owner = _nearest_fallback(owner, active, x, y, boxes, sensor)
+    owner = _nearest_fallback(owner, active, x, y, boxes, sensor, shifts)
     detected = {
         n: int(np.flatnonzero(hits[:, k])[0]) for k, n in enumerate(names) if hits[:, k].any()
     }
@@ -203,13 +225,14 @@ def analyse_run(
         s, _ = polyline_project(np.array([b.corners.mean(axis=0) for b in boxes]), taught_xy)
         s_obs = {n: float(v) for n, v in zip(names, s, strict=True)}
     side: dict[str, str] = {}
-    for b in boxes:
-        c = b.corners.mean(axis=0)
-        d = np.hypot(x - c[0], y - c[1])
+    for k, b in enumerate(boxes):
+        c = b.corners.mean(axis=0) + (0.0 if shifts is None else shifts[:, k])  # (2,) or (n, 2)
+        c = np.broadcast_to(c, (len(x), 2))
+        d = np.hypot(x - c[:, 0], y - c[:, 1])
         if not np.isfinite(d).any():
             continue
         i = int(np.nanargmin(d))
-        cross = math.cos(th[i]) * (c[1] - y[i]) - math.sin(th[i]) * (c[0] - x[i])
+        cross = math.cos(th[i]) * (c[i, 1] - y[i]) - math.sin(th[i]) * (c[i, 0] - x[i])
         side[b.name] = "left" if cross > 0 else "right"
     return RunBehaviour(
         names=names,

@@ -49,6 +49,8 @@ __all__ = [
     "evaluate",
     "load_run",
     "metrics_of",
+    "obstacle_shifts",
+    "obstacle_tracks",
     "read_stages",
     "run_metrics",
     "sensor_of",
@@ -139,14 +141,52 @@ def sensor_of(run: LoadedRun) -> SensorGeometry:
     )
 
 
+def obstacle_tracks(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Where each obstacle of a replay was, from its ``/obstacles``: name -> (t_ns (n,) int64,
+    centres (n, 2) [m], velocities (n, 2) [m/s]), one row per message (every step when an
+    obstacle moves, once a second otherwise)."""
+    from vortexnav.io.messages import decode_scene
+    from vortexnav.io.reader import Recording
+
+    rows: dict[str, list] = {}
+    for _, t, msg in Recording.open(path).messages(["/obstacles"]):
+        for name, state in decode_scene(msg).items():
+            rows.setdefault(name, []).append((t, *state))
+    out = {}
+    for name, r in rows.items():
+        a = np.array([row[1:] for row in r], dtype=float).reshape(-1, 4)
+        out[name] = (np.array([row[0] for row in r], dtype=np.int64), a[:, :2], a[:, 2:])
+    return out
+
+
+def obstacle_shifts(run: LoadedRun) -> np.ndarray | None:
+    """(n_steps, n_obstacles, 2) [m]: each obstacle's offset from its scenario centre at each
+    ``/control`` step (the last ``/obstacles`` at or before it), or None when none moves."""
+    obstacles = run.scenario.obstacles
+    if not any(getattr(o, "moving", False) for o in obstacles):
+        return None
+    tracks = obstacle_tracks(run.path)
+    t = run.control["t_ns"].to_numpy(np.int64)
+    out = np.zeros((len(t), len(obstacles), 2))
+    for k, ob in enumerate(obstacles):
+        if ob.name not in tracks:
+            raise RecordingError(f"{run.path}: /obstacles has no {ob.name!r}")
+        times, xy, _ = tracks[ob.name]
+        i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)
+        out[:, k] = xy[i] - np.asarray(ob.center)
+    return out
+
+
 def behaviour_of(run: LoadedRun, h_threshold: float = 0.01) -> RunBehaviour:
-    """What the run did around each of its obstacles (see :mod:`vortexnav.evaluate.behaviour`)."""
+    """What the run did around each of its obstacles (see :mod:`vortexnav.evaluate.behaviour`);
+    moving ones where the recording has them at each step."""
     return analyse_run(
         run.control,
         run.scenario.obstacles,
         taught_xy=run.scenario.world.path.points,
         sensor=sensor_of(run),
         h_threshold=h_threshold,
+        shifts=obstacle_shifts(run),
     )
 
 

@@ -61,6 +61,7 @@ __all__ = [
     "control_schema",
     "control_values",
     "decode_grid",
+    "decode_scene",
     "default_schema_name",
     "frame_transforms",
     "grid",
@@ -526,21 +527,25 @@ def scene_update(
 ) -> SceneUpdate:
     """foxglove.SceneUpdate with one entity per box, standing on the ground (z = size_z / 2).
 
-    Each box is (name, center_xy (2,), size (3,), yaw_rad[, color_rgb (3,) in 0..1]); the entity
-    id is the name (so re-publishing replaces, never duplicates). With ``labels`` each entity also
-    carries its name as a billboard text above the box.
+    Each box is (name, center_xy (2,), size (3,), yaw_rad[, color_rgb (3,) in 0..1[, metadata]]);
+    the entity id is the name (so re-publishing replaces, never duplicates). The entity's
+    metadata holds ``name`` and then the box's own ``metadata`` mapping (str -> str; a moving
+    obstacle's velocity ``vx``, ``vy`` [m/s]). With ``labels`` each entity also carries its name
+    as a billboard text above the box.
     """
     ts = timestamp(t_ns)
     out = SceneUpdate()
     seen: set[str] = set()
     for k, box in enumerate(boxes):
         box = tuple(box)
-        if len(box) not in (4, 5):
+        if len(box) not in (4, 5, 6):
             raise ValueError(
-                f"box {k} must be (name, center_xy, size, yaw_rad[, color_rgb]), got {box!r}"
+                f"box {k} must be (name, center_xy, size, yaw_rad[, color_rgb[, metadata]]), "
+                f"got {box!r}"
             )
         name, center, size, yaw = (str(box[0]), *box[1:4])
-        color = box[4] if len(box) == 5 and box[4] is not None else (0.6, 0.6, 0.6)
+        color = box[4] if len(box) >= 5 and box[4] is not None else (0.6, 0.6, 0.6)
+        extra = dict(box[5]) if len(box) == 6 else {}
         if name in seen:
             raise ValueError(f"two boxes are named {name!r}: entity ids must be unique")
         seen.add(name)
@@ -557,7 +562,10 @@ def scene_update(
             frame_id=frame_id,
             id=name,
             frame_locked=False,
-            metadata=[KeyValuePair(key="name", value=name)],
+            metadata=[
+                KeyValuePair(key="name", value=name),
+                *(KeyValuePair(key=str(a), value=str(b)) for a, b in extra.items()),
+            ],
             cubes=[
                 CubePrimitive(
                     pose=Pose(
@@ -584,6 +592,20 @@ def scene_update(
                 )
             )
         out.entities.append(entity)
+    return out
+
+
+def decode_scene(msg: SceneUpdate) -> dict[str, tuple[float, float, float, float]]:
+    """Inverse of :func:`scene_update` for what evaluation needs: entity id -> (x, y, vx, vy),
+    the box's centre [m] and its velocity [m/s] from the entity's ``vx``, ``vy`` metadata (0
+    for a box without them: a static obstacle)."""
+    out = {}
+    for e in msg.entities:
+        if not e.cubes:
+            continue
+        meta = {kv.key: kv.value for kv in e.metadata}
+        pos = e.cubes[0].pose.position
+        out[e.id] = (pos.x, pos.y, float(meta.get("vx", 0.0)), float(meta.get("vy", 0.0)))
     return out
 
 

@@ -1,8 +1,9 @@
 """The run logger: what one run writes, to every sink, at every step.
 
 :class:`RunLogger` owns the ``/control`` record (its fields and their order), the per-step
-``/grid`` and ``/vortex``, the throttled topics (``/obstacles`` once a second, ``/key_image``
-once a second and at every switch), the sensor topics and the metadata record. A sink is
+``/grid`` and ``/vortex``, the throttled topics (``/obstacles`` once a second, or at every step
+with the velocities when an obstacle moves; ``/key_image`` once a second and at every switch),
+the sensor topics and the metadata record. A sink is
 anything with the writing methods of :class:`vortexnav.io.writer.Recorder` that the logger
 uses (:class:`Sink`): the MCAP recorder, or a live viewer beside it.
 """
@@ -15,7 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from vortexnav.io import topics
-from vortexnav.nav.types import Applied, NavOutput, Observation
+from vortexnav.nav.types import Applied, NavOutput, Observation, ObstacleState
 
 CLEARANCE_LOG_CAP_M = 1e3  # /control min_clearance never exceeds this (JSON-safe)
 
@@ -91,6 +92,13 @@ def control_record(step: int, obs: Observation, out: NavOutput, applied: Applied
     }
     record.update(out.extra)
     return record
+
+
+def moving_boxes(states: Sequence[ObstacleState]) -> list[tuple]:
+    """The ``/obstacles`` boxes of obstacles ``states`` at one instant: (name, center_xy, size,
+    yaw, color, metadata), the metadata holding the velocity as ``vx``, ``vy`` [m/s] (repr of
+    the float, so it reads back exactly)."""
+    return [(*st.box(), {"vx": repr(float(st.vx)), "vy": repr(float(st.vy))}) for st in states]
 
 
 class RunLogger:
@@ -183,11 +191,14 @@ class RunLogger:
         t, av = obs.t_ns, out.avoidance
         record = control_record(step, obs, out, applied)
         tick = step % self.every == 0
+        boxes = self.boxes
+        if obs.obstacles is not None:  # moving obstacles: where they are, at every step
+            tick, boxes = True, moving_boxes(obs.obstacles)
         if not self.full:
             for s in self.sinks:
                 s.control(t, record)
                 if tick:
-                    s.scene(t, self.boxes)
+                    s.scene(t, boxes)
             self.flush()
             return
         key_jpeg = None
@@ -200,7 +211,7 @@ class RunLogger:
                 s.grid(t, av.mu, cell_size=cell, lateral=lateral)
             s.vortex(t, av.f, av.alpha_field, av.H)
             if tick:
-                s.scene(t, self.boxes)
+                s.scene(t, boxes)
             if key_jpeg is not None:
                 s.key_image(t, key_jpeg)
         self.flush()

@@ -22,6 +22,7 @@ from vortexnav.nav.types import (
     Features,
     Intrinsics,
     Observation,
+    ObstacleState,
     Pose2D,
     ScanData,
 )
@@ -155,6 +156,11 @@ class SimPlatform:
     def observe(self, t_ns: int) -> Observation:
         sim, clock = self.sim, self.clock
         clock.start()
+        moving = None
+        if sim.has_moving_obstacles:  # they move with the simulated time (static: untouched)
+            sim.advance(t_ns / 1e9)
+            moving = self._obstacle_states()
+            clock.lap("physics")
         rgb, jpeg = None, None
         if self.vision == "rendered":
             rgb, seg = sim.capture()
@@ -182,6 +188,7 @@ class SimPlatform:
                 image=rgb,
                 image_jpeg=jpeg,
                 camera=self.camera,
+                obstacles=moving,
             )
         scan = sim.scan()
         clock.lap("scan")
@@ -199,6 +206,16 @@ class SimPlatform:
             camera=self.camera,
             contact=Contact(bool(contact.collision), float(contact.min_clearance)),
             transforms=sim.transforms(),
+            obstacles=moving,
+        )
+
+    def _obstacle_states(self) -> tuple[ObstacleState, ...]:
+        """Every obstacle where the simulator has it now, with its velocity."""
+        return tuple(
+            ObstacleState(ob.name, x, y, ob.size, ob.yaw, ob.color, vx, vy)
+            for ob, (x, y, vx, vy, _) in zip(
+                self.sim.obstacles, self.sim.obstacle_states(), strict=True
+            )
         )
 
     def _analytic_image(self, t_ns: int) -> tuple[np.ndarray | None, bytes | None]:

@@ -28,6 +28,7 @@ __all__ = [
     "Matches",
     "NavOutput",
     "Observation",
+    "ObstacleState",
     "Pose2D",
     "ScanData",
 ]
@@ -93,6 +94,28 @@ class ScanData:
     points_robot: np.ndarray
 
 
+class ObstacleState(NamedTuple):
+    """An obstacle at one instant (the simulator's truth).
+
+    Attributes:
+        name: its scenario name; x, y: its centre [m] (world frame); size: (sx, sy, sz) [m];
+        yaw: [rad]; color: rgb 0..1; vx, vy: its velocity [m/s] (0 when it stands still).
+    """
+
+    name: str
+    x: float
+    y: float
+    size: tuple[float, float, float]
+    yaw: float
+    color: tuple[float, float, float] | None
+    vx: float
+    vy: float
+
+    def box(self) -> tuple:
+        """(name, center_xy, size, yaw, color): the box of ``/obstacles``."""
+        return (self.name, (self.x, self.y), self.size, self.yaw, self.color)
+
+
 @dataclass(frozen=True, eq=False)
 class Observation:
     """Everything a platform senses at one instant ``t_ns`` (integer ns from the run's start).
@@ -111,6 +134,8 @@ class Observation:
         transforms: the TF tree (parent, child, translation (3,), quaternion xyzw (4,)) to log,
             or None.
         image_jpeg: the encoded frame when the platform has it (a recording), logged as is.
+        obstacles: every obstacle where it is at ``t_ns`` (ground truth) when the scenario has
+            a moving one; None otherwise (static obstacles are the scenario's).
     """
 
     t_ns: int
@@ -123,6 +148,7 @@ class Observation:
     contact: Contact | None = None
     transforms: Sequence[tuple[str, str, np.ndarray, np.ndarray]] | None = None
     image_jpeg: bytes | None = None
+    obstacles: Sequence[ObstacleState] | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -285,6 +285,9 @@ class Simulator:
         cid = self._cid
         self._obstacle_ids: list[int] = []
         self._obstacle_corners: list[np.ndarray] = []
+        self._moving: list[int] = []  # indices of the obstacles with a motion
+        self._start_s: list[float | None] = []  # when each started moving [s] (None: not yet)
+        self._velocity: list[tuple[float, float]] = []  # each one's velocity now [m/s]
         for ob in self.obstacles:
             he = [ob.size[0] / 2, ob.size[1] / 2, ob.size[2] / 2]
             col = p.createCollisionShape(p.GEOM_BOX, halfExtents=he, physicsClientId=cid)
@@ -303,12 +306,14 @@ class Simulator:
                 bid, -1, OBSTACLE_GROUP, OBSTACLE_GROUP | ROBOT_GROUP, physicsClientId=cid
             )
             self._obstacle_ids.append(bid)
+            self._build_motion(ob)
             sx, sy, sz = (np.array([-1.0, 1.0])[:, None] * np.asarray(he)[None, :]).T
             local = np.array([[a, b, c] for a in sx for b in sy for c in sz])
             cy_, sy_ = math.cos(ob.yaw), math.sin(ob.yaw)
             rz = np.array([[cy_, -sy_, 0.0], [sy_, cy_, 0.0], [0.0, 0.0, 1.0]])
             centre = np.array([ob.center[0], ob.center[1], ob.size[2] / 2])
             self._obstacle_corners.append(local @ rz.T + centre)
+        self._corners_built = tuple(self._obstacle_corners)
         nb = len(self.obstacles)
         self._corners_all = np.concatenate(self._obstacle_corners) if nb else np.zeros((0, 3))
         self._box_centres = np.array(
@@ -325,6 +330,15 @@ class Simulator:
                 for o in self.obstacles
             ]
         ).reshape(nb, 3, 3)
+
+    def _build_motion(self, ob: Obstacle) -> None:
+        """The motion bookkeeping of the obstacle ``ob`` just built: a moving one without a
+        trigger starts at t = 0, one with a trigger when the robot comes near."""
+        if ob.motion is not None:
+            self._moving.append(len(self._start_s))
+        waits = ob.motion is None or ob.motion.triggered
+        self._start_s.append(None if waits else 0.0)
+        self._velocity.append((0.0, 0.0))
 
     def _build_robot(self) -> None:
         """The robot: a multibody whose base is the collision box of the body and whose link 0
@@ -566,6 +580,60 @@ class Simulator:
         """Place R on the taught path at arc length s, ``lateral`` metres to its left."""
         x, y, th = self.world.path.pose_at(s)
         return self.reset(x - lateral * math.sin(th), y + lateral * math.cos(th), th, phi)
+
+    @property
+    def has_moving_obstacles(self) -> bool:
+        """True when an obstacle of the scenario has a motion (:meth:`advance` moves it)."""
+        return bool(self._moving)
+
+    def advance(self, t_s: float) -> None:
+        """Put the moving obstacles where they are at time ``t_s`` [s from the run's start]
+        (:func:`vortexnav.world.motion.motion_state`, a closed form of the time): a triggered
+        one that has not started starts now if R is within its trigger distance of its centre.
+        The bodies are moved with resetBasePositionAndOrientation (kinematic, yaw unchanged),
+        and the scan culling, contact culling and the analytic occlusion boxes follow them.
+        Static obstacles are never touched."""
+        if not self._moving:
+            return
+        t = float(t_s)
+        if not math.isfinite(t):
+            raise ParameterError(f"advance: time must be finite, got {t_s!r}")
+        from vortexnav.world.motion import motion_state
+
+        cid = self._client()
+        for i in self._moving:
+            ob = self.obstacles[i]
+            motion = ob.motion
+            if self._start_s[i] is None:
+                cx, cy = self._box_centres[i, 0], self._box_centres[i, 1]
+                if math.hypot(self._x - cx, self._y - cy) <= motion.trigger_distance_m:
+                    self._start_s[i] = t
+            (x, y), vel = motion_state(motion, ob.center, t, self._start_s[i])
+            self._velocity[i] = vel
+            self._move_obstacle(i, x, y, cid)
+
+    def _move_obstacle(self, i: int, x: float, y: float, cid: int) -> None:
+        """Place obstacle ``i``'s body with its centre at (x, y) [m] and update the numpy
+        geometry that follows it (corners, centres, culling circles)."""
+        ob = self.obstacles[i]
+        p.resetBasePositionAndOrientation(
+            self._obstacle_ids[i], [x, y, ob.size[2] / 2], _quat_z(ob.yaw), physicsClientId=cid
+        )
+        self._box_centres[i, 0], self._box_centres[i, 1] = x, y
+        shift = np.array([x - ob.center[0], y - ob.center[1], 0.0])  # from where it was built
+        self._obstacle_corners[i] = self._corners_built[i] + shift
+        self._corners_all[8 * i : 8 * i + 8] = self._obstacle_corners[i]
+        self._obstacle_circles[i, 0], self._obstacle_circles[i, 1] = x, y
+        self._scan_circles[i] = (x, y, self._scan_circles[i][2])
+        self._obstacle_reach[i] = (x, y, self._obstacle_reach[i][2])
+
+    def obstacle_states(self) -> list[tuple[float, float, float, float, float | None]]:
+        """Per obstacle, in scenario order: (x, y) of its centre now [m], its velocity (vx, vy)
+        [m/s] and when it started moving [s] (None: it has not, or never moves)."""
+        return [
+            (float(c[0]), float(c[1]), v[0], v[1], s)
+            for c, v, s in zip(self._box_centres, self._velocity, self._start_s, strict=True)
+        ]
 
     def _apply(self) -> None:
         cid = self._client()
@@ -1034,7 +1102,8 @@ class Simulator:
         A ray of length ``range_m`` can only hit a box whose footprint circle (half diagonal +
         ``SCAN_CULL_MARGIN_M``) it enters: none when the circle lies beyond the range, else the
         rays within the circle's angular half-width asin(R / d) of its bearing, widened by one
-        ray spacing. Conservative: a ray left out cannot hit (obstacles never move)."""
+        ray spacing. Conservative: a ray left out cannot hit (a moving obstacle's circle is
+        moved with its body by :meth:`advance`, so it holds at every step)."""
         circles = self._obstacle_circles
         if not len(circles):
             return np.zeros(0, dtype=np.intp)

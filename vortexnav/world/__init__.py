@@ -1,9 +1,9 @@
 """The world a run happens in: world files (TOML) and what they hold
 (:mod:`~vortexnav.world.files`), the taught closed path (:mod:`~vortexnav.world.path`), the
 robot, camera and scanner specifications (:mod:`~vortexnav.world.specs`), box geometry
-(:mod:`~vortexnav.world.geometry`), wall textures (:mod:`~vortexnav.world.textures`) and
-random obstacle layouts (:mod:`~vortexnav.world.layouts`). Pure numpy: nothing here imports
-pybullet.
+(:mod:`~vortexnav.world.geometry`), how obstacles move (:mod:`~vortexnav.world.motion`), wall
+textures (:mod:`~vortexnav.world.textures`) and random obstacle layouts
+(:mod:`~vortexnav.world.layouts`). Pure numpy: nothing here imports pybullet.
 
 The names below are imported on first use."""
 
@@ -49,5 +49,6 @@ _WHERE = {
         "referenced_world",
         "load_world_or_scenario",
     ),
+    "motion": ("MOTION_ENDS", "Motion", "motion_state", "motion_track"),
 }
 __all__, __getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())

@@ -26,7 +26,14 @@ A **world** file describes the taught path, the visual features and the sensors:
 
 A **scenario** file names its world (relative to the scenario file) and lists obstacles, with the
 fields fixed by DESIGN.md (``name``, ``center``, ``size``, ``yaw_deg``, optional ``color``), plus an
-optional top-level ``name`` and ``description``.
+optional top-level ``name`` and ``description``. An obstacle may move
+(:mod:`vortexnav.world.motion`)::
+
+    velocity_mps = [0.0, 1.2]          # constant velocity [m/s] ...
+    waypoints = [[4.0, 3.0], [4.0, 9.0]]   # ... or straight legs from center through these
+    speed_mps = 1.0                    #   one speed [m/s] for every leg, or one per leg
+    end = "stop"                       #   after the last waypoint: "stop" (default) or "loop"
+    trigger_distance_m = 6.0           # optional: start when R is this near its center
 
 Unknown keys, wrong types, NaN/inf, non-positive sizes, missing files and TOML syntax errors raise
 :class:`~vortexnav.errors.ConfigError` with ``"<file>: <field>: <problem>"``.
@@ -49,6 +56,7 @@ import numpy as np
 
 from vortexnav.errors import ConfigError
 from vortexnav.world.geometry import rectangle_corners
+from vortexnav.world.motion import MOTION_ENDS, Motion
 from vortexnav.world.path import ClosedPath
 from vortexnav.world.specs import CameraSpec, RobotSpec, ScannerSpec
 
@@ -73,6 +81,10 @@ MAX_IMAGE_PX = 4096
 MAX_SCAN_RAYS = 100_000
 MAX_SENSOR_RANGE_M = 1e4
 MAX_ROBOT_SIZE_M = 100.0
+MAX_OBSTACLE_SPEED_MPS = 100.0  # |velocity| components and waypoint speeds of a moving obstacle
+MAX_WAYPOINTS = 1000
+MOTION_KEYS = ("velocity_mps", "waypoints", "speed_mps", "end", "trigger_distance_m")
+"""The optional keys of an ``[[obstacles]]`` entry that make it move (:func:`_parse_motion`)."""
 
 DEFAULT_OBSTACLE_COLOR = (0.55, 0.55, 0.55)
 DEFAULT_FEATURE_COLOR = (0.1, 0.75, 0.1)
@@ -108,6 +120,9 @@ class Obstacle:
         yaw: rotation about world z [rad] (the files give ``yaw_deg``).
         color: rgb in 0..1; if omitted, a colour matching a known name (purple, gray, cyan, green)
             or gray.
+        motion: how it moves (:class:`vortexnav.world.motion.Motion`), or None: it stands still
+            (every obstacle of the paper's scenarios). ``center`` is where a moving one stands
+            before it starts.
     """
 
     name: str
@@ -115,11 +130,14 @@ class Obstacle:
     size: tuple[float, float, float]
     yaw: float = 0.0
     color: tuple[float, float, float] | None = None
+    motion: Motion | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
             raise ConfigError(f"obstacle name must be a string, got {self.name!r}")
         label = f"obstacle {self.name!r}"
+        if self.motion is not None and not isinstance(self.motion, Motion):
+            raise ConfigError(f"{label}: motion must be a Motion, got {self.motion!r}")
         object.__setattr__(self, "center", _finite_vector(self.center, 2, f"{label}: center"))
         size = _finite_vector(self.size, 3, f"{label}: size")
         if min(size) <= 0:
@@ -140,6 +158,11 @@ class Obstacle:
     @property
     def yaw_deg(self) -> float:
         return math.degrees(self.yaw)
+
+    @property
+    def moving(self) -> bool:
+        """True when the obstacle has a motion."""
+        return self.motion is not None
 
     def corners(self) -> np.ndarray:
         """(4, 2) footprint corners in the world frame, counter-clockwise."""
@@ -890,6 +913,49 @@ def _parse_world_text(text: str, label: str, source_path: str) -> World:
     return world
 
 
+def _parse_motion(r: _Reader, tb: Mapping[str, Any], where: str) -> Motion | None:
+    """The motion of the ``[[obstacles]]`` entry ``tb`` (at ``where``), or None when it has no
+    motion key: ``velocity_mps = [vx, vy]`` (constant velocity), or ``waypoints = [[x, y], ...]``
+    with ``speed_mps`` (one speed [m/s] for every leg, or one per leg) and ``end = "stop"`` (the
+    default) or ``"loop"``; either with an optional ``trigger_distance_m``."""
+    if not any(k in tb for k in MOTION_KEYS):
+        return None
+    trigger = None
+    if "trigger_distance_m" in tb:
+        key = f"{where}.trigger_distance_m"
+        trigger = r.number(tb["trigger_distance_m"], key, positive=True, maximum=MAX_COORD_M)
+    if "velocity_mps" in tb:
+        for k in ("waypoints", "speed_mps", "end"):
+            if k in tb:
+                raise r.fail(f"{where}.{k}", "give either velocity_mps or waypoints with speed_mps")
+        vel = r.vector(tb["velocity_mps"], f"{where}.velocity_mps", 2, bound=MAX_OBSTACLE_SPEED_MPS)
+        return Motion(velocity=vel, trigger_distance_m=trigger)
+    if "waypoints" not in tb:
+        first = next(k for k in MOTION_KEYS if k in tb)
+        raise r.fail(f"{where}.{first}", "a moving obstacle needs velocity_mps or waypoints")
+    wps = r.points(tb["waypoints"], f"{where}.waypoints", 2, max_count=MAX_WAYPOINTS)
+    end = r.string(tb.get("end", "stop"), f"{where}.end")
+    if end not in MOTION_ENDS:
+        raise r.fail(f"{where}.end", f"expected one of {', '.join(MOTION_ENDS)}, got {end!r}")
+    n_legs = len(wps) + (end == "loop")
+    if "speed_mps" not in tb:
+        raise r.fail(f"{where}.speed_mps", "missing (waypoints need a speed)")
+    raw = tb["speed_mps"]
+    key = f"{where}.speed_mps"
+    if isinstance(raw, list):
+        if len(raw) != n_legs:
+            raise r.fail(key, f"expected {n_legs} speeds (one per leg), got {len(raw)}")
+        speeds = tuple(
+            r.number(v, f"{key}[{i}]", positive=True, maximum=MAX_OBSTACLE_SPEED_MPS)
+            for i, v in enumerate(raw)
+        )
+    else:
+        speeds = (r.number(raw, key, positive=True, maximum=MAX_OBSTACLE_SPEED_MPS),) * n_legs
+    return Motion(
+        waypoints=tuple(map(tuple, wps)), speeds=speeds, end=end, trigger_distance_m=trigger
+    )
+
+
 def parse_scenario(text: str, source_path: str | Path, world: World | None = None) -> Scenario:
     """Parse scenario TOML ``text`` as if read from ``source_path`` (the world path is relative
     to it). ``world`` skips loading the named world (it is still checked to be a string)."""
@@ -913,7 +979,12 @@ def parse_scenario(text: str, source_path: str | Path, world: World | None = Non
     names: dict[str, int] = {}
     for i, ob in enumerate(raw):
         where = f"obstacles[{i}]"
-        tb = r.table(ob, where, required=("name", "center", "size"), optional=("yaw_deg", "color"))
+        tb = r.table(
+            ob,
+            where,
+            required=("name", "center", "size"),
+            optional=("yaw_deg", "color", *MOTION_KEYS),
+        )
         oname = r.string(tb["name"], f"{where}.name")
         if oname in names:
             raise r.fail(
@@ -926,7 +997,8 @@ def parse_scenario(text: str, source_path: str | Path, world: World | None = Non
         yaw_deg = r.number(tb.get("yaw_deg", 0.0), f"{where}.yaw_deg", minimum=-1e4, maximum=1e4)
         yaw = math.radians(yaw_deg)
         color = r.color(tb["color"], f"{where}.color") if "color" in tb else None
-        obstacles.append(Obstacle(oname, center, size, yaw, color))
+        motion = _parse_motion(r, tb, where)
+        obstacles.append(Obstacle(oname, center, size, yaw, color, motion))
     if world is None:
         world_path = Path(source_path).parent / world_rel
         try:
