@@ -76,3 +76,16 @@ def test_moving_replay_is_bit_identical(database, tmp_path):
     assert ca.equals(cb)
     ta, tb = obstacle_tracks(a), obstacle_tracks(b)
     assert all(np.array_equal(u, v) for k in ta for u, v in zip(ta[k], tb[k], strict=True))
+
+
+def test_the_replay_top_view_draws_the_track_and_the_closest_approach(database, tmp_path):
+    from vortexnav.evaluate.recordings import obstacles_drawn
+
+    out = tmp_path / "crossing.mcap"
+    _replay(database, "crossing", out, 9.0)
+    run = load_run(out, database)
+    (ped,) = obstacles_drawn(run)
+    _, xy, _ = obstacle_tracks(out)["pedestrian"]
+    np.testing.assert_array_equal(ped["track"], xy)
+    d = np.hypot(xy[:, 0] - run.control["x"].to_numpy(), xy[:, 1] - run.control["y"].to_numpy())
+    assert ped["at"] == int(np.argmin(d)) and d[ped["at"]] < 1.0

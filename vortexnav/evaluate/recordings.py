@@ -51,6 +51,7 @@ __all__ = [
     "metrics_of",
     "obstacle_shifts",
     "obstacle_tracks",
+    "obstacles_drawn",
     "read_stages",
     "run_metrics",
     "sensor_of",
@@ -174,6 +175,30 @@ def obstacle_shifts(run: LoadedRun) -> np.ndarray | None:
         times, xy, _ = tracks[ob.name]
         i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)
         out[:, k] = xy[i] - np.asarray(ob.center)
+    return out
+
+
+def obstacles_drawn(run: LoadedRun) -> list:
+    """The run's obstacles for its top view: the static ones as the scenario has them, a
+    moving one as a mapping with its ``track`` from ``/obstacles`` and the box drawn ``at``
+    the step of the robot's closest approach (:mod:`vortexnav.plots.topview`)."""
+    obstacles = run.scenario.obstacles
+    shifts = obstacle_shifts(run)
+    if shifts is None:
+        return list(obstacles)
+    x, y = (run.control[c].to_numpy(float) for c in ("x", "y"))
+    out: list = []
+    for k, ob in enumerate(obstacles):
+        if not ob.moving:
+            out.append(ob)
+            continue
+        track = np.asarray(ob.center) + shifts[:, k]
+        d = np.hypot(track[:, 0] - x, track[:, 1] - y)
+        at = int(np.nanargmin(d)) if np.isfinite(d).any() else 0
+        out.append(
+            {"name": ob.name, "center": ob.center, "size": ob.size, "yaw": ob.yaw,
+             "color": ob.color, "track": track, "at": at}
+        )  # fmt: skip
     return out
 
 
@@ -412,7 +437,7 @@ def _figure_inputs(
         controls={n: r.control for n, r in runs.items()},
         taught_xy=world.path.points,
         features_xy=world.features[:, :2],
-        obstacles={n: r.scenario.obstacles for n, r in runs.items()},
+        obstacles={n: obstacles_drawn(r) for n, r in runs.items()},
         key_poses=db.key_poses,
         tau_px=db_tau(first),
         spans=spans,

@@ -4,7 +4,10 @@
 
 Obstacles are accepted as :class:`vortexnav.world.Obstacle`, any object or mapping with
 ``name, center, size`` and ``yaw`` [rad] or ``yaw_deg`` (optional ``color``, rgb 0..1), or a
-tuple ``(name, center, size, yaw_rad[, color])``.
+tuple ``(name, center, size, yaw_rad[, color])``. A moving obstacle's mapping may also give its
+``track`` ((n, 2) centres [m] over time) and ``at`` (the row to draw the filled box at, e.g. the
+closest approach; default: the first): :func:`draw_obstacles` then draws the track dashed and the
+box's outline at a few times along it.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ __all__ = [
     "draw_scanner",
     "draw_start",
     "draw_taught_path",
+    "draw_track",
     "obstacle_footprint",
 ]
 
@@ -100,6 +104,9 @@ def draw_obstacles(
     with a thin leader line, so names never cover a box or the path; else just above the box."""
     for i, obstacle in enumerate(obstacles or ()):
         name, corners, color = obstacle_footprint(obstacle)
+        track = _get(obstacle, "track")
+        if track is not None:
+            corners = draw_track(ax, corners, color, track, _get(obstacle, "at"))
         ax.add_patch(
             Polygon(
                 corners,
@@ -142,6 +149,37 @@ def draw_obstacles(
             arrowprops={"arrowstyle": "-", "color": "0.3", "lw": 0.6},
         )
     return ax
+
+
+def draw_track(
+    ax: Axes, corners: np.ndarray, color: Any, track: np.ndarray, at: int | None = None, n: int = 5
+) -> np.ndarray:
+    """A moving box's track: its centre's path ``track`` (m, 2) [m] dashed, and the outline
+    of the box (footprint ``corners`` (4, 2) where it stands at the track's first row) at ``n``
+    times spread over the rows where it moved. Returns the corners at row ``at`` (default 0),
+    where the caller draws the filled box."""
+    pts = np.asarray(track, dtype=float).reshape(-1, 2)
+    if not len(pts):
+        return corners
+    offset = corners - pts[0]
+    ax.plot(pts[:, 0], pts[:, 1], linestyle="--", color=color, linewidth=1.1, zorder=4)
+    step = np.hypot(*np.diff(pts, axis=0).T) if len(pts) > 1 else np.zeros(0)
+    moved = np.flatnonzero(step > 0)
+    if len(moved):
+        rows = np.linspace(moved[0], moved[-1] + 1, n).round().astype(int)
+        for r in rows:
+            ax.add_patch(
+                Polygon(
+                    pts[r] + offset,
+                    closed=True,
+                    fill=False,
+                    edgecolor=color,
+                    linestyle=":",
+                    linewidth=0.8,
+                    zorder=4,
+                )
+            )
+    return pts[int(at) if at is not None else 0] + offset
 
 
 def draw_start(ax: Axes, pose: Sequence[float], *, length_m: float = 2.0, label="start"):

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from vortexnav.plots.topview import (
     draw_features,
     draw_obstacles,
@@ -14,6 +16,30 @@ from vortexnav.plots.topview import (
     draw_taught_path,
 )
 from vortexnav.world.files import Obstacle, World
+
+PLANNED_TRACK_S = 30.0
+"""How long a moving obstacle's planned track is drawn in a scenario's top view [s of its
+motion, from its start]."""
+
+
+def planned_tracks(obstacles: Sequence[Obstacle]) -> list:
+    """The obstacles to draw: the static ones as they are, a moving one as a mapping with its
+    ``track``, where its motion takes it over ``PLANNED_TRACK_S`` from its start (sampled every
+    0.1 s; the start itself waits for the robot when triggered)."""
+    from vortexnav.world.motion import motion_track
+
+    out: list = []
+    t = np.arange(0.0, PLANNED_TRACK_S + 1e-9, 0.1)
+    for ob in obstacles:
+        if ob.motion is None:
+            out.append(ob)
+            continue
+        track, _ = motion_track(ob.motion, ob.center, t, 0.0)
+        out.append(
+            {"name": ob.name, "center": ob.center, "size": ob.size, "yaw": ob.yaw,
+             "color": ob.color, "track": track}
+        )  # fmt: skip
+    return out
 
 
 def plot_topview(
@@ -38,7 +64,7 @@ def plot_topview(
         draw_features(
             ax, world.features, color=world.feature_color, label=f"features ({world.n_features})"
         )
-    draw_obstacles(ax, obstacles, label_away_from=world.path.points.mean(axis=0))
+    draw_obstacles(ax, planned_tracks(obstacles), label_away_from=world.path.points.mean(axis=0))
     if robot_pose is not None:
         sc = world.scanner
         draw_scanner(
