@@ -95,12 +95,9 @@ class ScanData:
 
 
 class ObstacleState(NamedTuple):
-    """An obstacle at one instant (the simulator's truth).
-
-    Attributes:
-        name: its scenario name; x, y: its centre [m] (world frame); size: (sx, sy, sz) [m];
-        yaw: [rad]; color: rgb 0..1; vx, vy: its velocity [m/s] (0 when it stands still).
-    """
+    """An obstacle at one instant (the simulator's truth): its scenario name, its centre x, y
+    [m] (world frame), size (sx, sy, sz) [m], yaw [rad], color (rgb 0..1) and velocity vx, vy
+    [m/s] (0 when it stands still)."""
 
     name: str
     x: float
