@@ -49,6 +49,9 @@ __all__ = [
     "evaluate",
     "load_run",
     "metrics_of",
+    "obstacle_shifts",
+    "obstacle_tracks",
+    "obstacles_drawn",
     "read_stages",
     "run_metrics",
     "sensor_of",
@@ -139,14 +142,76 @@ def sensor_of(run: LoadedRun) -> SensorGeometry:
     )
 
 
+def obstacle_tracks(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Where each obstacle of a replay was, from its ``/obstacles``: name -> (t_ns (n,) int64,
+    centres (n, 2) [m], velocities (n, 2) [m/s]), one row per message (every step when an
+    obstacle moves, once a second otherwise)."""
+    from vortexnav.io.messages import decode_scene
+    from vortexnav.io.reader import Recording
+
+    rows: dict[str, list] = {}
+    for _, t, msg in Recording.open(path).messages(["/obstacles"]):
+        for name, state in decode_scene(msg).items():
+            rows.setdefault(name, []).append((t, *state))
+    out = {}
+    for name, r in rows.items():
+        a = np.array([row[1:] for row in r], dtype=float).reshape(-1, 4)
+        out[name] = (np.array([row[0] for row in r], dtype=np.int64), a[:, :2], a[:, 2:])
+    return out
+
+
+def obstacle_shifts(run: LoadedRun) -> np.ndarray | None:
+    """(n_steps, n_obstacles, 2) [m]: each obstacle's offset from its scenario centre at each
+    ``/control`` step (the last ``/obstacles`` at or before it), or None when none moves."""
+    obstacles = run.scenario.obstacles
+    if not any(getattr(o, "moving", False) for o in obstacles):
+        return None
+    tracks = obstacle_tracks(run.path)
+    t = run.control["t_ns"].to_numpy(np.int64)
+    out = np.zeros((len(t), len(obstacles), 2))
+    for k, ob in enumerate(obstacles):
+        if ob.name not in tracks:
+            raise RecordingError(f"{run.path}: /obstacles has no {ob.name!r}")
+        times, xy, _ = tracks[ob.name]
+        i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)
+        out[:, k] = xy[i] - np.asarray(ob.center)
+    return out
+
+
+def obstacles_drawn(run: LoadedRun) -> list:
+    """The run's obstacles for its top view: the static ones as the scenario has them, a
+    moving one as a mapping with its ``track`` from ``/obstacles`` and the box drawn ``at``
+    the step of the robot's closest approach (:mod:`vortexnav.plots.topview`)."""
+    obstacles = run.scenario.obstacles
+    shifts = obstacle_shifts(run)
+    if shifts is None:
+        return list(obstacles)
+    x, y = (run.control[c].to_numpy(float) for c in ("x", "y"))
+    out: list = []
+    for k, ob in enumerate(obstacles):
+        if not ob.moving:
+            out.append(ob)
+            continue
+        track = np.asarray(ob.center) + shifts[:, k]
+        d = np.hypot(track[:, 0] - x, track[:, 1] - y)
+        at = int(np.nanargmin(d)) if np.isfinite(d).any() else 0
+        out.append(
+            {"name": ob.name, "center": ob.center, "size": ob.size, "yaw": ob.yaw,
+             "color": ob.color, "track": track, "at": at}
+        )  # fmt: skip
+    return out
+
+
 def behaviour_of(run: LoadedRun, h_threshold: float = 0.01) -> RunBehaviour:
-    """What the run did around each of its obstacles (see :mod:`vortexnav.evaluate.behaviour`)."""
+    """What the run did around each of its obstacles (see :mod:`vortexnav.evaluate.behaviour`);
+    moving ones where the recording has them at each step."""
     return analyse_run(
         run.control,
         run.scenario.obstacles,
         taught_xy=run.scenario.world.path.points,
         sensor=sensor_of(run),
         h_threshold=h_threshold,
+        shifts=obstacle_shifts(run),
     )
 
 
@@ -372,7 +437,7 @@ def _figure_inputs(
         controls={n: r.control for n, r in runs.items()},
         taught_xy=world.path.points,
         features_xy=world.features[:, :2],
-        obstacles={n: r.scenario.obstacles for n, r in runs.items()},
+        obstacles={n: obstacles_drawn(r) for n, r in runs.items()},
         key_poses=db.key_poses,
         tau_px=db_tau(first),
         spans=spans,
