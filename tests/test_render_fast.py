@@ -2,11 +2,12 @@
 
 The controller sees the same thing: over random poses of every scenario (on and off the path,
 any pan, any heading) the features (ids, pixel centroids, pixel counts) are bit-identical to the
-reference render (everything drawn by pybullet), in the paper's world and in the textured one,
-and the image differs only where the reference
+reference render (everything drawn by pybullet) in the paper's world, and the image differs only
+where the reference
 drew the ground (or left the background), on at most ``MAX_DIFF_PX`` pixels per frame. Measured
 on 400 frames: at most 2 pixels, 0.8 on average, all on the horizon row where the renderer's own
-rounding of the ground's far edge ties.
+rounding of the ground's far edge ties. The textured world's posters are painted in numpy as
+well: tests/test_poster_render.py compares that world with the reference.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def _place(sim: Simulator, s: float, lateral: float, phi: float, heading: float 
         sim.reset(st.x, st.y, heading, phi)
 
 
-@pytest.mark.parametrize("name", [*"ABCD", "textured/A"])
+@pytest.mark.parametrize("name", [*"ABCD"])
 def test_fast_render_sees_what_the_reference_render_sees(name):
     scn = load_scenario(SCEN / f"{name}.toml")
     rng = np.random.default_rng([15, *map(ord, name)])

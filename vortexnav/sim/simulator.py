@@ -56,6 +56,7 @@ import numpy as np
 from vortexnav.errors import ParameterError, VortexnavError
 from vortexnav.io.topics import Q_PAN_TO_OPTICAL  # xyzw of _R_OPT
 from vortexnav.sim._pybullet import import_pybullet
+from vortexnav.sim.posters import PosterPainter
 from vortexnav.world.files import Obstacle, World
 
 p = import_pybullet()
@@ -73,6 +74,8 @@ CLEARANCE_CAP_M = 10.0
 """``contact().min_clearance`` is capped here: the value when no obstacle is within 10 m (or the
 scenario has none), so it is always finite (JSON-safe)."""
 
+LIGHT_DIRECTION = (0.3, 0.5, 1.0)
+"""The renderer's directional light (towards the light, world frame; normalised by pybullet)."""
 GROUND_COLOR = (0.78, 0.74, 0.66, 1.0)
 ROBOT_COLOR = (0.95, 0.55, 0.1, 1.0)
 CAMERA_COLOR = (0.15, 0.15, 0.15, 1.0)
@@ -202,6 +205,7 @@ class Simulator:
         self._ground_rgb: np.ndarray | None = None
         self._cull_view: tuple | None = None
         self._last_capture: tuple | None = None
+        self._posters: PosterPainter | None = None
         if self.fast_render:
             self._init_fast_render()
 
@@ -635,7 +639,9 @@ class Simulator:
         self._cull_view = None
         if self.fast_render:
             self._cull(pos, rot)
-        rgba, seg = self._render(pos, rot)
+        rgba, seg, depth = self._render(pos, rot)
+        if self._posters is not None:
+            self._posters.paint(pos, rot, depth, rgba, seg)
         if self._ground_rgb is not None:
             self._composite_ground(rgba, seg, pos, rot)
         rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
@@ -664,12 +670,16 @@ class Simulator:
             **options,
         )
 
-    def _render(self, pos: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """getCameraImage from the optical centre: rgba (H, W, 4) uint8, seg (H, W) int32."""
+    def _render(
+        self, pos: np.ndarray, rot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """getCameraImage from the optical centre: rgba (H, W, 4) uint8, seg (H, W) int32 and
+        the depth buffer (H, W) (pybullet's, 0 at the near plane .. 1 at the far one)."""
         cam = self.world.camera
-        _, _, rgba, _, seg = self._camera_image(pos, rot, lightDirection=[0.3, 0.5, 1.0])
+        _, _, rgba, depth, seg = self._camera_image(pos, rot, lightDirection=LIGHT_DIRECTION)
         rgba = np.ascontiguousarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
-        return rgba, np.asarray(seg).reshape(cam.height, cam.width)
+        depth = np.asarray(depth).reshape(cam.height, cam.width)
+        return rgba, np.asarray(seg).reshape(cam.height, cam.width), depth
 
     # -- fast render path ------------------------------------------------------------------
     def _init_fast_render(self) -> None:
@@ -679,7 +689,7 @@ class Simulator:
         w = self.world
         pos, quat = self._camera_link()
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
-        rgba, seg = self._render(pos, rot)
+        rgba, seg, _ = self._render(pos, rot)
         ground = rgba[seg == self._ground]  # (n, 4) uint8
         colours = np.unique(ground.view(np.uint32).ravel())  # one uint32 per RGBA: a 1-D sort
         if len(colours) == 1:
@@ -700,6 +710,26 @@ class Simulator:
         self._feature_rgba_hidden = [*w.feature_color, 0.0]
         self._col_X = (np.arange(cam.width, dtype=np.float64) - cam.cx) / cam.fx
         self._row_idx = np.arange(cam.height, dtype=np.float64)[:, None]
+        if self._poster_ids:
+            self._init_poster_painter()
+
+    def _init_poster_painter(self) -> None:
+        """Hide the posters from the renderer (alpha 0) and paint them in numpy instead
+        (:mod:`vortexnav.sim.posters`)."""
+        from vortexnav.world.textures import poster_texture
+
+        posters = self.world.posters
+        self._posters = PosterPainter(
+            centers=[ps.center for ps in posters],
+            yaws=[ps.yaw for ps in posters],
+            sizes=[ps.size for ps in posters],
+            textures=[poster_texture(ps.texture_seed, ps.texture_px, ps.shapes) for ps in posters],
+            body_ids=self._poster_ids,
+            camera=self.world.camera,
+            light_direction=LIGHT_DIRECTION,
+        )
+        for bid in self._poster_ids:
+            p.changeVisualShape(bid, -1, rgbaColor=[1.0, 1.0, 1.0, 0.0], physicsClientId=self._cid)
 
     def _cull(self, pos: np.ndarray, rot: np.ndarray) -> None:
         """Hide the spheres outside the view frustum, show the others (only changes are sent)."""
@@ -758,8 +788,12 @@ class Simulator:
         cam = self.world.camera
         pos, quat = self._camera_link()
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
+        if self.fast_render:
+            self._cull(pos, rot)  # the spheres in view at this pose, whatever was captured last
         _, _, _, depth, _ = self._camera_image(pos, rot, flags=p.ER_NO_SEGMENTATION_MASK)
         d = np.asarray(depth, dtype=np.float64).reshape(cam.height, cam.width)
+        if self._posters is not None:  # the posters are not drawn: their depth in numpy
+            self._posters.paint(pos, rot, d)
         z = cam.far * cam.near / (cam.far - (cam.far - cam.near) * d)
         # the composited ground is not in the depth buffer: the ground plane z = 0 seen by the
         # level camera at height h is at depth h fy / (v - cy) on row v below the horizon
