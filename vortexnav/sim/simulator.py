@@ -33,6 +33,22 @@ the controller sees (the segmentation mask of the spheres, hence every feature) 
 - **frustum culling**: every sphere whose bounding sphere (radius with a margin) lies outside the
   view frustum is hidden (alpha 0) for that frame: it covers no pixel, so nothing changes, but
   the renderer no longer transforms its mesh.
+- **posters painted in numpy** (textured worlds, :mod:`vortexnav.sim.posters`): the poster
+  bodies are hidden (alpha 0) and each poster in view is painted after the render, its texture
+  warped by the homography of its plane (the renderer's pixel convention and nearest texel),
+  lit as the renderer lights that side, and drawn where it is nearer than the depth buffer
+  (z-buffered against everything rendered and against the other posters, clipped at the near
+  plane); its pixels carry its body id in the mask, and :meth:`Simulator.depth_image` paints
+  its depth. Against the reference render on 300 poses along the textured world's path
+  (benchmarks/poster_render.py): mean absolute difference 0.0002 grey levels, 3e-6 of the
+  pixels more than 2 levels apart (ties of a sphere crossing a poster's plane, to float32
+  rounding), 99.9998 % of the poster pixels with the reference's body id; the spheres'
+  features the same but where such a tie moves one pixel (2 frames in 120, centroids within
+  0.05 px). Cost per capture (main-thread CPU, median over the 300 poses, measured on a shared
+  machine): 11.2 ms painted against 12.5 ms with the renderer drawing the posters, 29.7 ms for
+  the reference path and 8.9 ms for the paper world; the painting itself 1.2 ms per frame (13
+  posters in view on average). ORB on the painted images: 96.0 % of 2479 inliers within 2 px
+  of their reprojection (40 key views, current views 0.3-1 m aside).
 
 ``Simulator(..., fast_render=False)`` renders the reference way (everything drawn), for tests.
 ``Simulator(..., camera=False)`` builds no visual body of the features or posters and never
