@@ -10,6 +10,7 @@ from vortexnav import resources
 from vortexnav.cli import progress_mode
 from vortexnav.cli.sections import SectionedCommand, option
 from vortexnav.cli.types import SEED, FiniteFloat, positive
+from vortexnav.nav.avoidance import AVOIDANCE
 from vortexnav.nav.logger import LOG_LEVELS
 from vortexnav.nav.platform import VISION_MODES
 from vortexnav.nav.primary import PRIMARY_TASKS
@@ -303,7 +304,17 @@ def build_db(
     RUN,
     "--no-avoidance",
     is_flag=True,
-    help="Force H = 0: visual path following only (the baseline).",
+    help="Force H = 0: visual path following only (the baseline); the same as --avoidance none.",
+)
+@option(
+    VARIANTS,
+    "--avoidance",
+    "avoidance",
+    type=click.Choice(list(AVOIDANCE)),
+    default=None,
+    help="Obstacle avoidance: vortex (the paper's vortex field, the default), tentacles (arcs "
+    "over the grid, the safest one's curvature), tentacles-predict (the tentacles with the "
+    "obstacle observer's velocity predictions) or none (H = 0). See docs/avoidance.md.",
 )
 @option(
     VARIANTS,
@@ -393,6 +404,7 @@ def replay(
     params: tuple[str, ...],
     noise: tuple[str, ...],
     no_avoidance: bool,
+    avoidance: str | None,
     switch_rule: str,
     actuators: bool,
     safety_stop: bool,
@@ -422,8 +434,11 @@ def replay(
         raise click.UsageError(
             "the --*-topic, --reorder-stamps and --pan-joint options need --from-recording"
         )
+    if no_avoidance and avoidance not in (None, "none"):
+        raise click.UsageError(f"--no-avoidance contradicts --avoidance {avoidance}")
+    method = "none" if no_avoidance else (avoidance or "vortex")
     opts = _replay_options(
-        params=params, noise=noise, seed=seed, no_avoidance=no_avoidance, max_time=max_time,
+        params=params, noise=noise, seed=seed, avoidance=method, max_time=max_time,
         switch_rule=switch_rule, safety_stop=safety_stop, primary=primary, actuators=actuators,
         vision=vision, image_rate=image_rate, log_level=log_level,
     )  # fmt: skip
@@ -469,7 +484,7 @@ def _replay_options(
     params: tuple[str, ...],
     noise: tuple[str, ...],
     seed: int,
-    no_avoidance: bool,
+    avoidance: str,
     max_time: float | None,
     switch_rule: str,
     safety_stop: bool,
@@ -487,7 +502,7 @@ def _replay_options(
     noise_spec = NoiseSpec.from_items(noise) if noise else None
     return ReplayOptions(
         params=Params().with_overrides(parse_overrides(params)),
-        avoidance=not no_avoidance,
+        avoidance=avoidance,
         seed=seed,
         max_time_s=max_time,
         switch_rule=switch_rule,

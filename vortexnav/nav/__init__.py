@@ -6,7 +6,7 @@
     Navigator.step(obs)    -> NavOutput
         FrontEnd.match(obs, key)       -> Matches -> X, X^, e     IdentityFrontEnd | ...
         SwitchRule.update(step)        -> Decision                RawRule | MatchedSetRule | ...
-        Avoidance.update(scan points)  -> alpha, H, mu, f         VortexAvoidance | NoAvoidance
+        Avoidance.update(scan points)  -> alpha, H, mu, f         Vortex | Tentacle | NoAvoidance
         law (13)                       -> (v, omega, phi_dot)
     Platform.act(command, dt) -> Applied
     RunLogger.sensors(obs) / .step(step, obs, out, applied)   -> sinks (the MCAP recorder, ...)
@@ -19,7 +19,15 @@ names) loads neither pybullet nor the MCAP layer.
 import importlib
 
 _WHERE = {
-    "avoidance": ("AVOIDANCE", "Avoidance", "NoAvoidance", "VortexAvoidance"),
+    "avoidance": (
+        "AVOIDANCE",
+        "Avoidance",
+        "NoAvoidance",
+        "PredictingTentacleAvoidance",
+        "TentacleAvoidance",
+        "VortexAvoidance",
+        "make_avoidance",
+    ),
     "frontend": ("FrontEnd", "IdentityFrontEnd"),
     "logger": ("RunLogger", "Sink", "control_record"),
     "navigator": ("Navigator",),
@@ -70,6 +78,7 @@ __all__ = [
     "Observation",
     "Platform",
     "Pose2D",
+    "PredictingTentacleAvoidance",
     "RawRule",
     "RunLogger",
     "ScanData",
@@ -78,8 +87,10 @@ __all__ = [
     "StageClock",
     "SwitchRule",
     "SwitchStep",
+    "TentacleAvoidance",
     "VortexAvoidance",
     "control_record",
+    "make_avoidance",
     "make_switch_rule",
 ]
 

@@ -186,6 +186,8 @@ class RunLogger:
         if not self.full:
             for s in self.sinks:
                 s.control(t, record)
+                for topic, values in out.topics.items():
+                    s.json(topic, t, values)
                 if tick:
                     s.scene(t, self.boxes)
             self.flush()
@@ -195,6 +197,8 @@ class RunLogger:
             key_jpeg = self.db.key_image_bytes(out.next_key_index)
         for s in self.sinks:
             s.control(t, record)
+            for topic, values in out.topics.items():
+                s.json(topic, t, values)
             if self.grid_geometry is not None:
                 cell, lateral = self.grid_geometry
                 s.grid(t, av.mu, cell_size=cell, lateral=lateral)

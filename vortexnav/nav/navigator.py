@@ -98,8 +98,9 @@ class Navigator:
                 decision = Decision(own)
             elif not (decision.reached or decision.fallback) and self.primary.passed(obs, index):
                 decision = Decision(True)  # the primary task's own test (lateral: pose past key)
-        av = self.avoidance.update(obs.scan.points_robot)
+        av, more, topics = self._avoid(obs)
         law_params, extra = p, dict(matches.info)
+        extra.update(more)
         if self.safety is not None:
             extra.update(self.safety.update(obs.scan.points_robot, p.dt))
             law_params = p.replace(v_hat=self.safety.scale * p.v_hat)
@@ -145,7 +146,19 @@ class Navigator:
             v_hat=law_params.v_hat,
             v_integral=v_integral,
             extra=extra,
+            topics=topics,
         )
+
+    def _avoid(self, obs: Observation):
+        """The avoidance's output for ``obs``, its own ``/control`` fields and JSON topics
+        (both empty for the paper's vortex field, which has none of the optional hooks)."""
+        av = self.avoidance
+        observe = getattr(av, "observe", None)
+        if observe is not None:  # an avoidance that reads the pose and time (the observer)
+            observe(obs)
+        out = av.update(obs.scan.points_robot)
+        info, topics = getattr(av, "info", None), getattr(av, "topics", None)
+        return out, (info() if info is not None else {}), (topics() if topics else {})
 
     def applied(self, v: float, dt: float) -> None:
         """Integrate the linear velocity the platform applied over ``dt`` [s] into the

@@ -195,6 +195,8 @@ class NavOutput:
         v_hat: the desired linear velocity [m/s].
         v_integral: the integral of (v_hat - v) dt the law used [m].
         extra: more ``/control`` fields (front-end numbers such as ``n_inliers``).
+        topics: more JSON topics of the step, ``{topic: message}`` (the obstacle observer's
+            ``/tracks``); empty for the paper's method.
     """
 
     command: Command
@@ -209,3 +211,4 @@ class NavOutput:
     v_hat: float
     v_integral: float
     extra: Mapping[str, Any] = field(default_factory=dict)
+    topics: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)

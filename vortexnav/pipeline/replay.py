@@ -31,7 +31,7 @@ from vortexnav import __version__
 from vortexnav.core.clock import step_time_ns
 from vortexnav.errors import ConfigError, ParameterError
 from vortexnav.nav.actuators import ActuatedPlatform, ActuatorLimits
-from vortexnav.nav.avoidance import NoAvoidance, VortexAvoidance
+from vortexnav.nav.avoidance import AVOIDANCE, make_avoidance
 from vortexnav.nav.frontend import IdentityFrontEnd
 from vortexnav.nav.image_frontend import ImageFrontEnd
 from vortexnav.nav.logger import LOG_LEVELS, RunLogger
@@ -56,7 +56,12 @@ class ReplayOptions:
 
     Attributes:
         params: controller parameters (the paper's by default).
-        avoidance: False forces H = 0 (the controller of the authors' earlier work).
+        avoidance: the avoidance method: True (the paper's vortex field, the default), False
+            (none: H = 0, the controller of the authors' earlier work) or a name of
+            :data:`vortexnav.nav.avoidance.AVOIDANCE` ("vortex" and "none" are stored as True
+            and False, so the paper's runs keep their identity; "tentacles" and
+            "tentacles-predict" stay names). Recorded in the metadata under ``avoidance``
+            ("true", "false" or the name).
         seed: seeds the run's one random generator (pixel noise, when asked).
         pixel_noise_px: std of Gaussian noise added to feature pixel coordinates (0: ideal).
         max_time_s: time limit; None -> 2 x the teach duration + 10 s.
@@ -89,7 +94,7 @@ class ReplayOptions:
     """
 
     params: Params = field(default_factory=Params)
-    avoidance: bool = True
+    avoidance: bool | str = True
     seed: int = 0
     pixel_noise_px: float = 0.0
     max_time_s: float | None = None
@@ -117,6 +122,7 @@ class ReplayOptions:
                 f"image_rate_hz must be >= 0 and needs vision 'analytic', got "
                 f"{self.image_rate_hz} with vision {self.vision!r}"
             )
+        self._check_avoidance()
         if self.switch_rule not in SWITCH_RULES:
             raise ParameterError(
                 f"switch_rule must be one of {', '.join(SWITCH_RULES)}, got {self.switch_rule!r}"
@@ -138,6 +144,25 @@ class ReplayOptions:
             raise ParameterError(f"lost_timeout_s must be > 0, got {self.lost_timeout_s}")
         if self.log not in LOG_LEVELS:
             raise ParameterError(f"log must be one of {', '.join(LOG_LEVELS)}, got {self.log!r}")
+
+    def _check_avoidance(self) -> None:
+        """Validate ``avoidance`` and store "vortex" and "none" as True and False."""
+        a = self.avoidance
+        if isinstance(a, bool):
+            return
+        if not isinstance(a, str) or a not in AVOIDANCE:
+            raise ParameterError(
+                f"avoidance must be True, False or one of {', '.join(AVOIDANCE)}, got {a!r}"
+            )
+        if a in ("vortex", "none"):
+            object.__setattr__(self, "avoidance", a == "vortex")
+
+    @property
+    def avoidance_name(self) -> str:
+        """The avoidance method's name in :data:`vortexnav.nav.avoidance.AVOIDANCE`."""
+        if isinstance(self.avoidance, bool):
+            return "vortex" if self.avoidance else "none"
+        return self.avoidance
         if self.log == "light" and self.image_rate_hz:
             raise ParameterError(
                 f"image_rate_hz {self.image_rate_hz} asks for images, but log 'light' keeps none"
@@ -257,11 +282,11 @@ def drive(
 
 def make_navigator(db, options: ReplayOptions, world=None) -> Navigator:
     """The navigator a replay with ``options`` runs: the database's front-end (ideal matching,
-    or image features for a database built with ``--features orb|sift``), the vortex field (or
-    none), the named switching rule and, if asked, the safety stop sized for ``world``'s robot
-    and scanner (the paper world's when None)."""
+    or image features for a database built with ``--features orb|sift``), the named avoidance
+    (the vortex field by default), the named switching rule and, if asked, the safety stop
+    sized for ``world``'s robot and scanner (the paper world's when None)."""
     p = options.params
-    avoidance = (VortexAvoidance if options.avoidance else NoAvoidance).from_params(p)
+    avoidance = make_avoidance(options.avoidance_name, p)
     rule = make_switch_rule(options.switch_rule, p.tau_px)
     if db.frontend != "ideal" and options.vision == "analytic":
         raise ParameterError(

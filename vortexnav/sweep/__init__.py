@@ -9,6 +9,7 @@ A sweep file (TOML)::
     feature_seeds = [1, 2, 3]                 # optional: re-draw the features with these seeds
     seeds = [0]                               # replay seeds (default [0])
     avoidance = [true]                        # optional; [true, false] adds the baseline
+    # avoidances = ["vortex", "tentacles"]    # or by name (vortexnav.nav.avoidance.AVOIDANCE)
     switch_rules = ["raw"]                    # optional; vortexnav.nav.SWITCH_RULES: variants
     safety_stop = [false]                     # optional; [false, true] adds the safety stop
     primary_tasks = ["paper"]                 # optional; vortexnav.nav.primary.PRIMARY_TASKS

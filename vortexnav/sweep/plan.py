@@ -44,7 +44,7 @@ class RunTask:
     db_dir: str
     feature_seed: int | None
     seed: int
-    avoidance: bool
+    avoidance: bool | str  # True: vortex, False: none, or a name of nav.avoidance.AVOIDANCE
     params: tuple[tuple[str, float], ...]
     max_time_s: float | None
     run_dir: str
@@ -70,7 +70,7 @@ def run_identity(
     max_time_s: float | None,
     seed: int,
     feature_seed: int | None,
-    avoidance: bool,
+    avoidance: bool | str,
     switch_rule: str,
     vision: str = "rendered",
     image_rate_hz: float | None = None,
@@ -81,9 +81,9 @@ def run_identity(
 ) -> str:
     """SHA-256 over everything that determines a run's result: the scenario and world file
     contents, every controller parameter (the defaults included), the time limit, the seeds,
-    the avoidance flag, the switch rule, the safety stop (when on), the primary task and its
-    revision (when not the paper's), the vision mode and image
-    rate, the log level (when light: the recording differs), the noise levels (when any), the
+    the avoidance (the flag, or a method's name), the switch rule, the safety stop (when on),
+    the primary task and its revision (when not the paper's), the vision mode and image rate,
+    the log level (when light: the recording differs), the noise levels (when any), the
     database content (its checksum, or for a taught one the world it is taught in and its
     front-end) and the package version."""
     from vortexnav import __version__
@@ -286,7 +286,7 @@ def _run_task(spec: SweepSpec, out: Path, draw: tuple, scenario: tuple, combo: t
         noise=spec.noise,
     )
     label = "_".join(
-        [sname, tag, f"seed{seed}", "avoid" if avoid else "noavoid"]
+        [sname, tag, f"seed{seed}", _avoid_label(avoid)]
         + ([] if rule == "raw" else [rule])
         + (["safety-stop"] if safe else [])
         + ([] if prim == "paper" else [prim])
@@ -315,3 +315,10 @@ def _run_task(spec: SweepSpec, out: Path, draw: tuple, scenario: tuple, combo: t
         spec.log,
         spec.noise,
     )
+
+
+def _avoid_label(avoid: bool | str) -> str:
+    """The run id's avoidance part: ``avoid`` (vortex), ``noavoid`` (none) or the name."""
+    if isinstance(avoid, bool):
+        return "avoid" if avoid else "noavoid"
+    return avoid

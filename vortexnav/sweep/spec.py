@@ -34,6 +34,7 @@ _TOP_KEYS = {
     "feature_seeds",
     "seeds",
     "avoidance",
+    "avoidances",
     "switch_rules",
     "safety_stop",
     "primary_tasks",
@@ -71,7 +72,7 @@ class SweepSpec:
     scenarios: tuple[Path, ...]
     feature_seeds: tuple[int | None, ...] = (None,)
     seeds: tuple[int, ...] = (0,)
-    avoidance: tuple[bool, ...] = (True,)
+    avoidance: tuple[bool | str, ...] = (True,)  # True: vortex, False: none, or a method name
     max_time_s: float | None = None
     params: tuple[tuple[str, tuple[float, ...]], ...] = ()
     random_obstacles: tuple[RandomObstacles, ...] = ()  # groups of random layouts
@@ -233,6 +234,22 @@ def _bool_list(file: Path, key: str, value: Any) -> tuple[bool, ...]:
     return tuple(value)
 
 
+def _avoidances(file: Path, data: dict) -> tuple[bool | str, ...]:
+    """The avoidance axis: ``avoidance`` (booleans: the vortex field or none) or
+    ``avoidances`` (names of :data:`vortexnav.nav.avoidance.AVOIDANCE`), not both; "vortex"
+    and "none" become True and False (the paper's runs keep their identities and ids)."""
+    if "avoidances" not in data:
+        return _bool_list(file, "avoidance", data.get("avoidance", [True]))
+    if "avoidance" in data:
+        raise _fail(file, "avoidances", "give avoidance (booleans) or avoidances, not both")
+    from vortexnav.nav.avoidance import AVOIDANCE
+
+    names = _choice_list(file, "avoidances", data["avoidances"], AVOIDANCE)
+    if len(set(names)) != len(names):
+        raise _fail(file, "avoidances", f"a method is given twice in {list(names)!r}")
+    return tuple({"vortex": True, "none": False}.get(n, n) for n in names)
+
+
 def _choice_list(file: Path, key: str, value: Any, choices) -> tuple[str, ...]:
     """A non-empty list of names among ``choices`` (``switch_rules``, ``primary_tasks``)."""
     if (
@@ -292,7 +309,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
     if "feature_seeds" in data:
         fseeds = _int_list(file, "feature_seeds", data["feature_seeds"])
     seeds = _int_list(file, "seeds", data["seeds"]) if "seeds" in data else (0,)
-    avoid = _bool_list(file, "avoidance", data.get("avoidance", [True]))
+    avoid = _avoidances(file, data)
     safety = _bool_list(file, "safety_stop", data.get("safety_stop", [False]))
     max_time = data.get("max_time_s")
     if max_time is not None and not (
