@@ -2,7 +2,8 @@
 
 :class:`RunLogger` owns the ``/control`` record (its fields and their order), the per-step
 ``/grid`` and ``/vortex``, the throttled topics (``/obstacles`` once a second, ``/key_image``
-once a second and at every switch), the sensor topics and the metadata record. A sink is
+once a second and at every switch), an avoidance's own JSON topics of the step (the obstacle
+observer's ``/tracks``, at both levels), the sensor topics and the metadata record. A sink is
 anything with the writing methods of :class:`vortexnav.io.writer.Recorder` that the logger
 uses (:class:`Sink`): the MCAP recorder, or a live viewer beside it.
 """
