@@ -184,3 +184,21 @@ def test_sweep_avoidances_key(database, tmp_path):
         _sweep(tmp_path, database.path, 'avoidances = ["potential"]\n')
     row = run_task(runs[1], str(WORLD))
     assert row["status"] == "ok" and row["avoidance"] == "tentacles", row.get("error")
+
+
+def test_study_smoothness_and_methods():
+    """The study's smoothness figures on a synthetic /control: one omega step of 0.5 rad/s;
+    a constant v omega has no jerk, a ramp of v omega of 1 m/s^2 per second has 1 m/s^3."""
+    import pandas as pd
+
+    from experiments.avoidance.study import method_of, smoothness
+
+    t = np.arange(31) * DT
+    step = pd.DataFrame({"t": t, "v": 2.0, "omega": np.where(t > 0.5, 0.5, 0.0)})
+    assert smoothness(step)["max_omega_step"] == pytest.approx(0.5)
+    flat = pd.DataFrame({"t": t, "v": 2.0, "omega": 0.3})
+    assert smoothness(flat)["jerk_rms"] == 0.0
+    ramp = pd.DataFrame({"t": t, "v": 1.0, "omega": t})
+    assert smoothness(ramp)["jerk_rms"] == pytest.approx(1.0)
+    assert method_of(True, False) == "vortex" and method_of("False", "False") == "none"
+    assert method_of("tentacles", True) == "tentacles+safety-stop"

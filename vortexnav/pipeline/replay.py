@@ -144,6 +144,10 @@ class ReplayOptions:
             raise ParameterError(f"lost_timeout_s must be > 0, got {self.lost_timeout_s}")
         if self.log not in LOG_LEVELS:
             raise ParameterError(f"log must be one of {', '.join(LOG_LEVELS)}, got {self.log!r}")
+        if self.log == "light" and self.image_rate_hz:
+            raise ParameterError(
+                f"image_rate_hz {self.image_rate_hz} asks for images, but log 'light' keeps none"
+            )
 
     def _check_avoidance(self) -> None:
         """Validate ``avoidance`` and store "vortex" and "none" as True and False."""
@@ -163,10 +167,6 @@ class ReplayOptions:
         if isinstance(self.avoidance, bool):
             return "vortex" if self.avoidance else "none"
         return self.avoidance
-        if self.log == "light" and self.image_rate_hz:
-            raise ParameterError(
-                f"image_rate_hz {self.image_rate_hz} asks for images, but log 'light' keeps none"
-            )
 
 
 @dataclass(frozen=True)
