@@ -202,3 +202,22 @@ def test_study_smoothness_and_methods():
     assert smoothness(ramp)["jerk_rms"] == pytest.approx(1.0)
     assert method_of(True, False) == "vortex" and method_of("False", "False") == "none"
     assert method_of("tentacles", True) == "tentacles+safety-stop"
+
+
+def test_sweep_results_avoidance_column_has_one_type():
+    """With a named method in the sweep, the results' avoidance column holds names throughout
+    (parquet needs one type); a sweep of the flag alone keeps its booleans."""
+    from vortexnav.sweep.run import SweepResult
+
+    rows = (
+        {"run_id": "a", "avoidance": True},
+        {"run_id": "b", "avoidance": "tentacles"},
+        {"run_id": "c", "avoidance": False},
+    )
+    assert SweepResult(Path("."), rows).to_pandas()["avoidance"].tolist() == [
+        "vortex",
+        "tentacles",
+        "none",
+    ]
+    flags = SweepResult(Path("."), (rows[0], rows[2])).to_pandas()
+    assert flags["avoidance"].tolist() == [True, False]

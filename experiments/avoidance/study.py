@@ -61,6 +61,8 @@ def smoothness(control: pd.DataFrame) -> dict[str, float]:
 def track_summary(rec) -> dict[str, float]:
     """Track-steps and the median speed [m/s] of a recording's ``/tracks`` (none: 0, nan)."""
     speeds = []
+    if not rec.message_count("/tracks"):
+        return {"track_steps": 0, "track_speed_median": float("nan")}
     for _, _, m in rec.messages(["/tracks"]):
         speeds.extend(np.hypot(m["vx"], m["vy"]))
     return {"track_steps": len(speeds), "track_speed_median": float(np.median(speeds))
@@ -147,7 +149,8 @@ def figure(rows: pd.DataFrame, table: pd.DataFrame, path: Path) -> None:
     ax1.set_ylabel("rate of runs")
     ax1.legend()
     data = [rows.loc[rows["method"] == m, "min_clearance_m"].dropna() for m in table["method"]]
-    ax2.boxplot(data, labels=list(table["method"]))
+    ax2.boxplot(data)
+    ax2.set_xticks(np.arange(1, len(data) + 1), table["method"])
     ax2.axhline(0.0, color="k", lw=0.8)
     ax2.set_ylabel("minimum clearance [m]")
     ax2.tick_params(axis="x", rotation=20)

@@ -36,10 +36,21 @@ class SweepResult:
     timing: dict = field(default_factory=dict)
 
     def to_pandas(self):
-        """One row per run, in run_id order, columns in :func:`result_columns` order."""
+        """One row per run, in run_id order, columns in :func:`result_columns` order. In a
+        sweep that names an avoidance method besides the flag's two (``avoidances``), the
+        ``avoidance`` column holds names throughout (True -> "vortex", False -> "none"), so it
+        has one type."""
         import pandas as pd
 
         rows = list(self.rows)
+        if any(isinstance(r.get("avoidance"), str) for r in rows):
+            names = {True: "vortex", False: "none"}
+            rows = [
+                {**r, "avoidance": names.get(r["avoidance"], r["avoidance"])}
+                if isinstance(r.get("avoidance"), bool)
+                else r
+                for r in rows
+            ]
         return pd.DataFrame(rows, columns=result_columns(rows))
 
 
