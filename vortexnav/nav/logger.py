@@ -3,7 +3,8 @@
 :class:`RunLogger` owns the ``/control`` record (its fields and their order), the per-step
 ``/grid`` and ``/vortex``, the throttled topics (``/obstacles`` once a second, or at every step
 with the velocities when an obstacle moves; ``/key_image`` once a second and at every switch),
-the sensor topics and the metadata record. A sink is
+an avoidance's own JSON topics of the step (the obstacle observer's ``/tracks``, at both
+levels), the sensor topics and the metadata record. A sink is
 anything with the writing methods of :class:`vortexnav.io.writer.Recorder` that the logger
 uses (:class:`Sink`): the MCAP recorder, or a live viewer beside it.
 """
@@ -197,6 +198,8 @@ class RunLogger:
         if not self.full:
             for s in self.sinks:
                 s.control(t, record)
+                for topic, values in out.topics.items():
+                    s.json(topic, t, values)
                 if tick:
                     s.scene(t, boxes)
             self.flush()
@@ -206,6 +209,8 @@ class RunLogger:
             key_jpeg = self.db.key_image_bytes(out.next_key_index)
         for s in self.sinks:
             s.control(t, record)
+            for topic, values in out.topics.items():
+                s.json(topic, t, values)
             if self.grid_geometry is not None:
                 cell, lateral = self.grid_geometry
                 s.grid(t, av.mu, cell_size=cell, lateral=lateral)
