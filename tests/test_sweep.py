@@ -185,10 +185,10 @@ def test_task_timeline_finds_start_up_gaps_and_tail():
 
 
 def test_run_task_row_is_the_plain_replay_and_metrics(database, tmp_path):
-    """A sweep run (the database loaded once for the replay and its metrics; /control read
-    back by the chunk scan of vortexnav.io.mcap_read_fast) gives the recording of a plain
-    replay from the database folder, byte for byte, and the metrics of the /control table that
-    mcap-python's own reader gives, value for value."""
+    """A sweep run (the database loaded once for the replay and its metrics; the metrics from
+    the /control rows kept in memory, vortexnav.sweep.worker.ControlRows) gives the recording
+    of a plain replay from the database folder, byte for byte, and the metrics of the /control
+    table that mcap-python's own reader gives, value for value."""
     import dataclasses
     import json
 

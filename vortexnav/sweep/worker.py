@@ -20,6 +20,45 @@ from vortexnav.sweep.plan import RunTask, TeachTask, world_text_with_seed
 log = logging.getLogger(__name__)
 
 
+class ControlRows:
+    """A recorder sink (:class:`vortexnav.io.writer.Recorder` ``sinks``) that keeps the
+    ``/control`` messages as written, so that a run's metrics are computed without reading the
+    recording back: :meth:`frame` is ``Recording.control_frame`` of the file, value for value
+    (the same JSON bytes, decoded)."""
+
+    def __init__(self) -> None:
+        self.times: list[int] = []
+        self.rows: list[dict] = []
+
+    def add_channel(self, topic: str, *schema) -> None:
+        return None
+
+    def log(self, topic: str, t_ns: int, data: bytes) -> None:
+        if topic == "/control":
+            self.times.append(int(t_ns))
+            self.rows.append(json.loads(data))
+
+    def frame(self):
+        """The ``/control`` table: ``t_ns``, then the fields, one row per step."""
+        import numpy as np
+        import pandas as pd
+
+        df = pd.DataFrame.from_records(self.rows, columns=list(self.rows[0]) if self.rows else None)
+        df.insert(0, "t_ns", np.asarray(self.times, dtype=np.int64))
+        return df
+
+    def metrics(self, db, scenario, result):
+        """The :class:`~vortexnav.evaluate.metrics.RunMetrics` of the replay whose
+        :class:`~vortexnav.pipeline.replay.ReplayResult` is ``result``, as
+        :func:`vortexnav.evaluate.recordings.run_metrics` computes them from the file."""
+        from vortexnav.evaluate.metrics import compute_metrics
+
+        return compute_metrics(
+            self.frame(), db.key_poses, bool(result.completed), stop_reason=result.stop_reason,
+            taught_xy=scenario.world.path.points, closed_path=True,
+        )  # fmt: skip
+
+
 def _prepare_teach(task: TeachTask, world_src: str) -> dict:
     """Worker: teach and build the database for one feature seed (skipped when present)."""
     from vortexnav.database.store import load_database
@@ -98,7 +137,6 @@ def run_task(task: RunTask, world_file: str) -> dict:
         log.warning("run %s: cached result not reused (%s); replaying it again", task.run_id, why)
     try:
         from vortexnav.database.store import load_database
-        from vortexnav.evaluate.recordings import run_metrics
         from vortexnav.nav.noise import NoiseSpec
         from vortexnav.params import Params
         from vortexnav.pipeline.replay import ReplayOptions, replay
@@ -124,8 +162,9 @@ def run_task(task: RunTask, world_file: str) -> dict:
         # its folder as the task names it, so the recording's db_path stays the same string
         db = load_database(task.db_dir)
         db_arg = db if str(db.path) == task.db_dir else task.db_dir
-        replay(db_arg, scenario, mcap, options=opts, force=True, progress=False)
-        metrics = run_metrics(mcap, db).to_dict()
+        kept = ControlRows()  # the metrics from memory, not from the recording read back
+        r = replay(db_arg, scenario, mcap, options=opts, force=True, progress=False, sinks=(kept,))
+        metrics = kept.metrics(db, scenario, r).to_dict()
         atomic_write_text(
             done,
             json.dumps(
