@@ -111,6 +111,11 @@ def test_image_models():
     assert 100 < blurred[120, 160, 0] < 200 and blurred[120, 20, 0] == 100
     noisy = noisy_image(img, NoiseSpec(image_sigma=5.0), rng).astype(float)
     assert abs(np.std(noisy[:, :150] - 100) - 5.0) < 0.2
+    for c in range(3):  # every channel gets the noise, and the next frame new noise
+        assert abs(np.std(noisy[:, :150, c] - 100) - 5.0) < 0.2
+    assert abs(np.corrcoef(noisy[:, :150, 0].ravel(), noisy[:, :150, 1].ravel())[0, 1]) < 0.05
+    nxt = noisy_image(img, NoiseSpec(image_sigma=5.0), rng).astype(float)
+    assert abs(np.corrcoef(noisy[:, :150, 0].ravel(), nxt[:, :150, 0].ravel())[0, 1]) < 0.05
     again = noisy_image(img, NoiseSpec(image_sigma=5.0), np.random.default_rng(3))
     first = noisy_image(img, NoiseSpec(image_sigma=5.0), np.random.default_rng(3))
     assert np.array_equal(again, first)

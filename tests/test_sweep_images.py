@@ -117,3 +117,29 @@ def test_an_image_sweep_teaches_orb_per_draw_with_new_posters_and_noisy_replays(
         assert meta["frontend"] == "orb"
     again = run_sweep(spec, out, workers=1, progress=False)
     assert all(r["cached"] for r in again.rows) and again.timing["teaches"] == 2
+
+
+def test_teach_rate_enters_the_teach_tasks_and_the_identity(tmp_path) -> None:
+    """``teach_rate_hz`` (image databases only, 1-30 Hz) sets each draw's teach period, its
+    teach folder and the runs' identity; without it nothing changes."""
+    from vortexnav.pipeline.teach import DEFAULT_DT
+
+    base_teach, base = plan(load_sweep(_spec(tmp_path, 'features = "orb"')), tmp_path / "a")
+    teach, runs = plan(
+        load_sweep(_spec(tmp_path, 'features = "orb"\nteach_rate_hz = 10')), tmp_path / "b"
+    )
+    assert [t.teach_dt_s for t in base_teach] == [None, None]
+    assert [t.teach_dt_s for t in teach] == [0.1, 0.1] and DEFAULT_DT != 0.1
+    assert [Path(t.teach_file).parent.name for t in teach] == [
+        "features-001-10hz",
+        "features-002-10hz",
+    ]
+    assert {r.identity_sha256 for r in runs}.isdisjoint({r.identity_sha256 for r in base})
+    for extra, needle in [
+        ("teach_rate_hz = 10", "set features"),
+        ('features = "orb"\nteach_rate_hz = 0.5', r"\[1, 30\]"),
+        ('features = "orb"\nteach_rate_hz = 60', r"\[1, 30\]"),
+        ('features = "orb"\nteach_rate_hz = "10"', "teach_rate_hz"),
+    ]:
+        with pytest.raises(ConfigError, match=needle):
+            load_sweep(_spec(tmp_path, extra))

@@ -31,6 +31,7 @@ class TeachTask:
     db_dir: str
     vision: str = "rendered"
     features: str = "ideal"  # the database's front-end: "ideal" or an image front-end
+    teach_dt_s: float | None = None  # the teach drive's period (None: vortexnav teach's)
 
 
 @dataclass(frozen=True)
@@ -158,7 +159,10 @@ def _database_identity(spec: SweepSpec, world_text: str) -> str:
     ``db`` its checksum (ConfigError naming the spec's ``db`` when it is not a database)."""
     if spec.db is None:  # taught by the sweep: a function of the world (and the version)
         taught = "taught:" + hashlib.sha256(world_text.encode()).hexdigest()
-        return taught if spec.features == "ideal" else f"{taught}:{spec.features}"
+        if spec.features == "ideal":
+            return taught
+        rate = "" if spec.teach_rate_hz is None else f":{spec.teach_rate_hz:g}hz"
+        return f"{taught}:{spec.features}{rate}"
     from vortexnav.database.store import load_database
 
     try:
@@ -231,16 +235,18 @@ def plan(
         if limit is not None and len(runs) >= limit:
             break
         tag = "world" if fseed is None else f"features-{fseed:03d}"
+        if spec.teach_rate_hz is not None:
+            tag += f"-{spec.teach_rate_hz:g}hz"
         wdir = out / "teach" / tag
         world_file = str(spec.world) if fseed is None else str(wdir / "world.toml")
         db_dir = str(spec.db) if spec.db else str(wdir / "db")
         world_text = world_src if fseed is None else world_text_with_seed(world_src, fseed)
         db_ident = _database_identity(spec, world_text)
         if spec.db is None:
+            dt = None if spec.teach_rate_hz is None else 1.0 / spec.teach_rate_hz
+            teach_file = str(wdir / "teach.mcap")
             teach_tasks.append(
-                TeachTask(
-                    fseed, world_file, str(wdir / "teach.mcap"), db_dir, spec.vision, spec.features
-                )
+                TeachTask(fseed, world_file, teach_file, db_dir, spec.vision, spec.features, dt)
             )
         draw = (fseed, tag, world_text, db_dir, db_ident)
         for scenario in scenarios():

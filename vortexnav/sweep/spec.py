@@ -45,6 +45,7 @@ _TOP_KEYS = {
     "params",
     "random_obstacles",
     "features",
+    "teach_rate_hz",
     "noise",
 }
 _RANDOM_KEYS = {
@@ -85,6 +86,7 @@ class SweepSpec:
     log: str = "full"
     features: str = "ideal"  # the taught databases' front-end (vortexnav.vision.features)
     noise: tuple[tuple[str, float], ...] = ()  # every replay's noise levels (changed ones)
+    teach_rate_hz: float | None = None  # image databases: the teach drive's rate (None: 30 Hz)
 
 
 def _fail(file: Path, where: str, msg: str) -> ConfigError:
@@ -332,6 +334,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
     if log_level == "light" and image_rate:
         raise _fail(file, "image_rate_hz", 'asks for images, but log = "light" keeps none')
     features, noise = _features(file, data, vision, db), _noise(file, data)
+    teach_rate = _teach_rate(file, data, features)
     name = data.get("name", file.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise _fail(file, "name", f"expected a plain name, got {name!r}")
@@ -355,7 +358,22 @@ def load_sweep(path: str | Path) -> SweepSpec:
         log_level,
         features,
         noise,
+        teach_rate,
     )
+
+
+def _teach_rate(file: Path, data: dict, features: str) -> float | None:
+    """``teach_rate_hz``: the rate [Hz] of the teach drive an image database is built from
+    (None, the default: the 30 Hz of ``vortexnav teach``). A slower drive renders and
+    describes fewer frames; key images are then chosen among them."""
+    if "teach_rate_hz" not in data:
+        return None
+    rate = data["teach_rate_hz"]
+    if features == "ideal":
+        raise _fail(file, "teach_rate_hz", "sets the teach rate of image databases: set features")
+    if isinstance(rate, bool) or not isinstance(rate, int | float) or not 1 <= rate <= 30:
+        raise _fail(file, "teach_rate_hz", f"expected a number in [1, 30] Hz, got {rate!r}")
+    return float(rate)
 
 
 def _vision(file: Path, data: dict) -> tuple[str, float | None]:

@@ -101,7 +101,8 @@ def _teach_image_database(task: TeachTask) -> None:
     from vortexnav.pipeline.build_db import build_database
     from vortexnav.pipeline.teach import teach
 
-    teach(task.world_file, task.teach_file, progress=False, force=True, vision=task.vision)
+    rate = {} if task.teach_dt_s is None else {"dt": task.teach_dt_s}
+    teach(task.world_file, task.teach_file, progress=False, force=True, vision=task.vision, **rate)
     build_database(task.teach_file, task.db_dir, features=task.features, force=True)
 
 
