@@ -129,3 +129,27 @@ def test_replay_with_tracking_is_what_its_precision_check_sees(orb_db, small_tea
     rec = Recording.open(tmp_path / "f.mcap")
     assert "tracked" not in rec.control_frame().columns
     assert rec.metadata["vortexnav"]["image_tracking"] == "off"
+
+
+def test_the_same_observation_and_key_image_give_the_same_pairs(orb_db, small_teach):
+    """The navigator may ask for one key image twice in a step (the lateral task's local map):
+    the second answer is the first, and the frames after it are tracked as if it had been
+    asked once."""
+    from types import SimpleNamespace
+
+    from vortexnav.io.reader import Recording
+    from vortexnav.nav.image_frontend import ImageFrontEnd
+
+    images = [
+        im for _, (_, im) in zip(range(12), Recording.open(small_teach).images(), strict=False)
+    ]
+    key = orb_db.keys[0]
+    once, twice = ImageFrontEnd(orb_db, TrackSpec()), ImageFrontEnd(orb_db, TrackSpec())
+    for img in images:
+        obs = SimpleNamespace(image=img)
+        a = once.match(obs, key)
+        b, c = twice.match(obs, key), twice.match(obs, key)
+        for m in (b, c):
+            assert np.array_equal(a.uv_px, m.uv_px) and np.array_equal(a.ids, m.ids)
+            assert a.info["tracked"] == m.info["tracked"]
+    assert a.info["tracked"]

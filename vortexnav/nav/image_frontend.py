@@ -56,6 +56,7 @@ class ImageFrontEnd:
         self.tracking = tracking if use else None
         self._trackers: dict[int, tuple[PairTracker, int]] = {}  # key -> (tracker, frame)
         self._frame = -1
+        self._done: dict[int, tuple] = {}  # key -> (frame, pairs, tracked) of this frame
         tracks = getattr(db, "tracks", None)  # version 3: the track of each key keypoint
         self._tracks = None if tracks is None else {
             k.index: tracks.keypoint_tracks(k.index, len(k.uv_px)) for k in db.keys
@@ -114,12 +115,24 @@ class ImageFrontEnd:
         return pairs
 
     def _pairs(self, obs: Observation, key_index: int):
-        """(checked pairs, cost [ms], tracked?) of the observation with a key image."""
+        """(checked pairs, cost [ms], tracked?) of the observation with a key image; the same
+        observation and key image again give the same pairs (at no cost)."""
+        gray, ms = self._gray(obs)
+        done = self._done.get(key_index)
+        if done is not None and done[0] == self._frame:
+            return done[1], 0.0, done[2]
+        pairs, cost, tracked = self._new_pairs(obs, key_index, gray)
+        self._done = {k: d for k, d in self._done.items() if d[0] == self._frame}
+        self._done[key_index] = (self._frame, pairs, tracked)
+        return pairs, ms + cost, tracked
+
+    def _new_pairs(self, obs: Observation, key_index: int, gray):
+        """(checked pairs, cost [ms], tracked?): tracked from the last frame, or a full match."""
         import time
 
         from vortexnav.vision.tracking import PairTracker
 
-        gray, ms = self._gray(obs)
+        ms = 0.0
         key_gray = self._key_image(key_index)
         if self.tracking is not None:
             t0 = time.perf_counter()
