@@ -61,6 +61,11 @@ class ImageFrontEnd:
             k.index: tracks.keypoint_tracks(k.index, len(k.uv_px)) for k in db.keys
         }  # fmt: skip
 
+    @property
+    def intrinsics(self):
+        """The camera of the matched points (:class:`vortexnav.core.camera.Intrinsics`)."""
+        return self._matcher.intrinsics
+
     def _key_image(self, index: int) -> np.ndarray:
         """The key image (grayscale, decoded from the database's JPEG, as build-db saw it)."""
         if index not in self._key_gray:

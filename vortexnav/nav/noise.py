@@ -18,14 +18,22 @@ Models (each field of :class:`NoiseSpec`; units in the name):
   the scanner's range returns nothing, one pushed below 1 cm is held at 1 cm;
 - ``scan_drop``: probability that a ray returns nothing (dropped), each ray independently;
 - ``feature_dropout``: probability that an ideal feature is not seen (each feature and step);
-- ``outlier_fraction``: probability that a seen ideal feature is matched to a wrong place: its
-  pixel is replaced by one drawn uniformly in the image (a gross outlier the identity matching
-  cannot reject).
+- ``outlier_fraction``: probability that a matched point is matched to a wrong place: its
+  current pixel is replaced by one drawn uniformly in the image (a gross outlier that passed
+  the checks). With ideal features, each seen ideal feature (the identity matching cannot
+  reject it); with an image database (``build-db --features orb|sift``), each checked pair
+  the image front-end gives the controller instead (:class:`OutlierFrontEnd`, after the
+  geometric check and the frame-to-frame tracking, whose own state keeps the clean points:
+  an outlier lasts one step), the ideal features then left alone.
 
 The image models apply to rendered frames (the image front-ends see them; ideal features come
 from the segmentation mask and do not); the ideal-matching models apply to the observation's
 ideal features, in either vision mode; the scan models to every scan. Order within a step:
-scan, features, image (brightness, blur, noise).
+scan, features, image (brightness, blur, noise), then the image front-end's outliers, drawn
+once per observation and key image matched (the switching rules may match the observation
+with several key images; each draws its own, and a key matched again at the same step gives
+the same pairs). Every draw is from the run's one generator, in that order: the same seed gives
+bit-identical noise, and a level of 0 draws nothing.
 """
 
 from __future__ import annotations
@@ -36,7 +44,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from vortexnav.errors import ParameterError
-from vortexnav.nav.types import Features, Observation, ScanData
+from vortexnav.nav.types import Features, Matches, Observation, ScanData
 
 MIN_RANGE_M = 0.01
 MAX_BLUR_PX = 50.0  # a 401 px kernel: a frame blurred past any feature, still ~ms per frame
@@ -183,6 +191,65 @@ def noisy_features(feats: Features, spec: NoiseSpec, rng: np.random.Generator, c
         uv[wrong] = rng.uniform((0.0, 0.0), (camera.width - 1.0, camera.height - 1.0), (k, 2))
     XY = np.column_stack(((uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy))
     return Features(ids, uv, XY)
+
+
+def noisy_matches(
+    matches: Matches, fraction: float, rng: np.random.Generator, intrinsics
+) -> Matches:
+    """Gross outliers among an image front-end's checked pairs: each pair's current point
+    (``uv_px`` and ``XY``) replaced, with probability ``fraction``, by a pixel drawn uniformly
+    in the image; the key points, ids, tracks and info kept (``intrinsics``: width, height and
+    ``normalized``, the front-end's camera)."""
+    uv = np.asarray(matches.uv_px, dtype=float).reshape(-1, 2)
+    wrong = rng.random(len(uv)) < fraction
+    k = int(wrong.sum())
+    if k == 0:
+        return matches
+    uv = uv.copy()
+    size = (intrinsics.width - 1.0, intrinsics.height - 1.0)
+    uv[wrong] = rng.uniform((0.0, 0.0), size, (k, 2))
+    XY = np.asarray(matches.XY, dtype=float).copy()
+    XY[wrong] = intrinsics.normalized(uv[wrong])
+    return replace(matches, uv_px=uv, XY=XY)
+
+
+class OutlierFrontEnd:
+    """An image front-end whose checked pairs carry the gross outliers of ``outlier_fraction``
+    (:func:`noisy_matches`), drawn once per observation and key image: the same observation
+    and key give the same matches (the front-end contract), the inner front-end asked once.
+
+    Args:
+        inner: the image front-end (:class:`vortexnav.nav.image_frontend.ImageFrontEnd`;
+            other attributes pass through).
+        fraction: the probability that a pair's current point is replaced, in (0, 1].
+        rng: the run's random generator.
+        intrinsics: the front-end's camera (width, height [px], ``normalized``).
+    """
+
+    def __init__(self, inner, fraction: float, rng: np.random.Generator, intrinsics) -> None:
+        self.inner = inner
+        self.fraction = float(fraction)
+        self.rng = rng
+        self.intrinsics = intrinsics
+        self._observation: Observation | None = None
+        self._matches: dict[int, Matches] = {}  # key index -> this observation's matches
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    def match(self, observation: Observation, key) -> Matches:
+        if observation is not self._observation:
+            self._observation, self._matches = observation, {}
+        hit = self._matches.get(key.index)
+        if hit is None:
+            clean = self.inner.match(observation, key)
+            hit = noisy_matches(clean, self.fraction, self.rng, self.intrinsics)
+            self._matches[key.index] = hit
+        return hit
 
 
 class NoisyPlatform:

@@ -21,7 +21,7 @@ import logging
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -259,11 +259,14 @@ def drive(
     return stats
 
 
-def make_navigator(db, options: ReplayOptions, world=None) -> Navigator:
+def make_navigator(
+    db, options: ReplayOptions, world=None, rng: np.random.Generator | None = None
+) -> Navigator:
     """The navigator a replay with ``options`` runs: the database's front-end (ideal matching,
-    or image features for a database built with ``--features orb|sift``), the vortex field (or
-    none), the named switching rule and, if asked, the safety stop sized for ``world``'s robot
-    and scanner (the paper world's when None)."""
+    or image features for a database built with ``--features orb|sift``, with the opt-in
+    outliers of ``options.noise`` drawn from ``rng``, the run's generator, when given:
+    :func:`wrap_frontend`), the vortex field (or none), the named switching rule and, if asked,
+    the safety stop sized for ``world``'s robot and scanner (the paper world's when None)."""
     p = options.params
     avoidance = (VortexAvoidance if options.avoidance else NoAvoidance).from_params(p)
     rule = make_switch_rule(options.switch_rule, p.tau_px)
@@ -278,6 +281,8 @@ def make_navigator(db, options: ReplayOptions, world=None) -> Navigator:
         from vortexnav.vision.tracking import TrackSpec
 
         frontend = ImageFrontEnd(db, TrackSpec() if options.image_tracking else None)
+        if rng is not None:
+            frontend = wrap_frontend(frontend, options, rng)
     safety = None
     if options.safety_stop:
         from vortexnav.nav.safety import SafetySpec, SafetyStop
@@ -364,8 +369,25 @@ def obstacle_boxes(obstacles) -> list[tuple]:
     return [(o.name, o.center, o.size, o.yaw, o.color) for o in obstacles]
 
 
+def wrap_frontend(frontend, options: ReplayOptions, rng: np.random.Generator):
+    """An image front-end with the opt-in outliers of ``options.noise.outlier_fraction`` on its
+    checked pairs (:class:`vortexnav.nav.noise.OutlierFrontEnd`, drawing from ``rng``, the
+    run's generator); ``frontend`` itself without them."""
+    noise = options.noise
+    if noise is None or noise.outlier_fraction == 0:
+        return frontend
+    from vortexnav.nav.noise import OutlierFrontEnd
+
+    return OutlierFrontEnd(frontend, noise.outlier_fraction, rng, frontend.intrinsics)
+
+
 def wrap_platform(
-    platform: Platform, options: ReplayOptions, rng: np.random.Generator, range_max: float
+    platform: Platform,
+    options: ReplayOptions,
+    rng: np.random.Generator,
+    range_max: float,
+    *,
+    image_matches: bool = False,
 ) -> Platform:
     """The platform the navigator drives: ``platform`` with the opt-in sensor noise
     (:class:`NoisyPlatform`, on what is observed) inside the opt-in actuator limits
@@ -376,9 +398,14 @@ def wrap_platform(
         options: the run's options (``noise``, ``actuators``).
         rng: the run's random generator (the noise draws from it).
         range_max: the scanner's range [m].
+        image_matches: the navigator matches image features: ``outlier_fraction`` applies to
+            the image front-end's pairs (:func:`wrap_frontend`), not to the ideal features.
     """
-    if options.noise is not None and options.noise.active:  # opt-in: noisy sensors
-        platform = NoisyPlatform(platform, options.noise, rng, range_max)
+    noise = options.noise
+    if noise is not None and image_matches:
+        noise = replace(noise, outlier_fraction=0.0)
+    if noise is not None and noise.active:  # opt-in: noisy sensors
+        platform = NoisyPlatform(platform, noise, rng, range_max)
     if options.actuators is not None:  # opt-in: limits between law (13) and the robot
         platform = ActuatedPlatform(platform, options.actuators)
     return platform
@@ -475,7 +502,10 @@ def compose(
 
     p = options.params
     closed = scenario is not None
-    navigator = make_navigator(db, options, scenario.world if closed else None)
+    rng = np.random.default_rng(options.seed)
+    navigator = make_navigator(
+        db, options, scenario.world if closed else None, rng if closed else None
+    )  # open loop: no noise
     if closed:
         teach_s = db.keys[-1].t_ns / 1e9
         max_time = options.max_time_s if options.max_time_s is not None else 2 * teach_s + 10
@@ -491,7 +521,6 @@ def compose(
         meta = open_loop_metadata(options, recording, platform, db, db_path)
         inputs, background = (db_path, recording), False
     clock = StageClock()
-    rng = np.random.default_rng(options.seed)
     with ExitStack() as stack:
         if closed:
             platform = stack.enter_context(_sim_platform(scenario, db, options, rng, clock))
@@ -501,7 +530,10 @@ def compose(
         label = f"replay {scenario.name}" if closed else "open loop"
         bar = stack.enter_context(Progress(db.n_keys, label, "keys", progress))
         if closed:
-            platform = wrap_platform(platform, options, rng, scenario.world.scanner.range_m)
+            platform = wrap_platform(
+                platform, options, rng, scenario.world.scanner.range_m,
+                image_matches=db.frontend != "ideal",
+            )  # fmt: skip
         spec = navigator.avoidance.spec
         logger = RunLogger(
             [rec],

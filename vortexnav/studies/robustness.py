@@ -6,7 +6,14 @@ level, with either front-end:
 
 - ``ideal``: the paper's ideal matching on the paper world, ``vision = "analytic"`` (projected
   features, cheap: for the ideal-matching and scan models);
-- ``orb``: ORB image features on the textured world, rendered (the image models need pixels).
+- ``orb``: ORB image features on the textured world, rendered (the image models need pixels);
+- ``orb-photometric``: the same with the opt-in photometric normalisation before refinement;
+- ``orb-robust``: the image-only variant, the same ORB database replayed with the opt-in
+  ``robust`` switching rule (:class:`vortexnav.nav.switching.RobustRule`).
+
+With an image database ``outlier_fraction`` corrupts the image front-end's checked pairs, not
+the ideal features (:mod:`vortexnav.nav.noise`). An optional ``[report]`` table of the sweep
+file gives the report's ``title`` and ``notes`` (Markdown, after the table).
 
 A run succeeds when it reaches the last key image with no collision step. Each run's metrics go
 to ``<work>/runs/<name>.json`` (a rerun skips the runs already there, so the study can be run in
@@ -40,9 +47,19 @@ FRONT_ENDS = {
     "ideal": ("datasets/worlds/paper.toml", "datasets/scenarios", "analytic"),
     "orb": ("datasets/worlds/textured.toml", "datasets/scenarios/textured", "rendered"),
     "orb-photometric": ("datasets/worlds/textured.toml", "datasets/scenarios/textured", "rendered"),
+    "orb-robust": ("datasets/worlds/textured.toml", "datasets/scenarios/textured", "rendered"),
 }
 VISION = {"orb-photometric": {"matcher": {"refine_photometric": True}}}
 """build-db vision settings of a front-end beyond its detector kind (the opt-in variants)."""
+REPLAY = {"orb-robust": {"switch_rule": "robust"}}
+"""Replay options of a front-end beyond its vision mode (:class:`ReplayOptions` fields)."""
+DESCRIPTIONS = {
+    "ideal": "the paper's ideal matching, paper world, analytic vision",
+    "orb": "the paper's method on ORB image features, textured world, rendered",
+    "orb-photometric": "`orb` with the opt-in photometric normalisation before refinement",
+    "orb-robust": "the image-only variant: the same ORB database, switching rule `robust`",
+}
+TITLE = "Robustness of the paper's method to sensor and matching noise"
 SUCCESS_THRESHOLD = 0.9
 
 
@@ -108,6 +125,19 @@ def load_curves(path: str | Path) -> list[Curve]:
     return curves
 
 
+def load_report(path: str | Path) -> dict[str, str]:
+    """The ``[report]`` table of a sweep file: ``title`` and ``notes`` (both optional)."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8")).get("report", {})
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"{p}: cannot read the sweep file ({err})") from None
+    unknown = set(data) - {"title", "notes"}
+    if unknown:
+        raise ConfigError(f"{p}: [report]: unknown key {sorted(unknown)[0]!r}")
+    return {"title": str(data.get("title", TITLE)), "notes": str(data.get("notes", ""))}
+
+
 def runs_of(curves: list[Curve]) -> list[Run]:
     """Every distinct run; the no-noise runs of one front-end are shared by its curves."""
     seen: dict[str, Run] = {}
@@ -133,6 +163,7 @@ def _replay_task(run: Run, db: str, out: str, max_time_s: float | None) -> dict:
         image_rate_hz=0.0 if vision == "analytic" else None,
         noise=run.spec if run.spec.active else None,
         max_time_s=max_time_s,
+        **REPLAY.get(run.front_end, {}),
     )
     c0, w0 = time.process_time(), time.perf_counter()
     r = replay(db, scenario, out, options=opts, force=True, progress=False)
@@ -170,9 +201,9 @@ def _databases(work: Path, front_ends: set[str], reuse_db: dict[str, str]) -> di
         teach_file = work / f"teach-{Path(FRONT_ENDS[fe][0]).stem}.mcap"
         if not teach_file.is_file():
             teach(world, teach_file, force=True, progress=False)
-        db = work / f"db-{fe}"
+        kind = fe.split("-")[0]
+        db = work / f"db-{fe if fe in VISION else kind}"  # front-ends of one database share it
         if not (db / "database.json").is_file():
-            kind = fe.split("-")[0]
             build_database(
                 teach_file, db, force=True, features=kind, vision=VISION.get(fe), progress=False
             )
@@ -222,7 +253,7 @@ def run_study(
         file = work / "runs" / f"{r.name}.json"
         if file.is_file():
             rows.append(json.loads(file.read_text()))
-    result = summarise(curves, rows)
+    result = summarise(curves, rows) | load_report(spec) | {"spec": Path(spec).name}
     if todo:  # the load while this call ran its runs (none: a report of cached runs)
         result["load_average"] = [load_start, os.getloadavg()[0]]
     write_outputs(out, result, rows)
@@ -292,25 +323,53 @@ def summarise(curves: list[Curve], rows: list[dict]) -> dict:
     return {"curves": out, "runs": len(rows), "cpu": cpu}
 
 
-def plot_curve(ax_rate, ax_e, curve: dict) -> None:
-    """Success rate (``ax_rate``) and ē (``ax_e``) against the noise level of one curve."""
+def plot_curve(ax_rate, ax_e, curve: dict, color: str = "C0") -> None:
+    """Success rate (``ax_rate``) and ē (``ax_e``) against the noise level of one curve, in
+    ``color``, labelled with its front-end."""
     pts = [p for p in curve["points"] if p["runs"]]
     x = [p["level"] for p in pts]
-    ax_rate.plot(x, [100 * p["success_rate"] for p in pts], "o-", color="C0")
-    ax_rate.axhline(100 * SUCCESS_THRESHOLD, color="0.6", ls="--", lw=0.8)
-    ax_rate.set_ylim(-5, 105)
-    ax_rate.set_title(f"{curve['front_end']}: {curve['noise']}", fontsize=9)
+    fe = curve["front_end"]
+    ax_rate.plot(x, [100 * p["success_rate"] for p in pts], "o-", color=color, label=fe)
     ax_e.plot(x, [p["e_mean_px"] if p["e_mean_px"] is not None else math.nan for p in pts],
-              "s-", color="C1")  # fmt: skip
-    ax_e.set_xlabel(curve["label"], fontsize=8)
+              "s-", color=color, label=fe)  # fmt: skip
 
 
-def write_outputs(out: Path, result: dict, rows: list[dict]) -> None:
+def _panels(curves: list[dict]) -> list[list[dict]]:
+    """The curves grouped by noise, in their order: one panel each, front-ends overlaid."""
+    groups: dict[str, list[dict]] = {}
+    for c in curves:
+        groups.setdefault(c["noise"], []).append(c)
+    return list(groups.values())
+
+
+def _plot(path: Path, curves: list[dict]) -> None:
+    """``robustness.png``: per noise, success rate (top) and ē (bottom) against the level,
+    the curves of each front-end overlaid (one colour a front-end), the 90 % line dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    panels = _panels(curves)
+    colors = {fe: f"C{i}" for i, fe in enumerate(dict.fromkeys(c["front_end"] for c in curves))}
+    fig, axes = plt.subplots(2, len(panels), figsize=(2.9 * len(panels), 4.8), squeeze=False)
+    for j, group in enumerate(panels):
+        for c in group:
+            plot_curve(axes[0, j], axes[1, j], c, colors[c["front_end"]])
+        axes[0, j].axhline(100 * SUCCESS_THRESHOLD, color="0.6", ls="--", lw=0.8)
+        axes[0, j].set_ylim(-5, 105)
+        axes[0, j].set_title(group[0]["noise"], fontsize=9)
+        axes[1, j].set_xlabel(" / ".join(dict.fromkeys(c["label"] for c in group)), fontsize=8)
+        if len(group) > 1:
+            axes[0, j].legend(fontsize=7)
+    axes[0, 0].set_ylabel("success rate [%]")
+    axes[1, 0].set_ylabel("ē [px]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(out: Path, result: dict, rows: list[dict]) -> None:
     from vortexnav.io.atomic import atomic_write_text
 
     cols = [
@@ -323,15 +382,7 @@ def write_outputs(out: Path, result: dict, rows: list[dict]) -> None:
         lines.append(",".join("" if r[c] is None else str(r[c]) for c in cols))
     atomic_write_text(out / "results.csv", "\n".join(lines) + "\n")
     atomic_write_text(out / "metrics.json", json.dumps(result, indent=1, sort_keys=True) + "\n")
-    curves = result["curves"]
-    fig, axes = plt.subplots(2, len(curves), figsize=(2.6 * len(curves), 4.6), squeeze=False)
-    for j, c in enumerate(curves):
-        plot_curve(axes[0, j], axes[1, j], c)
-    axes[0, 0].set_ylabel("success rate [%]")
-    axes[1, 0].set_ylabel("ē [px]")
-    fig.tight_layout()
-    fig.savefig(out / "robustness.png", dpi=110)
-    plt.close(fig)
+    _plot(out / "robustness.png", result["curves"])
     atomic_write_text(out / "report.md", report_markdown(result))
 
 
@@ -339,14 +390,37 @@ def _f(x, spec: str) -> str:
     return "–" if x is None else format(x, spec)
 
 
-def report_markdown(result: dict) -> str:
+def _side_by_side(curves: list[dict]) -> list[str]:
+    """A table of the first level below 90 % of each front-end, per noise run by several."""
+    panels = [g for g in _panels(curves) if len(g) > 1]
+    if not panels:
+        return []
+    fes = list(dict.fromkeys(c["front_end"] for g in panels for c in g))
     L = [
-        "# Robustness of the paper's method to sensor and matching noise",
         "",
-        "`python -m vortexnav.studies.robustness --spec datasets/studies/robustness.toml` "
+        "First level below 90 % side by side (–: not within the levels run; ✗: not run):",
+        "",
+        "| noise | " + " | ".join(fes) + " |",
+        "| --- |" + " ---: |" * len(fes),
+    ]
+    for g in panels:
+        by = {c["front_end"]: c["first_level_below_90"] for c in g}
+        cells = [("✗" if fe not in by else _f(by[fe], "g")) for fe in fes]
+        L.append(f"| {g[0]['noise']} | " + " | ".join(cells) + " |")
+    return L
+
+
+def report_markdown(result: dict) -> str:
+    fes = dict.fromkeys(c["front_end"] for c in result["curves"])
+    spec = result.get("spec", "robustness.toml")
+    L = [
+        f"# {result.get('title', TITLE)}",
+        "",
+        f"`python -m vortexnav.studies.robustness --spec datasets/studies/{spec}` "
         "(`vortexnav.nav.noise` models, seeded by the run's seed). Success: the last key image "
-        "reached with no collision step. `ideal`: the paper's ideal matching, paper world, "
-        "analytic vision; `orb`: ORB image features, textured world, rendered. ē: the mean of "
+        "reached with no collision step. "
+        + "; ".join(f"`{fe}`: {DESCRIPTIONS[fe]}" for fe in fes if fe in DESCRIPTIONS)
+        + ". ē: the mean of "
         "the runs' ē at that level, failed runs included (a run that loses its features has "
         f"a large ē). {result['runs']} runs; the runs per level are in the table (a rate over "
         "n runs moves in steps of 1/n).",
@@ -375,6 +449,9 @@ def report_markdown(result: dict) -> str:
             f"{len(c['seeds'])} seed{'s' if len(c['seeds']) > 1 else ''}): "
             + (f"at {b:g}" if b is not None else "not within the levels run")
         )
+    L += _side_by_side(result["curves"])
+    if result.get("notes"):
+        L += ["", result["notes"].strip()]
     if result.get("cpu"):
         L += [
             "",
