@@ -94,3 +94,19 @@ def test_tiny_study_end_to_end(database, tmp_path):
     after = {f.name: f.stat().st_mtime_ns for f in (tmp_path / "work" / "runs").iterdir()}
     assert before == after
     assert "scan_drop" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_image_sweep_loads_with_the_variant_beside_the_paper():
+    """The image variant's sweep: every noise of orb-robust has its paper counterpart (orb)
+    on the same scenarios and seeds, and each front-end's replay options are valid options."""
+    from vortexnav.pipeline.replay import ReplayOptions
+    from vortexnav.studies.robustness import REPLAY, load_report
+
+    path = shipped("datasets/studies/robustness-image.toml")
+    curves = load_curves(path)
+    variant = {(c.noise, c.scenarios, c.seeds) for c in curves if c.front_end == "orb-robust"}
+    paper = {(c.noise, c.scenarios, c.seeds) for c in curves if c.front_end == "orb"}
+    assert variant and variant == paper
+    assert load_report(path)["title"]
+    for fe, opts in REPLAY.items():
+        assert fe in FRONT_ENDS and ReplayOptions(**opts).switch_rule == opts["switch_rule"]
