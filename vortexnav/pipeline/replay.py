@@ -83,7 +83,8 @@ class ReplayOptions:
         noise: sensor and matching noise (:class:`vortexnav.nav.noise.NoiseSpec`: image noise and
             blur, brightness change, scan range noise and dropped rays, ideal-feature dropout
             and outliers; with an image database, outliers among the checked image pairs),
-            drawn from the run's generator; None (no noise, the paper) by default. Recorded in the metadata under ``noise`` when any level is set.
+            drawn from the run's generator; None (no noise, the paper) by default. Recorded in
+            the metadata under ``noise`` when any level is set.
         primary: the primary task, a name of :data:`vortexnav.nav.primary.PRIMARY_TASKS`:
             "paper" (s1 = [X, integral of v], law (13), the default) or the opt-in "lateral".
         log: what the recording keeps, one of :data:`vortexnav.nav.logger.LOG_LEVELS`:
