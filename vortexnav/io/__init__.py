@@ -5,29 +5,23 @@
 - :func:`atomic_output` / :func:`atomic_output_dir`: the same all-or-nothing rule for any output.
 - :mod:`vortexnav.io.messages`: the pure message builders, the topic table and the /control
   field names of DESIGN.md.
+
+The names below are imported on first use, so ``import vortexnav.io.topics`` (the topic table)
+loads neither the MCAP library, the protobuf schemas, OpenCV nor pandas.
 """
 
-from vortexnav.io.atomic import atomic_output, atomic_output_dir
-from vortexnav.io.messages import (
-    CONTROL_FIELDS,
-    REPLAY_TOPICS,
-    TEACH_TOPICS,
-    decode_grid,
-    grid_cell_to_base_link,
-)
-from vortexnav.io.reader import Recording, decode_jpeg, file_sha256
-from vortexnav.io.writer import Recorder
+from vortexnav.lazy import lazy_exports
 
-__all__ = [
-    "CONTROL_FIELDS",
-    "REPLAY_TOPICS",
-    "TEACH_TOPICS",
-    "Recorder",
-    "Recording",
-    "atomic_output",
-    "atomic_output_dir",
-    "decode_grid",
-    "decode_jpeg",
-    "file_sha256",
-    "grid_cell_to_base_link",
-]
+_WHERE = {
+    "atomic": ("atomic_output", "atomic_output_dir"),
+    "messages": (
+        "CONTROL_FIELDS",
+        "REPLAY_TOPICS",
+        "TEACH_TOPICS",
+        "decode_grid",
+        "grid_cell_to_base_link",
+    ),
+    "reader": ("Recording", "decode_jpeg", "file_sha256"),
+    "writer": ("Recorder",),
+}
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())
