@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import gc
 import importlib
 import logging
 import sys
@@ -116,7 +117,15 @@ _register()
 
 
 def main() -> None:
-    cli.main(prog_name="vortexnav", standalone_mode=True)
+    """The ``vortexnav`` console script: run the group; the process ends with it."""
+    try:
+        cli.main(prog_name="vortexnav", standalone_mode=True)
+    finally:
+        # What is left is freed by reference counting as the interpreter shuts down; frozen, it
+        # is spared the shutdown's repeated cyclic collections, each a traversal of every
+        # object (after a replay, most of the tear-down), which would find only cycles that
+        # the end of the process frees anyway.
+        gc.freeze()
 
 
 if __name__ == "__main__":

@@ -48,13 +48,16 @@ import signal
 import threading
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
 from vortexnav.errors import OutputError
 from vortexnav.io.atomic import atomic_output, check_output_path
-from vortexnav.io.writer import Recorder, RecorderLifecycle, check_writer_options
+from vortexnav.io.lifecycle import RecorderLifecycle, check_writer_options
+
+if TYPE_CHECKING:
+    from vortexnav.io.writer import Recorder
 
 __all__ = ["BackgroundRecorder", "background_available", "open_recorder"]
 
@@ -154,6 +157,8 @@ def open_recorder(
     use = background_available() if background is None else bool(background)
     if use and not sinks and background_available():
         return BackgroundRecorder(path, **kwargs)
+    from vortexnav.io.writer import Recorder
+
     return Recorder(path, sinks=sinks, **kwargs)
 
 
@@ -402,6 +407,8 @@ def _serve(
     for conn in parent_ends:
         conn.close()  # else this process would hold its own pipe open and never see its end
     try:
+        from vortexnav.io.writer import Recorder  # here, after the fork: the parent never needs it
+
         rec = Recorder._unmanaged(path, chunk_size=chunk_size, compression=compression)
         while True:
             buf = data.recv_bytes()

@@ -26,7 +26,6 @@ import numbers
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-import cv2
 import numpy as np
 import orjson
 from foxglove_schemas_protobuf.ArrowPrimitive_pb2 import ArrowPrimitive
@@ -49,6 +48,8 @@ from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive
 from foxglove_schemas_protobuf.Vector2_pb2 import Vector2
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
+
+from vortexnav.io.images import encode_image
 
 __all__ = [
     "CONTROL_FIELDS",
@@ -237,28 +238,8 @@ def compressed_image(
         return CompressedImage(
             timestamp=timestamp(t_ns), frame_id=frame_id, data=data, format=_image_format(data)
         )
-    img = np.asarray(rgb)
-    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
-        raise ValueError(
-            f"image must be an (H, W, 3) uint8 RGB array, got shape {img.shape} {img.dtype}"
-        )
-    if img.shape[0] == 0 or img.shape[1] == 0:
-        raise ValueError(f"image is empty, shape {img.shape}")
-    bgr = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2BGR)  # = img[:, :, ::-1]
-    if format == "jpeg":
-        q = int(jpeg_quality)
-        if not 1 <= q <= 100:
-            raise ValueError(f"jpeg_quality must be in 1..100, got {jpeg_quality}")
-        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, q])
-    elif format == "png":
-        ok, buf = cv2.imencode(".png", bgr)
-    else:
-        raise ValueError(f"image format must be 'jpeg' or 'png', got {format!r}")
-    if not ok:  # pragma: no cover - cv2 fails only on invalid input, checked above
-        raise ValueError(f"could not encode a {img.shape} image as {format}")
-    return CompressedImage(
-        timestamp=timestamp(t_ns), frame_id=frame_id, data=buf.tobytes(), format=format
-    )
+    data = encode_image(rgb, format=format, jpeg_quality=jpeg_quality)
+    return CompressedImage(timestamp=timestamp(t_ns), frame_id=frame_id, data=data, format=format)
 
 
 def camera_calibration(

@@ -28,8 +28,7 @@ import json
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from types import TracebackType
-from typing import IO, Any, Self
+from typing import IO, Any
 
 import numpy as np
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
@@ -37,88 +36,19 @@ from mcap_protobuf.schema import build_file_descriptor_set
 
 from vortexnav.io import messages as m
 from vortexnav.io.atomic import atomic_output, atomic_output_dir, check_output_path
+from vortexnav.io.lifecycle import COMPRESSIONS, RecorderLifecycle, check_writer_options
 from vortexnav.io.mcap_fast import FastWriter as McapWriter
 
 __all__ = ["Recorder", "atomic_output", "atomic_output_dir"]
 
-_COMPRESSION = {
-    "zstd": CompressionType.ZSTD,
-    "lz4": CompressionType.LZ4,
-    "none": CompressionType.NONE,
-}
-
-
-def check_writer_options(chunk_size: int, compression: str) -> None:
-    """Raise ``ValueError`` for an unknown ``compression`` or a ``chunk_size`` <= 0."""
-    if compression not in _COMPRESSION:
-        raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}, got {compression!r}")
-    if int(chunk_size) <= 0:
-        raise ValueError(f"chunk_size must be > 0, got {chunk_size}")
+_TYPES = (CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE)
+_COMPRESSION = dict(zip(COMPRESSIONS, _TYPES, strict=True))
 
 
 def _library() -> str:
     from vortexnav import __version__  # here: avoids an import cycle
 
     return f"vortexnav/{__version__}; {LIBRARY_IDENTIFIER}"
-
-
-class RecorderLifecycle:
-    """What every recorder does with its life cycle, on top of its own :meth:`close` and
-    ``_fail`` (which marks it closed and removes the temporary file): a context manager that
-    closes on success and aborts on an exception, ``closed``, and :meth:`abort`.
-
-    An ``OSError`` of the recording itself (a full disk: ENOSPC, EFBIG) leaves the ``with``
-    block, or :meth:`close`, as the :class:`~vortexnav.errors.OutputError` of its atomic output,
-    which names the recording's path (never the temporary file's)."""
-
-    _closed: bool
-    _failure: BaseException | None = None  # what the atomic output made of the error
-
-    def _discard(self, exc: BaseException) -> None:
-        """Close the atomic output ``output`` after ``exc``: the temporary file is removed, and
-        :attr:`_failure` is what the output raised for it (``exc`` itself, or an OutputError
-        naming the target for an OSError about the temporary file)."""
-        try:
-            self._output.__exit__(type(exc), exc, exc.__traceback__)
-        except BaseException as err:  # the generator re-raises exc after removing the temp file
-            self._failure = err
-
-    def _reraise(self, exc: BaseException) -> None:
-        """Raise what the atomic output made of ``exc`` (see :meth:`_discard`), if not ``exc``."""
-        failure = self._failure
-        if failure is not None and failure is not exc:
-            raise failure from None
-
-    def close(self) -> Path:  # pragma: no cover - every recorder defines it
-        raise NotImplementedError
-
-    def _fail(self, exc: BaseException) -> None:  # pragma: no cover - likewise
-        raise NotImplementedError
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc is None:
-            self.close()
-        else:
-            self.abort(exc)
-            self._reraise(exc)
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
-
-    def abort(self, exc: BaseException | None = None) -> None:
-        """Discard the recording: delete the temporary file; the target is untouched."""
-        if self._closed:
-            return
-        self._fail(exc if exc is not None else RuntimeError("recording aborted"))
 
 
 class Recorder(RecorderLifecycle):

@@ -213,11 +213,11 @@ class SimPlatform:
                 self._slot_states.append(self.sim.state)
             return None, None
         if slot != self._image_slot or self._jpeg is None:
-            from vortexnav.io.messages import compressed_image
+            from vortexnav.io.images import encode_image
 
             self._image_slot = slot
             rgb, _ = self.sim.capture()
-            self._jpeg = compressed_image(t_ns, rgb).data
+            self._jpeg = encode_image(rgb)
             return rgb, self._jpeg
         return None, self._jpeg
 
@@ -229,13 +229,13 @@ class SimPlatform:
     def render_slot(self, slot: int) -> bytes:
         """With ``defer_images``: the JPEG bytes the first step of image period ``slot`` would
         have rendered (the robot is put back in that step's state, then where it was)."""
-        from vortexnav.io.messages import compressed_image
+        from vortexnav.io.images import encode_image
 
         now = self.sim.state
         self.sim.restore(self._slot_states[slot])
         rgb, _ = self.sim.capture()
         self.sim.restore(now)
-        return compressed_image(0, rgb).data
+        return encode_image(rgb)
 
     def act(self, command: Command, dt: float) -> Applied:
         self.clock.start()

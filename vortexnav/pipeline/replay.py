@@ -472,11 +472,13 @@ def compose(
     clock = StageClock()
     rng = np.random.default_rng(options.seed)
     with ExitStack() as stack:
-        if closed:
-            platform = stack.enter_context(_sim_platform(scenario, db, options, rng, clock))
+        # the recorder first: a background writer's child imports the MCAP writer while this
+        # process builds the simulator
         rec = stack.enter_context(
             open_recorder(out, background=background, force=force, sinks=sinks, inputs=inputs)
         )
+        if closed:
+            platform = stack.enter_context(_sim_platform(scenario, db, options, rng, clock))
         label = f"replay {scenario.name}" if closed else "open loop"
         bar = stack.enter_context(Progress(db.n_keys, label, "keys", progress))
         if closed:

@@ -169,6 +169,13 @@ def _quat_z(angle: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2))
 
 
+def _distinct(values: np.ndarray) -> np.ndarray:
+    """The distinct values of a 1-D array, sorted: ``np.unique(values)``, without the import of
+    ``numpy.ma`` that ``np.unique`` makes on its first call."""
+    s = np.sort(values)
+    return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s
+
+
 def _wrap(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
@@ -681,7 +688,7 @@ class Simulator:
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
         rgba, seg = self._render(pos, rot)
         ground = rgba[seg == self._ground]  # (n, 4) uint8
-        colours = np.unique(ground.view(np.uint32).ravel())  # one uint32 per RGBA: a 1-D sort
+        colours = _distinct(ground.view(np.uint32).ravel())  # one uint32 per RGBA
         if len(colours) == 1:
             self._ground_rgba32 = colours[0]
             self._ground_rgb = colours[:1].view(np.uint8)[:3].copy()
