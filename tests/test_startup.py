@@ -1,0 +1,101 @@
+"""What a command imports: the CLI loads only what the command it runs needs.
+
+Each check runs in a fresh interpreter, where nothing else imported the packages it looks for:
+``--help`` needs click and the option tables, not pandas, matplotlib, OpenCV, pybullet or the
+MCAP and protobuf libraries; a replay that records in the background leaves the MCAP writer,
+the protobuf schemas and the message builders to its forked child; pandas and matplotlib stay
+out of a replay altogether (its summary comes from the run, not from reading the recording
+back). Imports, not timings: ``benchmarks/startup.py`` measures the times.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+HEAVY = ("pandas", "matplotlib", "cv2", "pybullet", "mcap", "google.protobuf", "pyarrow", "scipy")
+"""Packages no ``--help`` may import."""
+
+RECORDING = ("mcap", "mcap_protobuf", "google.protobuf", "foxglove_schemas_protobuf")
+"""The writer's packages: in a background recording, the child's alone."""
+
+_LOADED = (
+    "import json, sys\n"
+    "print(json.dumps(sorted({m for m in sys.modules for p in PACKAGES "
+    "if m == p or m.startswith(p + '.')})))\n"
+)
+
+
+def _loaded_after(code: str, packages: tuple[str, ...]) -> list[str]:
+    """The modules of ``packages`` in ``sys.modules`` after ``code`` ran in a fresh interpreter
+    (the last line of its standard output)."""
+    script = f"PACKAGES = {packages!r}\n{code}\n{_LOADED}"
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _cli(*args: str) -> str:
+    """Code that runs ``vortexnav ARGS`` in this process and checks its exit code is 0."""
+    return (
+        "from vortexnav.cli.main import cli\n"
+        f"rc = cli.main({list(args)!r}, prog_name='vortexnav', standalone_mode=False)\n"
+        "assert rc in (None, 0), rc\n"
+    )
+
+
+def test_the_check_sees_an_import():
+    """The check itself: a package the code imports is reported, one it does not is not."""
+    assert _loaded_after("pass", ("xml",)) == []
+    assert {"xml", "xml.dom"} <= set(_loaded_after("import xml.dom", ("xml",)))
+
+
+def test_importing_the_cli_loads_no_heavy_package():
+    assert _loaded_after("import vortexnav.cli.main", HEAVY) == []
+
+
+@pytest.mark.parametrize(
+    "args", [("--help",), ("replay", "--help"), ("teach", "--help"), ("evaluate", "--help")]
+)
+def test_help_loads_no_heavy_package(args):
+    """``vortexnav [COMMAND] --help``: the help text, and nothing a command would run with."""
+    assert _loaded_after(_cli(*args), HEAVY) == []
+
+
+def test_the_replay_modules_load_no_recording_format_pandas_or_matplotlib():
+    """What a replay imports before its first step (the CLI, the replay stage, the background
+    recorder, the simulator and the analytic features): no MCAP writer, no protobuf, no
+    pandas, no matplotlib."""
+    code = (
+        "import vortexnav.cli.main, vortexnav.pipeline.replay, vortexnav.io.background, "
+        "vortexnav.sim.simulator, vortexnav.sim.analytic, vortexnav.database.store, "
+        "vortexnav.world.files"
+    )
+    assert _loaded_after(code, (*RECORDING, "pandas", "matplotlib")) == []
+
+
+def test_a_background_replay_leaves_the_writer_to_its_child(database, tmp_path):
+    """A short closed-loop replay of A through the CLI, recorded in the background: the file is
+    written, and the parent never imported the MCAP writer or the protobuf schemas, nor pandas
+    or matplotlib."""
+    from vortexnav.io.background import background_available
+
+    if not background_available():
+        pytest.skip("no fork here: the recording is written inline")
+    from conftest import SCENARIOS
+
+    out = tmp_path / "A.mcap"
+    code = _cli(
+        "replay", "--db", str(database.path), "--scenario", str(SCENARIOS / "A.toml"),
+        "--vision", "analytic", "--max-time", "2", "--out", str(out),
+    )  # fmt: skip
+    assert _loaded_after(code, (*RECORDING, "pandas", "matplotlib")) == []
+    from vortexnav.io.reader import Recording
+
+    with Recording(out) as rec:
+        assert len(rec.control_frame()) > 0
