@@ -27,6 +27,9 @@ Measures, on the shipped world and scenario A:
   workers extrapolated from it;
 - the background MCAP writer (``benchmarks/writer_child.py``): the child's own CPU per step,
   and the main thread's render CPU in replays of A with the real child against a null one;
+- whole processes (``benchmarks/startup.py``): ``vortexnav --help`` and ``vortexnav replay
+  --help`` beside a bare ``python -c pass``, and whole ``vortexnav replay`` calls of A
+  (analytic with its defaults, rendered) with the loop alone timed inside the same process;
 - with ``--d-out DIR``, the D study itself, **run, not extrapolated**: its first ``--d-study-draws``
   draws (default: all 1000) through the normal sweep engine on 2 workers into ``DIR`` (the
   sweep's own output folder: results.csv, summary.md, one folder per run, reusable by
@@ -854,6 +857,25 @@ def _md(res: dict) -> str:
     return "\n".join(L)
 
 
+def report_markdown(res: dict) -> str:
+    """``benchmarks.md`` from the results (``benchmarks.json``): the suite's sections, then
+    those of the background writer, the image features and the start-up, when measured."""
+    md = _md(res)
+    if "writer" in res:
+        import writer_child
+
+        md += "\n" + writer_child.markdown(res["writer"])
+    if "vision" in res:
+        import vision_matching
+
+        md += "\n" + vision_matching.markdown(res["vision"])
+    if "startup" in res:
+        import startup
+
+        md += "\n" + startup.markdown(res["startup"])
+    return md
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", default=None, help="scratch folder (default: a temp dir)")
@@ -907,6 +929,11 @@ def main() -> None:
     )
     parser.add_argument(
         "--no-writer", action="store_true", help="skip the background writer's benchmark"
+    )
+    parser.add_argument(
+        "--no-startup",
+        action="store_true",
+        help="skip the whole-process benchmark (--help, whole replay calls of A)",
     )
     args = parser.parse_args()
     if args.repeat < 1 or args.calibration_pairs < 1:
@@ -1065,6 +1092,11 @@ def main() -> None:
                 "readings": "",
             }
         )
+    if not args.no_startup:
+        import startup  # benchmarks/startup.py: --help and whole replay calls as processes
+
+        res["startup"] = startup.bench(work, n)
+        checks.extend(startup.check_rows(res["startup"]))
     res["checks"] = checks
     if not args.no_writer:
         import writer_child  # benchmarks/writer_child.py: the background writer's cost
@@ -1079,11 +1111,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "benchmarks.json").write_text(json.dumps(res, indent=2, default=str) + "\n")
-    md = _md(res)
-    if "writer" in res:
-        md += "\n" + writer_child.markdown(res["writer"])
-    if "vision" in res:
-        md += "\n" + vision_matching.markdown(res["vision"])
+    md = report_markdown(res)
     (out / "benchmarks.md").write_text(md)
     print(md)
 
