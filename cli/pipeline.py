@@ -10,10 +10,12 @@ from vortexnav import resources
 from vortexnav.cli import progress_mode
 from vortexnav.cli.sections import SectionedCommand, option
 from vortexnav.cli.types import SEED, FiniteFloat, positive
-from vortexnav.nav.logger import LOG_LEVELS
-from vortexnav.nav.platform import VISION_MODES
-from vortexnav.nav.primary import PRIMARY_TASKS
-from vortexnav.nav.switching import SWITCH_RULES
+from vortexnav.nav.choices import (
+    LOG_LEVELS,
+    PRIMARY_TASK_SUMMARIES,
+    SWITCH_RULE_SUMMARIES,
+    VISION_MODES,
+)
 from vortexnav.params import Params, parse_overrides
 
 # the sections of the commands' --help (vortexnav.cli.sections)
@@ -111,7 +113,7 @@ def teach(
 def topic_options(*, pan: bool = False):
     """--image-topic, --info-topic, --scan-topic, --pose-topic and --reorder-stamps (recordings
     of other programs); with ``pan`` also --joint-topic and --pan-joint."""
-    from vortexnav.io.source import ROLES
+    from vortexnav.io.topics import ROLES
 
     roles = [r for r in ROLES if pan or r != "joint"]
 
@@ -308,11 +310,11 @@ def build_db(
 @option(
     VARIANTS,
     "--switch-rule",
-    type=click.Choice(list(SWITCH_RULES)),
+    type=click.Choice(list(SWITCH_RULE_SUMMARIES)),
     default="raw",
     show_default=True,
     help="Key-image switching: "
-    + "; ".join(f"{name} ({rule.summary})" for name, rule in SWITCH_RULES.items())
+    + "; ".join(f"{name} ({summary})" for name, summary in SWITCH_RULE_SUMMARIES.items())
     + ". All but raw are opt-in variants.",
 )
 @option(
@@ -333,11 +335,11 @@ def build_db(
 @option(
     VARIANTS,
     "--primary",
-    type=click.Choice(list(PRIMARY_TASKS)),
+    type=click.Choice(list(PRIMARY_TASK_SUMMARIES)),
     default="paper",
     show_default=True,
     help="Primary task: "
-    + "; ".join(f"{name} ({task.summary})" for name, task in PRIMARY_TASKS.items())
+    + "; ".join(f"{name} ({summary})" for name, summary in PRIMARY_TASK_SUMMARIES.items())
     + ". All but paper are opt-in variants (vortexnav.nav.primary).",
 )
 @option(

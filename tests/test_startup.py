@@ -1,11 +1,12 @@
 """What a command imports: the CLI loads only what the command it runs needs.
 
 Each check runs in a fresh interpreter, where nothing else imported the packages it looks for:
-``--help`` needs click and the option tables, not pandas, matplotlib, OpenCV, pybullet or the
-MCAP and protobuf libraries; a replay that records in the background leaves the MCAP writer,
-the protobuf schemas and the message builders to its forked child; pandas and matplotlib stay
-out of a replay altogether (its summary comes from the run, not from reading the recording
-back). Imports, not timings: ``benchmarks/startup.py`` measures the times.
+``--help`` needs click and the option tables (plain data), not numpy, pandas, matplotlib,
+OpenCV, pybullet or the MCAP and protobuf libraries; a replay that records in the background
+leaves the MCAP writer, the protobuf schemas and the message builders to its forked child;
+pandas and matplotlib stay out of a replay altogether (its summary comes from the run, not
+from reading the recording back). The option tables agree with the registries they name.
+Imports, not timings: ``benchmarks/startup.py`` measures the times.
 """
 
 from __future__ import annotations
@@ -16,8 +17,19 @@ import sys
 
 import pytest
 
-HEAVY = ("pandas", "matplotlib", "cv2", "pybullet", "mcap", "google.protobuf", "pyarrow", "scipy")
-"""Packages no ``--help`` may import."""
+HEAVY = (
+    "numpy",
+    "pandas",
+    "matplotlib",
+    "cv2",
+    "pybullet",
+    "mcap",
+    "google.protobuf",
+    "pyarrow",
+    "scipy",
+)
+"""Packages no ``--help`` may import (its option tables are plain data:
+:mod:`vortexnav.nav.choices`, :mod:`vortexnav.io.topics`)."""
 
 RECORDING = ("mcap", "mcap_protobuf", "google.protobuf", "foxglove_schemas_protobuf")
 """The writer's packages: in a background recording, the child's alone."""
@@ -99,3 +111,51 @@ def test_a_background_replay_leaves_the_writer_to_its_child(database, tmp_path):
 
     with Recording(out) as rec:
         assert len(rec.control_frame()) > 0
+
+
+def test_the_choices_are_the_registries_names_in_order():
+    from vortexnav.nav.choices import PRIMARY_TASK_SUMMARIES, SWITCH_RULE_SUMMARIES
+    from vortexnav.nav.primary import PRIMARY_TASKS
+    from vortexnav.nav.switching import SWITCH_RULES
+
+    assert list(SWITCH_RULES) == list(SWITCH_RULE_SUMMARIES)
+    assert list(PRIMARY_TASKS) == list(PRIMARY_TASK_SUMMARIES)
+    assert all(SWITCH_RULES[k].summary == v for k, v in SWITCH_RULE_SUMMARIES.items())
+    assert all(PRIMARY_TASKS[k].summary == v for k, v in PRIMARY_TASK_SUMMARIES.items())
+
+
+def test_the_summaries_quote_their_modules_constants():
+    """A summary is plain text; the numbers it states are the constants of the rule or task."""
+    from vortexnav.nav import primary as P
+    from vortexnav.nav import switching as S
+    from vortexnav.nav.choices import PRIMARY_TASK_SUMMARIES, SWITCH_RULE_SUMMARIES
+
+    quoted = {
+        "fallback": [f"closer {S.FALLBACK_STEPS} steps"],
+        "median": [f"the last {S.MedianRule.MEDIAN_STEPS} steps'"],
+        "relocalise": [
+            f"key images i{S.RELOC_WINDOW[0]:+d}..i{S.RELOC_WINDOW[1]:+d} ",
+            f"for {S.RELOC_STUCK_S:g} s ",
+        ],
+        "robust": [f"a rise of {S.ROBUST_RISE_PX:g} px"],
+    }
+    for name, parts in quoted.items():
+        for part in parts:
+            assert part in SWITCH_RULE_SUMMARIES[name], (name, part)
+    assert f"(k = {P.LATERAL_GAIN:g})" in PRIMARY_TASK_SUMMARIES["lateral"]
+
+
+def test_the_cli_offers_the_registries_names():
+    from vortexnav.cli.main import cli
+    from vortexnav.io.source import ROLES
+    from vortexnav.nav.logger import LOG_LEVELS
+    from vortexnav.nav.platform import VISION_MODES
+    from vortexnav.nav.primary import PRIMARY_TASKS
+    from vortexnav.nav.switching import SWITCH_RULES
+
+    params = {p.name: p for p in cli.commands["replay"].params}
+    assert list(params["switch_rule"].type.choices) == list(SWITCH_RULES)
+    assert list(params["primary"].type.choices) == list(PRIMARY_TASKS)
+    assert list(params["vision"].type.choices) == list(VISION_MODES)
+    assert list(params["log_level"].type.choices) == list(LOG_LEVELS)
+    assert {f"{role}_topic" for role in ROLES} <= set(params)

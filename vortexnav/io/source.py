@@ -79,22 +79,11 @@ import numpy as np
 
 from vortexnav.core.camera import Intrinsics
 from vortexnav.errors import RecordingError
+from vortexnav.io.topics import ROLES
 from vortexnav.limits import intrinsics_problem, pose_problem
 
 log = logging.getLogger(__name__)
 
-ROLES: dict[str, tuple[str, ...]] = {
-    "image": (
-        "sensor_msgs/msg/Image",
-        "sensor_msgs/msg/CompressedImage",
-        "foxglove.CompressedImage",
-        "foxglove.RawImage",
-    ),
-    "info": ("sensor_msgs/msg/CameraInfo", "foxglove.CameraCalibration"),
-    "scan": ("sensor_msgs/msg/LaserScan", "foxglove.LaserScan"),
-    "pose": ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped", "foxglove.PoseInFrame"),
-    "joint": ("sensor_msgs/msg/JointState",),
-}
 OPTIONS = {r: f"--{r}-topic" for r in ROLES}
 #: transform topics: every one of these types is read (``/tf`` and ``/tf_static`` together)
 TF_TYPES = ("tf2_msgs/msg/TFMessage", "foxglove.FrameTransforms")

@@ -1,4 +1,5 @@
-"""The topic names of vortexnav recordings (DESIGN.md, "MCAP recordings"), in one place.
+"""The topic names of vortexnav recordings (DESIGN.md, "MCAP recordings"), in one place, and
+the roles by which a recording of another program is read (:data:`ROLES`).
 
 Producers (teach, replay, the run logger) and consumers (the database builder, the recording
 platform, evaluation) both take the names from here.
@@ -30,3 +31,18 @@ SCANNER_FRAME = "scanner"
 Q_PAN_TO_OPTICAL = (-0.5, 0.5, -0.5, 0.5)
 """xyzw of the camera's optical frame (z forward, x right, y down) in the camera_pan frame (x
 forward, y left, z up)."""
+
+ROLES: dict[str, tuple[str, ...]] = {
+    "image": (
+        "sensor_msgs/msg/Image",
+        "sensor_msgs/msg/CompressedImage",
+        "foxglove.CompressedImage",
+        "foxglove.RawImage",
+    ),
+    "info": ("sensor_msgs/msg/CameraInfo", "foxglove.CameraCalibration"),
+    "scan": ("sensor_msgs/msg/LaserScan", "foxglove.LaserScan"),
+    "pose": ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped", "foxglove.PoseInFrame"),
+    "joint": ("sensor_msgs/msg/JointState",),
+}
+"""The topics a recording of another program is read by (:mod:`vortexnav.io.source`): each
+role and the message types that fill it (the command line's ``--ROLE-topic`` options)."""

@@ -15,17 +15,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from vortexnav.io import topics
+from vortexnav.nav.choices import LOG_LEVELS
 from vortexnav.nav.types import Applied, NavOutput, Observation
 
 CLEARANCE_LOG_CAP_M = 1e3  # /control min_clearance never exceeds this (JSON-safe)
-
-LOG_LEVELS = ("full", "light")
-"""What a run records. ``full`` (the default): every topic of DESIGN.md. ``light`` (for sweeps
-and Monte-Carlo studies): ``/control`` with every field, ``/robot/pose`` at every step,
-``/obstacles`` once a second and the metadata record, which is all that ``vortexnav evaluate``
-and the sweep reports read; no camera image, calibration, features, scan, TF, grid, vortex or
-key image (so such a recording cannot be replayed open loop, built into a database, or drawn as
-Fig. 4's stages)."""
 
 
 class Sink(Protocol):

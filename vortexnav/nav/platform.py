@@ -15,6 +15,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from vortexnav.nav.choices import VISION_MODES
 from vortexnav.nav.types import (
     Applied,
     Command,
@@ -43,9 +44,6 @@ def intrinsics(camera) -> Intrinsics:
     return Intrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy)
 
 
-VISION_MODES = ("rendered", "analytic")
-"""How a :class:`SimPlatform` sees features (DESIGN.md "Vision modes"); rendered is the
-default and the paper's pipeline."""
 DEFAULT_IMAGE_RATE_HZ = 2.0
 """Images rendered per second for the recording in analytic mode, unless told."""
 

@@ -4,7 +4,8 @@ A primary task turns the step's observation and matched points into (v, omega, p
 avoidance in the null space of its Jacobian. ``"paper"`` is Section IV-A's s1 = [X, integral of
 v] with law (13), the default; the navigator calls :func:`vortexnav.core.visual.closed_form_law`
 itself for it, so the paper's numbers do not depend on this module. :data:`PRIMARY_TASKS` is the
-registry the CLI (``--primary``), the sweep files (``primary_tasks``) and the reports use.
+registry the sweep files (``primary_tasks``) and the reports use; the CLI's ``--primary``
+choices are its names and summaries in :data:`vortexnav.nav.choices.PRIMARY_TASK_SUMMARIES`.
 
 - ``lateral`` (:class:`LateralTask`, opt-in): s1 = [X - k sigma, integral of v], sigma = l / z
   the lateral offset l from the key image's line (its pose and heading) over the fixed depth z,
@@ -41,6 +42,7 @@ from vortexnav.core.lateral import (
 )
 from vortexnav.core.visual import Command, closed_form_law
 from vortexnav.errors import DatabaseError, ParameterError
+from vortexnav.nav.choices import PRIMARY_TASK_SUMMARIES
 from vortexnav.nav.types import AvoidanceOutput, ImageError, Matches, Observation
 
 LATERAL_GAIN = 2.0  # k: sigma = l / z weighs twice as much as X
@@ -65,7 +67,7 @@ class PaperTask:
 
     name: ClassVar[str] = "paper"
     revision: ClassVar[int] = 1
-    summary: ClassVar[str] = "the paper: s1 = [X, integral of v], law (13)"
+    summary: ClassVar[str] = PRIMARY_TASK_SUMMARIES["paper"]
 
     def __init__(self, db=None, params=None) -> None:
         pass
@@ -122,10 +124,7 @@ class LateralTask:
     #: 2: the last key image is reached at its normal line only (:meth:`decides`); 1 (before)
     #: let the switching rule's image test end the run there too. Part of a run's identity.
     revision: ClassVar[int] = 2
-    summary: ClassVar[str] = (
-        "s1 = [X - k sigma, integral of v], sigma the offset from the key's line over z, "
-        f"by resection against the neighbouring key images (k = {LATERAL_GAIN:g})"
-    )
+    summary: ClassVar[str] = PRIMARY_TASK_SUMMARIES["lateral"]
 
     def __init__(self, db, params, k: float = LATERAL_GAIN) -> None:
         frontend = getattr(db, "frontend", "ideal")

@@ -5,8 +5,10 @@ matches against the current key image (and a way to match the next one); the rul
 :class:`Decision`. The navigator owns the key index and calls ``reset()`` whenever it changes, so
 a rule forgets what it remembered about the previous key image. Every rule owns its memory.
 
-:data:`SWITCH_RULES` is the one registry of rule names: the CLI's choices, the sweep files'
-``switch_rules`` and the docs come from it. ``"raw"`` is the paper's rule and the default.
+:data:`SWITCH_RULES` is the one registry of rules: the sweep files' ``switch_rules`` and the
+docs come from it; their names and summaries, the CLI's choices, are
+:data:`vortexnav.nav.choices.SWITCH_RULE_SUMMARIES` (plain data, for a cheap ``--help``).
+``"raw"`` is the paper's rule and the default.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from vortexnav.core.matching import (
     rises,
 )
 from vortexnav.core.switching import key_reached
+from vortexnav.nav.choices import SWITCH_RULE_SUMMARIES
 from vortexnav.nav.types import Matches
 
 FALLBACK_STEPS = 5  # steps in a row the next key image must look closer (fallback variant)
@@ -91,7 +94,7 @@ class RawRule:
     mean error of each step as it is)."""
 
     name = "raw"
-    summary = "the paper: e < tau and the mean e rises"
+    summary = SWITCH_RULE_SUMMARIES["raw"]
 
     def __init__(self, tau_px: float) -> None:
         self.tau_px = tau_px
@@ -117,7 +120,7 @@ class MatchedSetRule(RawRule):
     entering or leaving the view does not fake a rise."""
 
     name = "matched-set"
-    summary = "e rises on the features matched at both steps"
+    summary = SWITCH_RULE_SUMMARIES["matched-set"]
 
     def __init__(self, tau_px: float) -> None:
         super().__init__(tau_px)
@@ -141,7 +144,7 @@ class FallbackRule(RawRule):
     below tau)."""
 
     name = "fallback"
-    summary = f"the paper's, plus a skip once the next key looks closer {FALLBACK_STEPS} steps"
+    summary = SWITCH_RULE_SUMMARIES["fallback"]
 
     def __init__(self, tau_px: float, steps: int = FALLBACK_STEPS) -> None:
         super().__init__(tau_px)
@@ -170,7 +173,7 @@ class MedianRule(RawRule):
     matched steps; a step with nothing matched starts the window again."""
 
     name = "median"
-    summary = "the paper's test on the median of the last 3 steps' e (noisy image matches)"
+    summary = SWITCH_RULE_SUMMARIES["median"]
     MEDIAN_STEPS = 3
 
     def __init__(self, tau_px: float) -> None:
@@ -213,10 +216,7 @@ class RelocaliseRule(RawRule):
     """
 
     name = "relocalise"
-    summary = (
-        f"the paper's, plus a jump to the best of key images i{RELOC_WINDOW[0]:+d}..i"
-        f"{RELOC_WINDOW[1]:+d} when e > tau for {RELOC_STUCK_S:g} s or n_matched halves"
-    )
+    summary = SWITCH_RULE_SUMMARIES["relocalise"]
 
     def __init__(
         self,
@@ -302,10 +302,7 @@ class RobustRule(RawRule):
     """
 
     name = "robust"
-    summary = (
-        f"e from the median change on the features matched at both steps, a rise of "
-        f"{ROBUST_RISE_PX:g} px, or the image no longer expands (the last key: only so)"
-    )
+    summary = SWITCH_RULE_SUMMARIES["robust"]
 
     def __init__(
         self,

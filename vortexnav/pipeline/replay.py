@@ -81,7 +81,7 @@ class ReplayOptions:
             default. Recorded in the metadata under ``noise`` when any level is set.
         primary: the primary task, a name of :data:`vortexnav.nav.primary.PRIMARY_TASKS`:
             "paper" (s1 = [X, integral of v], law (13), the default) or the opt-in "lateral".
-        log: what the recording keeps, one of :data:`vortexnav.nav.logger.LOG_LEVELS`:
+        log: what the recording keeps, one of :data:`vortexnav.nav.choices.LOG_LEVELS`:
             ``"full"`` (every topic, the default) or ``"light"`` (``/control``, poses,
             obstacles and the metadata: what evaluation and the sweep reports read; for sweeps
             and Monte-Carlo studies). The run itself is the same. Recorded in the metadata

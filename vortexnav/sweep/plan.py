@@ -54,7 +54,7 @@ class RunTask:
     identity_sha256: str = ""  # see run_identity: everything that determines the result
     safety_stop: bool = False
     primary: str = "paper"
-    log: str = "full"  # what replay.mcap keeps (vortexnav.nav.logger.LOG_LEVELS)
+    log: str = "full"  # what replay.mcap keeps (vortexnav.nav.choices.LOG_LEVELS)
     noise: tuple[tuple[str, float], ...] = ()  # NoiseSpec levels that differ from no noise
 
 
