@@ -251,6 +251,13 @@ def markdown(res: dict) -> str:
         f"**{res['import_cli_ms']:.0f} ms** (`python -X importtime`, cumulative); `vortexnav "
         f"--help` compiling every module (no cached bytecode): {res['help_without_bytecode_s']:.2f}"
         " s, one reading."
+        + (
+            " Measured in a run of its own (`benchmarks/startup.py --update`), not with the "
+            "rest of this report: compare each whole call with the loop beside it, timed in "
+            "the same process, rather than with the loops above."
+            if res.get("separate_run")
+            else ""
+        )
     )
     L += ["", "| process | wall [s] | CPU [s] | readings (wall) |", "| --- | ---: | ---: | --- |"]
     for name in ("python -c pass", "vortexnav --help", "vortexnav replay --help"):
@@ -286,7 +293,7 @@ def update(out: Path, res: dict) -> str:
 
     path = out / "benchmarks.json"
     full = json.loads(path.read_text())
-    full["startup"] = res
+    full["startup"] = {**res, "separate_run": True}
     full["checks"] = [r for r in full["checks"] if r.get("source") != SOURCE] + check_rows(res)
     path.write_text(json.dumps(full, indent=2, default=str) + "\n")
     md = run_all.report_markdown(full)
