@@ -10,11 +10,13 @@ from vortexnav import resources
 from vortexnav.cli import progress_mode
 from vortexnav.cli.sections import SectionedCommand, option
 from vortexnav.cli.types import SEED, FiniteFloat, positive
-from vortexnav.nav.avoidance import AVOIDANCE
-from vortexnav.nav.logger import LOG_LEVELS
-from vortexnav.nav.platform import VISION_MODES
-from vortexnav.nav.primary import PRIMARY_TASKS
-from vortexnav.nav.switching import SWITCH_RULES
+from vortexnav.nav.choices import (
+    AVOIDANCE_NAMES,
+    LOG_LEVELS,
+    PRIMARY_TASK_SUMMARIES,
+    SWITCH_RULE_SUMMARIES,
+    VISION_MODES,
+)
 from vortexnav.params import Params, parse_overrides
 
 # the sections of the commands' --help (vortexnav.cli.sections)
@@ -112,7 +114,7 @@ def teach(
 def topic_options(*, pan: bool = False):
     """--image-topic, --info-topic, --scan-topic, --pose-topic and --reorder-stamps (recordings
     of other programs); with ``pan`` also --joint-topic and --pan-joint."""
-    from vortexnav.io.source import ROLES
+    from vortexnav.io.topics import ROLES
 
     roles = [r for r in ROLES if pan or r != "joint"]
 
@@ -310,7 +312,7 @@ def build_db(
     VARIANTS,
     "--avoidance",
     "avoidance",
-    type=click.Choice(list(AVOIDANCE)),
+    type=click.Choice(list(AVOIDANCE_NAMES)),
     default=None,
     help="Obstacle avoidance: vortex (the paper's vortex field, the default), tentacles (arcs "
     "over the grid, the safest one's curvature), tentacles-predict (the tentacles with the "
@@ -319,11 +321,11 @@ def build_db(
 @option(
     VARIANTS,
     "--switch-rule",
-    type=click.Choice(list(SWITCH_RULES)),
+    type=click.Choice(list(SWITCH_RULE_SUMMARIES)),
     default="raw",
     show_default=True,
     help="Key-image switching: "
-    + "; ".join(f"{name} ({rule.summary})" for name, rule in SWITCH_RULES.items())
+    + "; ".join(f"{name} ({summary})" for name, summary in SWITCH_RULE_SUMMARIES.items())
     + ". All but raw are opt-in variants.",
 )
 @option(
@@ -344,11 +346,11 @@ def build_db(
 @option(
     VARIANTS,
     "--primary",
-    type=click.Choice(list(PRIMARY_TASKS)),
+    type=click.Choice(list(PRIMARY_TASK_SUMMARIES)),
     default="paper",
     show_default=True,
     help="Primary task: "
-    + "; ".join(f"{name} ({task.summary})" for name, task in PRIMARY_TASKS.items())
+    + "; ".join(f"{name} ({summary})" for name, summary in PRIMARY_TASK_SUMMARIES.items())
     + ". All but paper are opt-in variants (vortexnav.nav.primary).",
 )
 @option(

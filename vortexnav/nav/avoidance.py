@@ -272,7 +272,7 @@ def _cell_velocities(
     return out
 
 
-#: the avoidance methods by name
+#: the avoidance methods by name (the names of vortexnav.nav.choices.AVOIDANCE_NAMES, in order)
 AVOIDANCE: dict[str, type[VortexAvoidance]] = {
     "vortex": VortexAvoidance,
     "tentacles": TentacleAvoidance,

@@ -15,6 +15,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from vortexnav.nav.choices import VISION_MODES
 from vortexnav.nav.types import (
     Applied,
     Command,
@@ -44,9 +45,6 @@ def intrinsics(camera) -> Intrinsics:
     return Intrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy)
 
 
-VISION_MODES = ("rendered", "analytic")
-"""How a :class:`SimPlatform` sees features (DESIGN.md "Vision modes"); rendered is the
-default and the paper's pipeline."""
 DEFAULT_IMAGE_RATE_HZ = 2.0
 """Images rendered per second for the recording in analytic mode, unless told."""
 
@@ -230,11 +228,11 @@ class SimPlatform:
                 self._slot_states.append(self.sim.state)
             return None, None
         if slot != self._image_slot or self._jpeg is None:
-            from vortexnav.io.messages import compressed_image
+            from vortexnav.io.images import encode_image
 
             self._image_slot = slot
             rgb, _ = self.sim.capture()
-            self._jpeg = compressed_image(t_ns, rgb).data
+            self._jpeg = encode_image(rgb)
             return rgb, self._jpeg
         return None, self._jpeg
 
@@ -246,13 +244,13 @@ class SimPlatform:
     def render_slot(self, slot: int) -> bytes:
         """With ``defer_images``: the JPEG bytes the first step of image period ``slot`` would
         have rendered (the robot is put back in that step's state, then where it was)."""
-        from vortexnav.io.messages import compressed_image
+        from vortexnav.io.images import encode_image
 
         now = self.sim.state
         self.sim.restore(self._slot_states[slot])
         rgb, _ = self.sim.capture()
         self.sim.restore(now)
-        return compressed_image(0, rgb).data
+        return encode_image(rgb)
 
     def act(self, command: Command, dt: float) -> Applied:
         self.clock.start()

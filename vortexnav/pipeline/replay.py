@@ -87,7 +87,7 @@ class ReplayOptions:
             the metadata under ``noise`` when any level is set.
         primary: the primary task, a name of :data:`vortexnav.nav.primary.PRIMARY_TASKS`:
             "paper" (s1 = [X, integral of v], law (13), the default) or the opt-in "lateral".
-        log: what the recording keeps, one of :data:`vortexnav.nav.logger.LOG_LEVELS`:
+        log: what the recording keeps, one of :data:`vortexnav.nav.choices.LOG_LEVELS`:
             ``"full"`` (every topic, the default) or ``"light"`` (``/control``, poses,
             obstacles and the metadata: what evaluation and the sweep reports read; for sweeps
             and Monte-Carlo studies). The run itself is the same. Recorded in the metadata
@@ -549,11 +549,13 @@ def compose(
         inputs, background = (db_path, recording), False
     clock = StageClock()
     with ExitStack() as stack:
-        if closed:
-            platform = stack.enter_context(_sim_platform(scenario, db, options, rng, clock))
+        # the recorder first: a background writer's child imports the MCAP writer while this
+        # process builds the simulator
         rec = stack.enter_context(
             open_recorder(out, background=background, force=force, sinks=sinks, inputs=inputs)
         )
+        if closed:
+            platform = stack.enter_context(_sim_platform(scenario, db, options, rng, clock))
         label = f"replay {scenario.name}" if closed else "open loop"
         bar = stack.enter_context(Progress(db.n_keys, label, "keys", progress))
         if closed:
