@@ -31,8 +31,8 @@ RUNS = [
     (s, fe, rule)
     for s in "ABCD"
     for fe, rule in (
-        ("ideal", "raw"), ("orb", "raw"), ("orb", "robust"), ("orb", "raw-full"),
-        ("orb", "robust-full"), ("sift", "raw"), ("sift", "robust"), ("sift", "robust-full"),
+        ("ideal", "raw"), ("orb", "raw"), ("orb", "robust"), ("orb", "robust-full"),
+        ("sift", "raw"), ("sift", "robust"),
     )
 ]  # fmt: skip
 """(scenario, front-end, rule): a rule ending in ``-full`` runs without image tracking."""
