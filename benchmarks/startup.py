@@ -47,6 +47,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCEN_A = ROOT / "datasets" / "scenarios" / "A.toml"
+SCEN_TEXTURED_A = ROOT / "datasets" / "scenarios" / "textured" / "A.toml"
+TEXTURED = ROOT / "datasets" / "worlds" / "textured.toml"
 RATE_HZ = 30.0
 SOURCE = "startup"
 """The ``source`` of this benchmark's rows in the Must-show table (``--update`` replaces them)."""
@@ -114,9 +116,10 @@ def _import_ms(env: dict[str, str]) -> float:
     return int(found[1]) / 1000 if found else float("nan")
 
 
-def _replay_cmd(db: Path, out: Path, vision: str | None) -> list[str]:
-    args = ["replay", "--db", str(db), "--scenario", str(SCEN_A), "--out", str(out), "--force"]
-    return [sys.executable, "-c", _TIMED_CLI, *args, *(["--vision", vision] if vision else [])]
+def _replay_cmd(db: Path, out: Path, vision: str | None, *extra: str, scen=SCEN_A) -> list[str]:
+    args = ["replay", "--db", str(db), "--scenario", str(scen), "--out", str(out), "--force"]
+    vis = ["--vision", vision] if vision else []
+    return [sys.executable, "-c", _TIMED_CLI, *args, *vis, *extra]
 
 
 def _replay_reading(cmd: list[str], env: dict[str, str]) -> dict:
@@ -152,6 +155,19 @@ def ensure_db(work: Path) -> Path:
     return db
 
 
+def ensure_textured_db(work: Path) -> Path:
+    """The ORB database of the textured world's teach drive under ``work`` (made when
+    missing)."""
+    db = work / "db-textured-orb"
+    if not (db / "database.json").is_file():
+        from vortexnav.pipeline.build_db import build_database
+        from vortexnav.pipeline.teach import teach
+
+        teach(TEXTURED, work / "teach-textured.mcap", force=True)
+        build_database(work / "teach-textured.mcap", db, features="orb", force=True)
+    return db
+
+
 def bench(work: Path, repeat: int = 3) -> dict:
     """Every command of the module docstring, ``repeat`` interleaved rounds; the medians and
     every reading."""
@@ -167,7 +183,11 @@ def bench(work: Path, repeat: int = 3) -> dict:
     replays = {
         "analytic": _replay_cmd(db, work / "startup-analytic.mcap", "analytic"),
         "rendered": _replay_cmd(db, work / "startup-rendered.mcap", None),
-    }
+        "textured": _replay_cmd(
+            ensure_textured_db(work), work / "startup-textured.mcap", None,
+            "--switch-rule", "robust", scen=SCEN_TEXTURED_A,
+        ),
+    }  # fmt: skip
     for cmd in [*helps.values(), *replays.values()]:  # untimed: compiles the bytecode
         _run(cmd, env)
     got: dict[str, list[dict]] = {k: [] for k in [*helps, *replays]}
@@ -219,6 +239,12 @@ def check_rows(res: dict) -> list[dict]:
     for name, what, target in (
         ("analytic", "analytic replay of A with its defaults (2 Hz images, full log)", "≥ 20×"),
         ("rendered", "rendered replay of A", "≥ 5×"),
+        (
+            "textured",
+            "rendered replay of textured A, ORB database, the image-only variant "
+            "(`--switch-rule robust`, frame-to-frame tracking)",
+            "≥ 5×",
+        ),
     ):
         x = p[name]
         rd = x["readings"]
@@ -268,17 +294,21 @@ def markdown(res: dict) -> str:
         )
     L += [
         "",
-        "Whole replay calls of A (`vortexnav replay --db DB --scenario A.toml --out X`), the "
+        "Whole replay calls of A (`vortexnav replay --db DB --scenario A.toml --out X`; textured A "
+        "with the textured world's ORB database and `--switch-rule robust`), the "
         "loop alone timed inside the same process; CPU with the background writer's:",
         "",
         "| vision | steps | whole call wall [s] | CPU [s] | loop alone wall [s] | outside the "
         "loop [s] | real-time factor, whole call | the loop alone |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
-    for name in ("analytic", "rendered"):
+    for name in ("analytic", "rendered", "textured"):
+        if name not in p:  # a report written before the textured row
+            continue
         x = p[name]
+        label = "rendered, textured A, ORB + robust" if name == "textured" else name
         L.append(
-            f"| {name} | {x['steps']:.0f} | {x['wall_s']:.2f} | {x['cpu_s']:.2f} | "
+            f"| {label} | {x['steps']:.0f} | {x['wall_s']:.2f} | {x['cpu_s']:.2f} | "
             f"{x['loop_wall_s']:.2f} | {x['outside_loop_s']:.2f} | "
             f"{x['real_time_factor']:.2f}× | {x['loop_real_time_factor']:.2f}× |"
         )
