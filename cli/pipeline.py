@@ -388,11 +388,11 @@ def build_db(
 @option(
     VISION,
     "--image-tracking/--no-image-tracking",
-    default=True,
-    show_default=True,
+    default=None,
     help="With an ORB/SIFT database: carry the matched pairs over from frame to frame between "
     "full matches (pyramidal Lucas-Kanade, every point refined against the key image again; "
-    "vortexnav.vision.tracking); --no-image-tracking matches every frame in full.",
+    "vortexnav.vision.tracking), or match every frame in full. Default: tracking with ORB, "
+    "full matches with SIFT (it keeps too few pairs to track them).",
 )
 @option(
     LOGGING,
@@ -425,7 +425,7 @@ def replay(
     port: int,
     vision: str,
     image_rate: float | None,
-    image_tracking: bool,
+    image_tracking: bool | None,
     log_level: str,
     force: bool,
     reorder_stamps: bool,
@@ -505,7 +505,7 @@ def _replay_options(
     vision: str,
     image_rate: float | None,
     log_level: str,
-    image_tracking: bool = True,
+    image_tracking: bool | None = None,
 ):
     """The :class:`vortexnav.pipeline.replay.ReplayOptions` of ``replay``'s options."""
     from vortexnav.nav.actuators import ActuatorLimits

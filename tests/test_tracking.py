@@ -153,3 +153,16 @@ def test_the_same_observation_and_key_image_give_the_same_pairs(orb_db, small_te
             assert np.array_equal(a.uv_px, m.uv_px) and np.array_equal(a.ids, m.ids)
             assert a.info["tracked"] == m.info["tracked"]
     assert a.info["tracked"]
+
+
+def test_tracking_is_on_for_orb_and_off_for_sift_unless_asked():
+    from types import SimpleNamespace
+
+    from vortexnav.pipeline.replay import ReplayOptions, tracks_images
+
+    orb, sift, ideal = (SimpleNamespace(frontend=f) for f in ("orb", "sift", "ideal"))
+    assert tracks_images(ReplayOptions(), orb) and not tracks_images(ReplayOptions(), sift)
+    assert not tracks_images(ReplayOptions(), ideal)
+    assert tracks_images(ReplayOptions(image_tracking=True), sift)
+    assert not tracks_images(ReplayOptions(image_tracking=False), orb)
+    assert not tracks_images(ReplayOptions(image_tracking=True), ideal)

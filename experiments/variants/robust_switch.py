@@ -1,14 +1,16 @@
 """The robust switching rule beside the paper's on the textured world, image front-ends.
 
 Teach the textured world once, build its ideal, ORB and SIFT databases, then replay scenarios
-A-D (``datasets/scenarios/textured``) with each (front-end, rule, image tracking) of ``RUNS``,
+A-D (``datasets/scenarios/textured``) with each (front-end, rule) of ``RUNS``,
 one replay at a time (each a ``vortexnav replay`` process under a time limit), and measure:
 completed, collisions, Δ [cm], ē [px], the mean distance to the taught path over the whole run
 and away from the boxes (the positions farther than 3 m of path length from every box, as the
 Section V claim ``*-path`` measures it); for the image runs, the whole call's real-time factor,
 the share of tracked frames, the median matching time and the match precision against the
 rendered scene (:func:`vortexnav.studies.precision.match_precision`, matched as the replay
-did). A run named ``...-full`` matches every frame in full (``--no-image-tracking``). Writes
+did). Replays track their image pairs as the replay's default does (ORB: tracked; SIFT: every
+frame matched in full); a run named ``...-full`` matches every frame in full
+(``--no-image-tracking``). Writes
 ``metrics.json`` and ``report.md`` to ``--out``.
 
     python -m experiments.variants.robust_switch --work runs/robust-switch \\
@@ -47,13 +49,16 @@ def _cli(*args: str) -> float:
     return time.perf_counter() - t0
 
 
-def image_measures(recording: Path, db_dir: Path, tracked: bool, wall_s: float) -> dict:
-    """Real-time factor of the whole call, tracked share, median match time and precision."""
+def image_measures(recording: Path, db_dir: Path, wall_s: float) -> dict:
+    """Real-time factor of the whole call, tracked share, median match time and precision
+    (matched as the replay matched: with tracking when its metadata says so)."""
     from vortexnav.io.reader import Recording
     from vortexnav.studies.precision import match_precision
     from vortexnav.vision.tracking import TrackSpec
 
-    df = Recording.open(recording).control_frame()
+    rec = Recording.open(recording)
+    df = rec.control_frame()
+    tracked = rec.metadata["vortexnav"].get("image_tracking", "off") != "off"
     prec = match_precision(recording, db_dir, every=3, tracking=TrackSpec() if tracked else None)
     return {
         "realtime_factor": float(df["t"].iloc[-1]) / wall_s,
@@ -130,9 +135,10 @@ def report(runs: dict) -> str:
         "# Robust switching on the textured world",
         "",
         "The paper's switching rule (`raw`) and the opt-in `robust` rule on the same databases "
-        "(ideal matching as the reference). Image runs track their matched pairs from frame to "
-        "frame between full matches (the default); a rule marked *full* matches every frame "
-        "in full (`--no-image-tracking`). Path: mean distance to the taught path over the "
+        "(ideal matching as the reference). ORB runs track their matched pairs from frame to "
+        "frame between full matches, SIFT runs match every frame in full (the replay's "
+        "defaults); a rule marked *full* matches every frame in full (`--no-image-tracking`). "
+        "Path: mean distance to the taught path over the "
         f"run, and away from the boxes (farther than {NEAR_OBSTACLE_M:g} m of path length from "
         "every box).",
         "",
@@ -204,15 +210,15 @@ def main() -> None:
             continue
         scenario = f"datasets/scenarios/textured/{s}.toml"
         rec = a.work / f"{name}.mcap"
-        tracked = not rule.endswith("-full")
+        full = rule.endswith("-full")
         wall = _cli(
             "replay", "--db", str(a.work / f"db-{fe}"), "--scenario", scenario,
             "--out", str(rec), "--force", "--switch-rule", rule.removesuffix("-full"),
-            *(() if tracked else ("--no-image-tracking",)),
+            *(("--no-image-tracking",) if full else ()),
         )  # fmt: skip
         runs[name] = measure(rec, a.work / f"db-{fe}", scenario, taught)
         if fe != "ideal":
-            runs[name] |= image_measures(rec, a.work / f"db-{fe}", tracked, wall)
+            runs[name] |= image_measures(rec, a.work / f"db-{fe}", wall)
         print(name, json.dumps(runs[name]), flush=True)
         a.out.mkdir(parents=True, exist_ok=True)
         order = {f"{s}-{fe}-{r}": i for i, (s, fe, r) in enumerate(RUNS)}

@@ -93,8 +93,9 @@ class ReplayOptions:
             and Monte-Carlo studies). The run itself is the same. Recorded in the metadata
             under ``log`` when light. An analytic light replay renders no image.
         image_tracking: with an image database, carry the checked pairs over from frame to
-            frame between full matches (:mod:`vortexnav.vision.tracking`, the default); False
-            matches every frame in full. No effect with ideal features.
+            frame between full matches (:mod:`vortexnav.vision.tracking`; True) or match every
+            frame in full (False); None (the default): tracking for ORB databases, full
+            matches for SIFT ones (:data:`TRACKED_FRONTENDS`). No effect with ideal features.
     """
 
     params: Params = field(default_factory=Params)
@@ -112,7 +113,7 @@ class ReplayOptions:
     noise: NoiseSpec | None = None
     primary: str = "paper"
     log: str = "full"
-    image_tracking: bool = True
+    image_tracking: bool | None = None
 
     def __post_init__(self) -> None:
         if self.vision not in VISION_MODES:
@@ -307,7 +308,7 @@ def make_navigator(
     else:
         from vortexnav.vision.tracking import TrackSpec
 
-        frontend = ImageFrontEnd(db, TrackSpec() if options.image_tracking else None)
+        frontend = ImageFrontEnd(db, TrackSpec() if tracks_images(options, db) else None)
         if rng is not None:
             frontend = wrap_frontend(frontend, options, rng)
     safety = None
@@ -351,11 +352,28 @@ def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
     )
 
 
+TRACKED_FRONTENDS = ("orb",)
+"""The image front-ends that track their pairs between full matches unless told otherwise. SIFT
+is not among them: it keeps fewer pairs (a median of 13-16 a frame on the textured world against
+ORB's 22-25), and tracked they fell to 94.9 % within 2 px of the truth on A, where a full match
+of every frame keeps 95 % and more (``reports/robust-switch``)."""
+
+
+def tracks_images(options: ReplayOptions, db) -> bool:
+    """Whether a replay of ``db`` with ``options`` tracks its image pairs: ``image_tracking``
+    when set, else for the front-ends of :data:`TRACKED_FRONTENDS`."""
+    if db.frontend == "ideal":
+        return False
+    if options.image_tracking is not None:
+        return bool(options.image_tracking)
+    return db.frontend in TRACKED_FRONTENDS
+
+
 def _tracking_metadata(options: ReplayOptions, db) -> dict[str, str]:
     """``image_tracking`` (the tracker's settings, JSON, or "off") with an image database."""
     if db.frontend == "ideal":
         return {}
-    if not options.image_tracking:
+    if not tracks_images(options, db):
         return {"image_tracking": "off"}
     from vortexnav.vision.tracking import TrackSpec
 
