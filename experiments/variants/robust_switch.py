@@ -33,8 +33,8 @@ RUNS = [
     (s, fe, rule)
     for s in "ABCD"
     for fe, rule in (
-        ("ideal", "raw"), ("orb", "raw"), ("orb", "robust"), ("orb", "robust-full"),
-        ("sift", "raw"), ("sift", "robust"),
+        ("ideal", "raw"), ("orb", "raw"), ("orb", "raw-full"), ("orb", "robust"),
+        ("orb", "robust-full"), ("sift", "raw"), ("sift", "robust"),
     )
 ]  # fmt: skip
 """(scenario, front-end, rule): a rule ending in ``-full`` runs without image tracking."""
