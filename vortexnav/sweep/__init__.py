@@ -27,6 +27,7 @@ A sweep file (TOML)::
     offset_m = [-0.3, 0.3]                    # lateral offset of the centre from the path [m]
     seed = 0
     # kind = "boxes"                          # or "wall", "slalom", "gate": vortexnav.world.layouts
+    #                                         # or "moving": vortexnav.world.moving_layouts
     # prefix = "random"                       # scenario names: random-0000, random-0001, ...
     # start = 0                               # the first layout (a study split into jobs)
 

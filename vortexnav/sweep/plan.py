@@ -139,6 +139,9 @@ def _random_scenarios(spec: SweepSpec) -> Iterator[tuple[str, str]]:
     world = load_world(spec.world)
     half_width = world.robot.body_size[1] / 2
     for ro in spec.random_obstacles:
+        if ro.kind == "moving":
+            yield from _moving_scenarios(spec, world.path, ro)
+            continue
         layouts = layout_boxes(world.path, ro, half_width)
         i = ro.start
         while True:
@@ -151,6 +154,22 @@ def _random_scenarios(spec: SweepSpec) -> Iterator[tuple[str, str]]:
             name = f"{ro.prefix}-{i:04d}"
             yield name, scenario_text(name, spec.world.as_posix(), boxes)
             i += 1
+
+
+def _moving_scenarios(spec: SweepSpec, path, ro) -> Iterator[tuple[str, str]]:
+    """(name, scenario TOML text) of a ``kind = "moving"`` group
+    (:mod:`vortexnav.world.moving_layouts`), timed for R's progress ``progress_mps`` (0:
+    the default desired speed v_hat)."""
+    from vortexnav.params import Params
+    from vortexnav.world.moving_layouts import moving_layouts, moving_scenario_text
+
+    try:
+        draws = moving_layouts(path, ro, ro.progress_mps or Params().v_hat)
+        for i, (kind, obstacles) in enumerate(draws, ro.start):
+            name = f"{ro.prefix}-{i:04d}"
+            yield name, moving_scenario_text(name, spec.world.as_posix(), kind, obstacles)
+    except ConfigError as err:
+        raise ConfigError(f"{spec.file}: {err}") from None
 
 
 def _database_identity(spec: SweepSpec, world_text: str) -> str:

@@ -61,7 +61,23 @@ _RANDOM_KEYS = {
     "kind",
     "prefix",
     "start",
+    "moving_kinds",
+    "speed_mps",
+    "vehicle_speed_mps",
+    "timing_s",
+    "cross_from_m",
+    "head_on_trigger_m",
+    "overtake_trigger_m",
+    "progress_mps",
 }
+_MOVING_BANDS = (
+    "speed_mps",
+    "vehicle_speed_mps",
+    "timing_s",
+    "cross_from_m",
+    "head_on_trigger_m",
+    "overtake_trigger_m",
+)
 
 
 @dataclass(frozen=True)
@@ -138,6 +154,7 @@ def _random_group(file: Path, where: str, raw: dict) -> RandomObstacles:
     ):
         raise _fail(file, f"{where}.prefix", f"expected a plain name, got {raw['prefix']!r}")
     kw.update({k: raw[k] for k in ("kind", "prefix") if k in raw})
+    kw.update(_moving_keys(file, where, raw))
     ro = RandomObstacles(**kw)
     if ro.kind == "boxes" and ro.boxes > 5:
         raise _fail(file, f"{where}.boxes", "at most 5 (one per fifth of the loop)")
@@ -157,6 +174,40 @@ def _random_group(file: Path, where: str, raw: dict) -> RandomObstacles:
             f"{MAX_LAYOUTS} (split a larger study into groups with seeds of their own)",
         )
     return ro
+
+
+def _moving_keys(file: Path, where: str, raw: dict) -> dict[str, Any]:
+    """The ``moving`` kind's keys of a ``[random_obstacles]`` table (only with that kind):
+    ``moving_kinds`` (a list of :data:`vortexnav.world.moving_layouts.MOVING_KINDS`) and the
+    bands; speeds, distances > 0, a vehicle slower than the robot's desired speed."""
+    from vortexnav.params import Params
+    from vortexnav.world.moving_layouts import MOVING_KINDS
+
+    given = [k for k in ("moving_kinds", "progress_mps", *_MOVING_BANDS) if k in raw]
+    if given and raw.get("kind") != "moving":
+        raise _fail(file, f"{where}.{given[0]}", 'applies to kind = "moving" only')
+    kw: dict[str, Any] = {}
+    if "moving_kinds" in raw:
+        names = _choice_list(file, f"{where}.moving_kinds", raw["moving_kinds"], MOVING_KINDS)
+        kw["moving_kinds"] = tuple(dict.fromkeys(names))
+    for key in _MOVING_BANDS:
+        if key in raw:
+            kw[key] = _band(file, f"{where}.{key}", raw[key])
+            if key != "timing_s" and kw[key][0] <= 0:
+                raise _fail(file, f"{where}.{key}", "must be > 0")
+    if "progress_mps" in raw:
+        v = raw["progress_mps"]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < math.inf:
+            raise _fail(file, f"{where}.progress_mps", f"expected a speed > 0, got {v!r}")
+        kw["progress_mps"] = float(v)
+    v_hat = Params().v_hat
+    if kw.get("vehicle_speed_mps", (0.0, 0.0))[1] >= v_hat:
+        raise _fail(
+            file,
+            f"{where}.vehicle_speed_mps",
+            f"a vehicle to overtake must be slower than the robot's desired speed {v_hat:g} m/s",
+        )
+    return kw
 
 
 def _random_groups(file: Path, raw: Any, world: Path) -> tuple[RandomObstacles, ...]:

@@ -21,6 +21,9 @@ first or last 5 m of the loop (start and home). Kinds:
   gap's centre off the path by ``offset_m`` (absolute value, random side) so that one post
   still blocks the path: the robot must go through the gap. Posts ``size_x`` across,
   ``size_y`` along the path.
+- ``moving``: one moving-obstacle scenario per layout (a pedestrian crossing, a walker
+  head-on, a vehicle to overtake, a crossing beside a static box), drawn by
+  :mod:`vortexnav.world.moving_layouts`.
 
 ``wall``, ``slalom`` and ``gate`` layouts are redrawn (same stream, up to ``MAX_TRIES``) until
 :func:`~vortexnav.world.layouts.layout_check` says they block the taught path and are
@@ -44,7 +47,7 @@ import numpy as np
 
 from vortexnav.errors import ConfigError
 
-KINDS = ("boxes", "wall", "slalom", "gate")
+KINDS = ("boxes", "wall", "slalom", "gate", "moving")
 MAX_TRIES = 50  # redraws of a wall, slalom or gate until it blocks the path and is passable
 END_MARGIN_M = 5.0  # no box in the first or last 5 m of the loop
 MAX_LAYOUTS = 10_000  # start + count of a group: up to ~10 min of drawing for slaloms
@@ -64,6 +67,13 @@ class RandomObstacles:
         seed: the group's random stream; prefix: scenario names ``{prefix}-0000`` ...;
         start: the group's first layout (layouts start .. start + count - 1 of the stream,
             named by their index: a study split into jobs gives the same layouts).
+        moving_kinds, speed_mps, vehicle_speed_mps, timing_s, cross_from_m,
+            head_on_trigger_m, overtake_trigger_m: the ``moving`` kind's draws
+            (:mod:`vortexnav.world.moving_layouts`): its kinds, the pedestrians' and the
+            vehicles' speeds [m/s], when a pedestrian reaches the path after R [s], how far
+            from the path it starts [m], the head-on and overtake trigger distances [m];
+        progress_mps: R's progress along the path [m/s] the crossings are timed for (0: the
+            robot's desired speed v_hat).
     """
 
     count: int = 0
@@ -79,6 +89,14 @@ class RandomObstacles:
     spacing_m: tuple[float, float] = (4.0, 6.0)
     gap_m: tuple[float, float] = (1.2, 1.8)
     start: int = 0
+    moving_kinds: tuple[str, ...] = ("crossing", "head-on", "overtake", "crossing-box")
+    speed_mps: tuple[float, float] = (0.5, 1.5)
+    vehicle_speed_mps: tuple[float, float] = (0.6, 1.4)
+    timing_s: tuple[float, float] = (-0.3, 0.3)
+    cross_from_m: tuple[float, float] = (3.0, 5.0)
+    head_on_trigger_m: tuple[float, float] = (6.0, 12.0)
+    overtake_trigger_m: tuple[float, float] = (3.0, 6.0)
+    progress_mps: float = 0.0
 
 
 Box = tuple[str, tuple[float, float], tuple[float, float, float], float]  # name, centre, size, yaw
@@ -150,6 +168,8 @@ def layout_boxes(path, ro: RandomObstacles, half_width: float) -> Iterator[list[
     body's width [m], for the redraw test of the wall, slalom and gate kinds."""
     from vortexnav.world.layouts import layout_check
 
+    if ro.kind == "moving":
+        raise ConfigError("moving layouts are drawn by vortexnav.world.moving_layouts")
     rng = np.random.default_rng(ro.seed)
     xy = np.asarray(path.points, dtype=float)
     for i in range(ro.start + ro.count):
