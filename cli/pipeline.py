@@ -314,7 +314,8 @@ def build_db(
     default=None,
     help="Obstacle avoidance: vortex (the paper's vortex field, the default), tentacles (arcs "
     "over the grid, the safest one's curvature), tentacles-predict (the tentacles with the "
-    "obstacle observer's velocity predictions) or none (H = 0). See docs/avoidance.md.",
+    "obstacle observer's velocity predictions), tentacles-predict-static (the same, the observer "
+    "testing whether a tracked surface moved) or none (H = 0). See docs/avoidance.md.",
 )
 @option(
     VARIANTS,

@@ -33,12 +33,20 @@ DT = 1.0 / 30.0
 
 
 def test_registry_names_and_options():
-    assert list(AVOIDANCE) == ["vortex", "tentacles", "tentacles-predict", "none"]
+    assert list(AVOIDANCE) == [
+        "vortex",
+        "tentacles",
+        "tentacles-predict",
+        "tentacles-predict-static",
+        "none",
+    ]
     p = Params()
     for name in AVOIDANCE:
         a = make_avoidance(name, p)
         assert a.name == name and isinstance(a, Avoidance)
     assert type(make_avoidance("vortex", p)) is VortexAvoidance
+    assert make_avoidance("tentacles-predict-static", p).observer.spec.static_lag == 10
+    assert make_avoidance("tentacles-predict", p).observer.spec.static_lag == 0
     with pytest.raises(ParameterError, match="avoidance"):
         make_avoidance("potential", p)
     # "vortex" and "none" are the paper's flag (same identity), the others stay names

@@ -149,3 +149,34 @@ def test_a_crossing_draw_collides_without_avoidance(database, world, draws, tmp_
     assert res.collisions > 0
     pos, _ = motion_state(scn.obstacles[0].motion, scn.obstacles[0].center, 0.0, None)
     assert pos == pytest.approx(ob.center, abs=1e-4)  # it waits for the robot (4 decimals)
+
+
+def test_study_tables_pair_the_draws():
+    """The moving study's paired comparison and per-kind table on a small frame: only-one
+    collision counts, medians of per-draw differences, Wilson intervals per kind."""
+    import pandas as pd
+
+    from experiments.avoidance.moving_study import kind_table, paired
+    from vortexnav.evaluate.variants import wilson
+
+    rows = pd.DataFrame(
+        {
+            "scenario": ["a", "b", "c", "a", "b", "c"],
+            "method": ["tentacles"] * 3 + ["tentacles-predict"] * 3,
+            "kind": ["crossing", "crossing", "overtake"] * 2,
+            "collisions": [3, 0, 0, 0, 0, 2],
+            "min_clearance_m": [-0.1, 0.3, 0.2, 0.2, 0.5, -0.1],
+            "duration_s": [30.0, 28.0, 29.0, 31.0, 27.0, 30.0],
+            "max_omega_step": [1.0, 1.0, 1.0, 0.5, 2.0, 1.0],
+            "jerk_rms": [9.0, 9.0, 9.0, 8.0, 8.0, 10.0],
+        }
+    )
+    p = paired(rows)
+    assert (p["draws"], p["only_a"], p["only_b"], p["both"]) == (3, 1, 1, 0)
+    assert p["min_clearance_m"] == pytest.approx((0.2, 2 / 3, 3))
+    assert p["duration_s"] == pytest.approx((-1.0, 1.0, 1))  # b only: both without collision
+    assert p["jerk_rms"] == pytest.approx((-1.0, 2 / 3, 3))
+    table = kind_table(rows)
+    lo, hi = wilson(1, 2)
+    assert table.loc["crossing", "tentacles"] == f"1/2 = 0.50 [{lo:.2f}, {hi:.2f}]"
+    assert table.loc["head-on", "tentacles"] == ""

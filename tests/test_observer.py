@@ -151,3 +151,40 @@ def test_frames():
         vr = O.world_to_robot_velocity(v, th)
         back = O.robot_to_world(vr, 0.0, 0.0, th)
         assert back == pytest.approx(v)
+
+
+def _pass_by(spec, centre, size, yaw, velocity, seed, steps=90):
+    """Velocity errors [m/s] after 1 s of the confirmed track nearest a box (centre (x, y) at
+    t = 0, moving at ``velocity``) scanned at 30 Hz from a sensor driving along x at 2 m/s with
+    the paper world's scanner (1 deg rays over 180 deg out to 3 m, 1 cm range noise)."""
+    rng = np.random.default_rng(seed)
+    obs = O.Observer(spec)
+    v = np.asarray(velocity, dtype=float)
+    errors = []
+    for k in range(steps):
+        c = np.asarray(centre) + v * k * DT
+        pts = _scan_box(c, size, yaw, (2.0 * k * DT, 0.0, 0.0), n_rays=181, range_m=3.0)
+        obs.update(pts + rng.normal(0, 0.01, pts.shape), DT)
+        if k * DT >= 1.0 and obs.confirmed():
+            tr = min(obs.confirmed(), key=lambda t: np.hypot(*(t.position - c)))
+            if np.hypot(*(tr.position - c)) < 1.0:
+                errors.append(float(np.hypot(*(tr.velocity - v))))
+    return np.array(errors)
+
+
+def test_the_static_surface_test_steadies_static_boxes():
+    """Static boxes (1.4 x 0.3, 0.8 x 0.8, 2 x 1 m) beside the way of a scanner driving past:
+    with ``static_lag = 10`` the median apparent speed is under 0.05 m/s and under the plain
+    observer's (three seeds each); the velocity of a box moving at 1 m/s (a vehicle ahead, a
+    walker head-on) is still estimated within 0.1 m/s (median)."""
+    plain, static = O.ObserverSpec(), O.ObserverSpec(static_lag=10)
+    boxes = (((6.0, 0.9), (1.4, 0.3), 0.5), ((6.0, -1.0), (0.8, 0.8), 0.3),
+             ((7.0, 1.2), (2.0, 1.0), 1.0))  # fmt: skip
+    for centre, size, yaw in boxes:
+        a = np.concatenate([_pass_by(plain, centre, size, yaw, (0, 0), s) for s in range(3)])
+        b = np.concatenate([_pass_by(static, centre, size, yaw, (0, 0), s) for s in range(3)])
+        assert np.median(b) < 0.05 and np.median(b) < np.median(a)
+    for centre, velocity in (((4.0, 0.0), (1.0, 0.0)), ((8.0, 0.1), (-1.0, 0.0))):
+        for seed in range(3):
+            e = _pass_by(static, centre, (0.5, 0.5), 0.0, velocity, seed, steps=75)
+            assert len(e) and np.median(e) < 0.1

@@ -33,7 +33,7 @@ import pandas as pd
 from vortexnav.evaluate.variants import wilson
 
 ROOT = Path(__file__).resolve().parents[2]
-ORDER = ("vortex", "tentacles", "tentacles-predict", "none")
+ORDER = ("vortex", "tentacles", "tentacles-predict", "tentacles-predict-static", "none")
 
 
 def method_of(avoidance, safety_stop) -> str:

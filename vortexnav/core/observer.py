@@ -12,8 +12,13 @@ never matched. A cluster left unmatched starts a track at rest (velocity varianc
 track is *confirmed* after ``min_hits`` updates.
 
 A centroid measures the visible face of an obstacle, which shifts as the robot moves around a
-static one: static obstacles get small apparent velocities, which is why a user of the tracks
-should ignore speeds under a threshold.
+static one: static obstacles get apparent velocities, which is why a user of the tracks should
+ignore speeds under a threshold. With ``static_lag`` > 0 (off by default) the observer also
+compares each matched cluster's points with those of the same track ``static_lag`` scans
+before: when the median distance from each point to the nearest earlier one is under
+``static_gap``, the surface it sees has not moved (the hit points of a static box slide along
+its faces, not off them) and the track is corrected with a zero-velocity measurement
+(``static_sigma`` on vx and vy).
 """
 
 from __future__ import annotations
@@ -37,6 +42,9 @@ class ObserverSpec:
         init_speed_sigma: std of a new track's velocity [m/s].
         max_misses: a track unmatched for more scans than this is dropped.
         min_hits: updates before a track is confirmed.
+        static_lag: scans back to compare a cluster's points with (0: no static test).
+        static_gap: median nearest-point distance under which the surface is static [m].
+        static_sigma: std of the zero-velocity measurement of a static surface [m/s].
     """
 
     gap: float = 0.3
@@ -47,11 +55,16 @@ class ObserverSpec:
     init_speed_sigma: float = 2.0
     max_misses: int = 5
     min_hits: int = 3
+    static_lag: int = 0
+    static_gap: float = 0.05
+    static_sigma: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("gap", "gate", "accel_sigma", "meas_sigma", "init_speed_sigma"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"observer {name} must be > 0, got {getattr(self, name)}")
+        if self.static_lag < 0 or not (self.static_gap > 0 and self.static_sigma > 0):
+            raise ValueError("observer static_lag must be >= 0, static_gap, static_sigma > 0")
         if self.min_points < 1 or self.max_misses < 0 or self.min_hits < 1:
             raise ValueError("observer min_points, min_hits must be >= 1, max_misses >= 0")
 
@@ -104,6 +117,17 @@ def correct(x: np.ndarray, P: np.ndarray, z: np.ndarray, meas_sigma: float):
     return x, 0.5 * (P + P.T)
 
 
+def correct_velocity(x: np.ndarray, P: np.ndarray, z: np.ndarray, sigma: float):
+    """Kalman update of (x (4,), P (4, 4)) with a velocity measurement z (2,) [m/s]."""
+    Hm = np.zeros((2, 4))
+    Hm[0, 2] = Hm[1, 3] = 1.0
+    S = Hm @ P @ Hm.T + np.eye(2) * sigma**2
+    K = P @ Hm.T @ np.linalg.inv(S)
+    x = x + K @ (np.asarray(z, dtype=float) - Hm @ x)
+    P = (np.eye(4) - K @ Hm) @ P
+    return x, 0.5 * (P + P.T)
+
+
 @dataclass(frozen=True)
 class Track:
     """One tracked obstacle: ``id``, state x (4,) [x, y, vx, vy] [m, m/s] in the world frame,
@@ -136,6 +160,7 @@ class Observer:
     tracks: list[Track] = field(default_factory=list)
     next_id: int = 0
     cluster_track: list[int] = field(default_factory=list)
+    history: dict[int, list[np.ndarray]] = field(default_factory=dict)
 
     def update(self, points_world: np.ndarray, dt: float) -> list[np.ndarray]:
         """Feed one scan's hit points (n, 2) in the world frame [m], ``dt`` [s] after the last
@@ -156,6 +181,8 @@ class Observer:
                     kept.append(Track(t.id, t.x, t.P, t.hits, t.misses + 1))
                 continue
             x, P = correct(t.x, t.P, centroids[c], sp.meas_sigma)
+            if sp.static_lag:
+                x, P = self._static_test(t.id, pts[groups[c]], x, P)
             kept.append(Track(t.id, x, P, t.hits + 1, 0))
             ids[c] = t.id
         matched = set(pairs.values())
@@ -165,7 +192,23 @@ class Observer:
                 ids[c] = kept[-1].id
         self.tracks = kept
         self.cluster_track = ids
+        if sp.static_lag:
+            alive = {t.id for t in kept}
+            self.history = {k: h for k, h in self.history.items() if k in alive}
         return groups
+
+    def _static_test(self, track_id: int, points: np.ndarray, x: np.ndarray, P: np.ndarray):
+        """(x, P) after the static-surface test of a track's cluster ``points`` (k, 2) [m]."""
+        sp = self.spec
+        h = self.history.setdefault(track_id, [])
+        if len(h) >= sp.static_lag:
+            old = h[-sp.static_lag]
+            d = np.hypot(points[:, None, 0] - old[None, :, 0], points[:, None, 1] - old[None, :, 1])
+            if float(np.median(d.min(axis=1))) < sp.static_gap:
+                x, P = correct_velocity(x, P, np.zeros(2), sp.static_sigma)
+        h.append(points)
+        del h[: -sp.static_lag]
+        return x, P
 
     def _new_track(self, position: np.ndarray) -> Track:
         sp = self.spec

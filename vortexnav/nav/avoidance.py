@@ -255,6 +255,21 @@ class PredictingTentacleAvoidance(TentacleAvoidance):
         )
 
 
+class StaticTestTentacleAvoidance(PredictingTentacleAvoidance):
+    """:class:`PredictingTentacleAvoidance` whose observer tests whether the surface a track
+    sees has moved (:class:`~vortexnav.core.observer.ObserverSpec` ``static_lag = 10``: the
+    scan 1/3 s before at 30 Hz): the slide of a static box's visible faces is not taken for a
+    velocity."""
+
+    name = "tentacles-predict-static"
+
+    @classmethod
+    def from_params(cls, params) -> StaticTestTentacleAvoidance:
+        out = super().from_params(params)
+        out.observer = obs_core.Observer(obs_core.ObserverSpec(static_lag=10))
+        return out
+
+
 def _cell_velocities(
     cells: np.ndarray, scan_points: np.ndarray, scan_velocities: np.ndarray
 ) -> np.ndarray:
@@ -277,6 +292,7 @@ AVOIDANCE: dict[str, type[VortexAvoidance]] = {
     "vortex": VortexAvoidance,
     "tentacles": TentacleAvoidance,
     "tentacles-predict": PredictingTentacleAvoidance,
+    "tentacles-predict-static": StaticTestTentacleAvoidance,
     "none": NoAvoidance,
 }
 
