@@ -5,10 +5,13 @@ observer's velocity error against the simulator's truth, and top views of failur
     vortexnav sweep --spec sweeps/moving-study.toml --out runs/moving-study --workers 2
     vortexnav sweep --spec sweeps/moving-study-stop.toml --out runs/moving-study-stop --workers 2
     vortexnav sweep --spec sweeps/moving-study-none.toml --out runs/moving-study-none --workers 2
+    vortexnav sweep --spec sweeps/moving-study-static.toml --out runs/moving-study-static \
+        --workers 2
     python -m experiments.avoidance.moving_study runs/moving-study runs/moving-study-stop \
-        runs/moving-study-none
+        runs/moving-study-none runs/moving-study-static
 
-(``python -m experiments.avoidance.moving_study --run`` runs the three sweeps first.) The
+(``python -m experiments.avoidance.moving_study --run`` runs the four sweeps first, then the
+study: the one command that regenerates the report.) The
 scenarios are the sweeps' random moving draws (``kind = "moving"``,
 :mod:`vortexnav.world.moving_layouts`); a draw's kind is the first word of its description.
 
@@ -55,7 +58,7 @@ from vortexnav.evaluate.variants import wilson
 
 ROOT = Path(__file__).resolve().parents[2]
 KINDS = ("crossing", "head-on", "overtake", "crossing-box")
-SWEEPS = ("moving-study", "moving-study-stop", "moving-study-none")
+SWEEPS = ("moving-study", "moving-study-stop", "moving-study-none", "moving-study-static")
 MATCH_M = 0.75  # a track within this of an obstacle's true centre is its estimate
 MIN_AGE_S = 1.0  # track-steps of tracks younger than this are left out
 
@@ -324,12 +327,13 @@ def report(rows: pd.DataFrame, out: Path) -> str:
 
 
 def run_sweeps() -> list[Path]:
-    """Run the study's three sweeps (2 workers) into ``runs/``."""
+    """Run the study's sweeps (2 workers) into ``runs/`` (finished runs are reused)."""
     folders = []
     for name in SWEEPS:
         folder = ROOT / "runs" / name
-        cmd = ["vortexnav", "sweep", "--spec", str(ROOT / "sweeps" / f"{name}.toml"),
-               "--out", str(folder), "--workers", "2"]  # fmt: skip
+        cmd = [sys.executable, "-c", "from vortexnav.cli.main import main; main()", "sweep",
+               "--spec", str(ROOT / "sweeps" / f"{name}.toml"), "--out", str(folder),
+               "--workers", "2"]  # fmt: skip
         subprocess.run(cmd, check=True)
         folders.append(folder)
     return folders
