@@ -156,7 +156,7 @@ def test_study_tables_pair_the_draws():
     collision counts, medians of per-draw differences, Wilson intervals per kind."""
     import pandas as pd
 
-    from experiments.avoidance.moving_study import kind_table, paired
+    from experiments.avoidance.moving_study import kind_table, mcnemar_p, paired
     from vortexnav.evaluate.variants import wilson
 
     rows = pd.DataFrame(
@@ -173,6 +173,7 @@ def test_study_tables_pair_the_draws():
     )
     p = paired(rows)
     assert (p["draws"], p["only_a"], p["only_b"], p["both"]) == (3, 1, 1, 0)
+    assert p["mcnemar_p"] == 1.0 and mcnemar_p(25, 7) == pytest.approx(0.0021, abs=1e-4)
     assert p["min_clearance_m"] == pytest.approx((0.2, 2 / 3, 3))
     assert p["duration_s"] == pytest.approx((-1.0, 1.0, 1))  # b only: both without collision
     assert p["jerk_rms"] == pytest.approx((-1.0, 2 / 3, 3))

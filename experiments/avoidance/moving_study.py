@@ -20,9 +20,9 @@ collision and completion rates with 95 % Wilson intervals, the minimum clearance
 the largest omega step and the RMS jerk of v omega. Per kind and method: the collision rate.
 Paired (``tentacles`` vs ``tentacles-predict`` on the same draws, the T-ITS claim that the
 velocities make the tentacles "safer, smoother and faster"): the draws where only one of them
-collides, and the medians of the per-draw differences (predict minus plain) of the clearance,
-the time (draws both complete without a collision), the omega step and the jerk, with the share
-of draws where the prediction is better.
+collides (with the exact McNemar p-value), and the medians of the per-draw differences
+(predict minus plain) of the clearance, the time (draws both complete without a collision),
+the omega step and the jerk, with the share of draws where the prediction is better.
 
 The observer (the runs of each ``tentacles-predict*`` method, ``/tracks`` against
 ``/obstacles``): at every step a
@@ -41,6 +41,7 @@ collided runs, the obstacles with their tracks).
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 import tomllib
@@ -59,6 +60,14 @@ from vortexnav.evaluate.variants import wilson
 ROOT = Path(__file__).resolve().parents[2]
 KINDS = ("crossing", "head-on", "overtake", "crossing-box")
 SWEEPS = ("moving-study", "moving-study-stop", "moving-study-none", "moving-study-static")
+PAIRS = (
+    ("tentacles", "tentacles-predict"),  # the T-ITS claim
+    ("tentacles-predict", "tentacles-predict-static"),
+    ("vortex", "vortex+safety-stop"),
+    ("tentacles", "tentacles+safety-stop"),
+    ("tentacles-predict", "tentacles-predict+safety-stop"),
+)
+"""The paired comparisons of the report (a, b): b against a on the draws both ran."""
 MATCH_M = 0.75  # a track within this of an obstacle's true centre is its estimate
 MIN_AGE_S = 1.0  # track-steps of tracks younger than this are left out
 
@@ -193,10 +202,12 @@ def paired(rows: pd.DataFrame, a: str = "tentacles", b: str = "tentacles-predict
         values=["collisions", "min_clearance_m", "duration_s", "max_omega_step", "jerk_rms"],
         aggfunc="first",
     )
+    wide = wide[wide["collisions"][[a, b]].notna().all(axis=1)]  # the draws both ran
     hit_a, hit_b = wide["collisions"][a] > 0, wide["collisions"][b] > 0
     both_ok = ~hit_a & ~hit_b
     out = {"draws": len(wide), "only_a": int((hit_a & ~hit_b).sum()),
            "only_b": int((~hit_a & hit_b).sum()), "both": int((hit_a & hit_b).sum())}  # fmt: skip
+    out["mcnemar_p"] = mcnemar_p(out["only_a"], out["only_b"])
     for col, better in (("min_clearance_m", 1), ("duration_s", -1), ("max_omega_step", -1),
                         ("jerk_rms", -1)):  # fmt: skip
         d = wide[col][b] - wide[col][a]
@@ -206,10 +217,19 @@ def paired(rows: pd.DataFrame, a: str = "tentacles", b: str = "tentacles-predict
     return out
 
 
+def mcnemar_p(a: int, b: int) -> float:
+    """The exact two-sided McNemar p-value of ``a`` and ``b`` discordant pairs (the binomial
+    test of a against n = a + b at 1/2)."""
+    n, k = a + b, min(a, b)
+    if n == 0:
+        return 1.0
+    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n)
+
+
 def _paired_md(p: dict, a: str = "tentacles", b: str = "tentacles-predict") -> str:
     lines = [
         f"Paired on {p['draws']} draws: only `{a}` collides on {p['only_a']}, only `{b}` on "
-        f"{p['only_b']}, both on {p['both']}.",
+        f"{p['only_b']}, both on {p['both']} (exact McNemar p = {p['mcnemar_p']:.2g}).",
         "",
         f"| quantity | median of {b} − {a} | draws where {b} is better | draws |",
         "| --- | ---: | ---: | ---: |",
@@ -262,22 +282,28 @@ def kinds_figure(rows: pd.DataFrame, path: Path) -> None:
     plt.close(fig)
 
 
-def failures_figure(rows: pd.DataFrame, path: Path, n: int = 4) -> None:
-    """Top views of up to ``n`` collided runs of the avoidance methods (one per kind first):
-    the taught path, the robot's path (its collision steps in red) and the obstacles with
-    their tracks, filled where they were at the first collision."""
+def failures_figure(rows: pd.DataFrame, path: Path, n: int = 6) -> None:
+    """Top views of up to ``n`` collided runs of vortex, tentacles and tentacles-predict (the
+    first of each kind and method, a kind at a time):
+    the taught path, the robot's path (its collision steps in red), its body at the first
+    collision and the obstacles with their tracks, filled where they were then."""
     from vortexnav.evaluate.recordings import obstacle_tracks
     from vortexnav.io.reader import Recording
-    from vortexnav.plots.topview import draw_obstacles, draw_taught_path
+    from vortexnav.plots.topview import draw_obstacles, draw_robot, draw_taught_path
     from vortexnav.world import load_scenario
 
-    hit = rows[(rows["collisions"] > 0) & ~rows["method"].str.startswith("none")]
-    picks = hit.groupby("kind", sort=False).head(1)
-    picks = pd.concat([picks, hit.drop(picks.index)]).head(n)
+    hit = rows[(rows["collisions"] > 0) & rows["method"].isin(ORDER[:3])]
+    picks = hit.groupby(["kind", "method"], sort=False).head(1)  # a run per kind and method,
+    turn = picks.groupby("kind", sort=False).cumcount()  # taken a kind at a time
+    picks = picks.iloc[np.argsort(turn.to_numpy(), kind="stable")].head(n)
     if not len(picks):
         return
-    fig, axes = plt.subplots(1, len(picks), figsize=(4.2 * len(picks), 4.2), squeeze=False)
-    for ax, r in zip(axes[0], picks.itertuples(), strict=False):
+    ncol = min(3, len(picks))
+    nrow = -(-len(picks) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.4 * ncol, 4.6 * nrow), squeeze=False)
+    for ax in axes.flat[len(picks) :]:
+        ax.set_axis_off()
+    for ax, r in zip(axes.flat, picks.itertuples(), strict=False):
         run = Path(r.folder) / "runs" / r.run_id
         scn = load_scenario(Path(r.folder) / "scenarios" / f"{r.scenario}.toml")
         c = Recording.open(run / "replay.mcap").control_frame()
@@ -298,6 +324,10 @@ def failures_figure(rows: pd.DataFrame, path: Path, n: int = 4) -> None:
         ax.plot(c["x"][bad], c["y"][bad], ".", color="red", ms=3, label="collision")
         draw_obstacles(ax, obs, legend_label=None)
         x0, y0 = c["x"].iloc[k0], c["y"].iloc[k0]
+        robot = scn.world.robot
+        pose = (x0, y0, c["theta"].iloc[k0])
+        draw_robot(ax, pose, body_size=robot.body_size[:2], body_offset=robot.body_offset[:2],
+                   label="robot at the first collision")  # fmt: skip
         ax.set_xlim(x0 - 6, x0 + 6)
         ax.set_ylim(y0 - 6, y0 + 6)
         ax.set_aspect("equal")
@@ -315,8 +345,9 @@ def report(rows: pd.DataFrame, out: Path) -> str:
     text += "\n## Collision rate per kind [95 % Wilson]\n\n"
     text += _md(kind_table(rows).reset_index(names="kind")) + "\n"
     methods = set(rows["method"])
-    if {"tentacles", "tentacles-predict"} <= methods:
-        text += "\n## tentacles-predict against tentacles, paired\n\n" + _paired_md(paired(rows))
+    for a, b in PAIRS:
+        if {a, b} <= methods:
+            text += f"\n## {b} against {a}, paired\n\n" + _paired_md(paired(rows, a, b), a, b)
     for method in sorted(m for m in methods if m.startswith("tentacles-predict")):
         text += f"\n## The observer against the truth ({method} runs)\n\n"
         text += _md(observer_table(rows, method)) + "\n"
