@@ -348,9 +348,18 @@ def report(rows: pd.DataFrame, out: Path) -> str:
     for a, b in PAIRS:
         if {a, b} <= methods:
             text += f"\n## {b} against {a}, paired\n\n" + _paired_md(paired(rows, a, b), a, b)
+    per_method = rows.groupby("method")["scenario"].agg(set)
+    common = set.intersection(*per_method)
+    same = rows[rows["scenario"].isin(common)]
+    if len(common) < rows["scenario"].nunique():
+        text += f"\n## Every method on the {len(common)} draws all of them ran\n\n"
+        text += "\n".join(markdown(method_table(same), "").splitlines()[2:]) + "\n"
     for method in sorted(m for m in methods if m.startswith("tentacles-predict")):
         text += f"\n## The observer against the truth ({method} runs)\n\n"
         text += _md(observer_table(rows, method)) + "\n"
+        if len(common) < len(per_method[method]):
+            text += f"\nOn the {len(common)} draws every method ran:\n\n"
+            text += _md(observer_table(same, method)) + "\n"
     figure(rows, table, out / "methods.png")
     kinds_figure(rows, out / "kinds.png")
     failures_figure(rows, out / "failures.png")
