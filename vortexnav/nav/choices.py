@@ -54,6 +54,6 @@ PRIMARY_TASK_SUMMARIES = {
 """Every primary task by name, "paper" first, and what it is (:mod:`vortexnav.nav.primary`;
 k is its LATERAL_GAIN)."""
 
-AVOIDANCE_NAMES = ("vortex", "tentacles", "tentacles-predict", "none")
+AVOIDANCE_NAMES = ("vortex", "tentacles", "tentacles-predict", "tentacles-predict-static", "none")
 """Every avoidance method by name, "vortex" (the paper's) first
 (:mod:`vortexnav.nav.avoidance`, docs/avoidance.md)."""
