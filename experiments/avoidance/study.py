@@ -134,8 +134,9 @@ def markdown(table: pd.DataFrame, name: str) -> str:
 
 def figure(rows: pd.DataFrame, table: pd.DataFrame, path: Path) -> None:
     """Collision and completion rates (95 % Wilson bars) and the clearances, per method."""
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.4))
     x = np.arange(len(table))
+    labels = [m.replace("+", "\n+").replace("-static", "\n-static") for m in table["method"]]
     for off, rate, ci, label in (
         (-0.15, "collision_rate", "collision_ci", "collision"),
         (0.15, "completion_rate", "completion_ci", "completed"),
@@ -144,16 +145,15 @@ def figure(rows: pd.DataFrame, table: pd.DataFrame, path: Path) -> None:
         lo = p - np.array([c[0] for c in table[ci]])
         hi = np.array([c[1] for c in table[ci]]) - p
         ax1.errorbar(x + off, p, yerr=[lo, hi], fmt="o", capsize=4, label=label)
-    ax1.set_xticks(x, table["method"], rotation=20)
+    ax1.set_xticks(x, labels, rotation=35, ha="right", fontsize=8)
     ax1.set_ylim(-0.05, 1.05)
     ax1.set_ylabel("rate of runs")
     ax1.legend()
     data = [rows.loc[rows["method"] == m, "min_clearance_m"].dropna() for m in table["method"]]
     ax2.boxplot(data)
-    ax2.set_xticks(np.arange(1, len(data) + 1), table["method"])
+    ax2.set_xticks(np.arange(1, len(data) + 1), labels, rotation=35, ha="right", fontsize=8)
     ax2.axhline(0.0, color="k", lw=0.8)
     ax2.set_ylabel("minimum clearance [m]")
-    ax2.tick_params(axis="x", rotation=20)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
