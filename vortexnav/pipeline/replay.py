@@ -355,8 +355,8 @@ def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
 TRACKED_FRONTENDS = ("orb",)
 """The image front-ends that track their pairs between full matches unless told otherwise. SIFT
 is not among them: it keeps fewer pairs (a median of 13-16 a frame on the textured world against
-ORB's 22-25), and tracked they fell to 94.9 % within 2 px of the truth on A, where a full match
-of every frame keeps 95 % and more (``reports/robust-switch``)."""
+ORB's 22-25), and tracked they fell to 94.9 % within 2 px of the truth on textured A with the
+robust rule, where matching every frame in full keeps 98.0 % (``reports/robust-switch``)."""
 
 
 def tracks_images(options: ReplayOptions, db) -> bool:
