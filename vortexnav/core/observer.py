@@ -106,26 +106,28 @@ def predict(x: np.ndarray, P: np.ndarray, dt: float, accel_sigma: float):
     return F @ x, F @ P @ F.T + Q
 
 
-def correct(x: np.ndarray, P: np.ndarray, z: np.ndarray, meas_sigma: float):
-    """Kalman update of (x (4,), P (4, 4)) with a position measurement z (2,) [m]."""
-    Hm = np.zeros((2, 4))
-    Hm[0, 0] = Hm[1, 1] = 1.0
-    S = Hm @ P @ Hm.T + np.eye(2) * meas_sigma**2
+def _update(x: np.ndarray, P: np.ndarray, z: np.ndarray, Hm: np.ndarray, sigma: float):
+    """Kalman update of (x (4,), P (4, 4)) with a measurement z (2,) = Hm (2, 4) x, noise
+    std ``sigma`` on each component."""
+    S = Hm @ P @ Hm.T + np.eye(2) * sigma**2
     K = P @ Hm.T @ np.linalg.inv(S)
     x = x + K @ (np.asarray(z, dtype=float) - Hm @ x)
     P = (np.eye(4) - K @ Hm) @ P
     return x, 0.5 * (P + P.T)
+
+
+def correct(x: np.ndarray, P: np.ndarray, z: np.ndarray, meas_sigma: float):
+    """Kalman update of (x (4,), P (4, 4)) with a position measurement z (2,) [m]."""
+    Hm = np.zeros((2, 4))
+    Hm[0, 0] = Hm[1, 1] = 1.0
+    return _update(x, P, z, Hm, meas_sigma)
 
 
 def correct_velocity(x: np.ndarray, P: np.ndarray, z: np.ndarray, sigma: float):
     """Kalman update of (x (4,), P (4, 4)) with a velocity measurement z (2,) [m/s]."""
     Hm = np.zeros((2, 4))
     Hm[0, 2] = Hm[1, 3] = 1.0
-    S = Hm @ P @ Hm.T + np.eye(2) * sigma**2
-    K = P @ Hm.T @ np.linalg.inv(S)
-    x = x + K @ (np.asarray(z, dtype=float) - Hm @ x)
-    P = (np.eye(4) - K @ Hm) @ P
-    return x, 0.5 * (P + P.T)
+    return _update(x, P, z, Hm, sigma)
 
 
 @dataclass(frozen=True)
