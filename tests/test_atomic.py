@@ -91,6 +91,23 @@ def test_stale_partials_of_the_same_output_are_removed(tmp_path):
     assert (tmp_path / "run.mcap").read_bytes() == b"whole"
 
 
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="zombies are read from /proc")
+def test_the_partial_of_a_killed_unreaped_writer_is_stale(tmp_path):
+    # a killed pool worker whose parent died too stays a zombie until init reaps it, which in
+    # a container may be never: os.kill(pid, 0) still succeeds on it
+    zombie = subprocess.Popen([sys.executable, "-c", "pass"])
+    try:
+        while open(f"/proc/{zombie.pid}/stat", "rb").read().rsplit(b")", 1)[1][1:2] != b"Z":
+            pass  # exited but not reaped (no wait yet)
+        os.kill(zombie.pid, 0)  # the pid still answers
+        left = tmp_path / f".run.mcap.{zombie.pid}-abc.partial"
+        left.write_bytes(b"half")
+        assert remove_stale_partials(tmp_path / "run.mcap") == [left]
+        assert not left.exists()
+    finally:
+        zombie.wait()
+
+
 def test_existing_output_needs_force(tmp_path):
     out = tmp_path / "a.txt"
     atomic_write_text(out, "1")

@@ -42,6 +42,21 @@ def _kill_when(proc: subprocess.Popen, ready, timeout_s: float = 240.0) -> None:
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
+    while _group_runs(proc.pid):  # the signal reaches the pool workers a moment later
+        assert time.monotonic() - t0 < timeout_s + 30, "the killed group kept running"
+        time.sleep(0.01)
+
+
+def _group_runs(pgid: int) -> bool:
+    """Whether a process of group ``pgid`` still runs (zombies do not; Linux ``/proc``)."""
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_bytes().rsplit(b")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] not in (b"Z", b"X"):
+            return True
+    return False
 
 
 def _partials(folder: Path, name: str) -> list[Path]:

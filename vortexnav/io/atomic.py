@@ -253,6 +253,9 @@ def _check_output_path(path: Path, force: bool, *, directory: bool, inputs: Iter
 
 
 def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this machine. A zombie (killed, not yet reaped: a killed
+    pool worker whose parent died too waits for the init process, which in a container may
+    never reap it) writes nothing more, so it counts as gone."""
     if pid <= 0:
         return False
     try:
@@ -261,7 +264,19 @@ def _pid_alive(pid: int) -> bool:
         return False
     except PermissionError:  # alive, another user's
         return True
-    return True
+    return not _is_zombie(pid)
+
+
+def _is_zombie(pid: int) -> bool:
+    """Whether ``pid`` is dead but not reaped (Linux ``/proc``; elsewhere: not known, False)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except OSError:
+        return False
+    # the state follows the command name in parentheses, which may itself hold ')'
+    state = stat[stat.rfind(b")") + 2 : stat.rfind(b")") + 3]
+    return state in (b"Z", b"X")
 
 
 def _stem(path: Path) -> str:
