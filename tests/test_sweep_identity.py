@@ -64,6 +64,36 @@ def test_run_id_changes_with_every_input_that_determines_the_result(database, tm
         assert _ids(spec, out) != base, what
 
 
+def test_methods_replace_the_product_of_rules_and_tasks(database, tmp_path):
+    """``methods`` runs the listed (switch rule, primary task) pairs only, in their order, and
+    each run keeps the id the product would give it (a study's cached runs are reused)."""
+    out = tmp_path / "out"
+    product = _spec(
+        tmp_path,
+        database.path,
+        'switch_rules = ["raw", "robust"]\nprimary_tasks = ["paper", "lateral"]\n',
+    )
+    methods = _spec(
+        tmp_path,
+        database.path,
+        'methods = [{ primary = "lateral", switch_rule = "robust" }, {}]\n',
+    )
+    by_method = {(r.switch_rule, r.primary): r.run_id for r in plan(product, out)[1]}
+    runs = plan(methods, out)[1]
+    assert [(r.switch_rule, r.primary) for r in runs] == [("robust", "lateral"), ("raw", "paper")]
+    assert [r.run_id for r in runs] == [by_method["robust", "lateral"], by_method["raw", "paper"]]
+    for body, match in (
+        ('methods = [{ primary = "paper" }]\nswitch_rules = ["raw"]\n', "not both"),
+        ('methods = [{ primary = "nope" }]\n', r"methods\[0\]\.primary"),
+        ('methods = [{ switch_rule = "nope" }]\n', r"methods\[0\]\.switch_rule"),
+        ('methods = [{ rule = "raw" }]\n', r"methods\[0\]\.rule: unknown key"),
+        ("methods = [{}, {}]\n", "given twice"),
+        ("methods = []\n", "non-empty list of tables"),
+    ):
+        with pytest.raises(ConfigError, match=match):
+            _spec(tmp_path, database.path, body)
+
+
 def test_run_id_covers_the_database_content(database, tmp_path):
     import shutil
 

@@ -454,8 +454,8 @@ def test_landmarks_against_the_scene(orb_db, small_teach) -> None:
 def test_lateral_on_an_image_database_closed_loop(orb_db, small_teach, tmp_path) -> None:
     """A short closed-loop replay with --primary lateral on the ORB database: it runs, logs
     the new fields beside the existing ones, its valid poses are near the simulator's (the
-    logged x, y, theta: 0.5 m, 0.1 rad), and a step without a valid pose is the paper's law
-    (13) (sigma = dtheta = 0)."""
+    logged x, y, theta: 0.5 m, 0.1 rad; a resected one or one carried by odometry), and a step
+    without a valid pose is the paper's law (13) (sigma = dtheta = 0)."""
     from vortexnav.core.lateral import key_line_error
     from vortexnav.io.reader import Recording
     from vortexnav.pipeline.replay import ReplayOptions, replay
@@ -466,7 +466,9 @@ def test_lateral_on_an_image_database_closed_loop(orb_db, small_teach, tmp_path)
     replay(orb_db.path, Scenario("small", world), tmp_path / "r.mcap", options=opts, progress=False)
     df = Recording.open(tmp_path / "r.mcap").control_frame()
     assert {"lateral_valid", "lateral_n", "lateral_inliers", "lateral_reason"} <= set(df.columns)
-    assert ((df.lateral_reason == 0) == df.lateral_valid).all()
+    assert {"lateral_odometry_m"} <= set(df.columns)
+    carried = df.lateral_odometry_m > 0  # a pose carried by odometry since the last resection
+    assert (((df.lateral_reason == 0) | carried) == df.lateral_valid).all()
     assert (df.lateral_inliers <= df.lateral_n).all() and df.lateral_valid.mean() >= 0.5
     bad = df[~df.lateral_valid]
     assert (bad.lateral_sigma == 0).all() and (bad.lateral_dtheta == 0).all()
@@ -499,3 +501,54 @@ def test_landmarks_of_the_textured_world(tmp_path) -> None:
     errs = landmark_errors(db, load_world(world)).to_dict()
     assert errs["tracks"] >= 800 and errs["skipped"] <= 0.05 * errs["tracks"]
     assert errs["ground_median_m"] < 1.5 and errs["relative_median"] < 0.10
+
+
+def test_lateral_pose_is_carried_by_odometry_between_resections(orb_db, monkeypatch) -> None:
+    """On an image database a step whose resection fails keeps the last resected pose carried
+    by the applied velocities (within 1 mm of the exact arc of constant v and omega), logged
+    as valid with the resection's reason and the distance carried; beyond ODOMETRY_SPAN_M of
+    driving there is no pose (sigma = dtheta = 0, law (13)); the navigator passes the applied
+    omega on."""
+    from types import SimpleNamespace
+
+    from vortexnav import Params
+    from vortexnav.core.lateral import RobustResection, key_line_error
+    from vortexnav.nav import primary as pr
+    from vortexnav.nav.navigator import Navigator
+
+    key = np.array(orb_db.keys[3].pose, dtype=float)
+    calls = []
+
+    def resect_once(pts, X, phi, start, delta, **kw):  # a valid pose at the first step only
+        calls.append(1)
+        if len(calls) == 1:
+            return RobustResection(key.copy(), 0.0, len(X), np.ones(len(X), bool), "")
+        return RobustResection(None, math.nan, len(X), np.zeros(len(X), bool), "few_points")
+
+    monkeypatch.setattr(pr, "robust_resect", resect_once)
+    task = pr.make_primary("lateral", orb_db, Params())
+    nav = Navigator(orb_db, Params(), primary=task)
+    n = 8
+    matches = SimpleNamespace(track_ids=np.arange(n), XY=np.zeros((n, 2)))
+
+    def step(t_ns):
+        obs = SimpleNamespace(t_ns=t_ns, phi=0.0)
+        task.observe(obs, 3, matches)
+        return task.estimate(obs, 3, 5.0), task._estimate(obs, 3)
+
+    (_, _, valid, _), _ = step(0)
+    assert valid and task._odometry_m == 0.0
+    v, omega, dt = 2.0, 0.4, 1 / 30
+    for _ in range(30):  # 1 s: 2 m along an arc of radius 5 m
+        nav.applied(v, dt, omega=omega)
+    (sigma, dth, valid, _), (pose, _, _, reason) = step(1)
+    th = key[2] + omega * 1.0
+    turn = [np.sin(th) - np.sin(key[2]), np.cos(key[2]) - np.cos(th), omega * 1.0]
+    arc = key + np.array([v / omega, v / omega, 1.0]) * turn
+    assert valid and reason == "few_points" and np.allclose(pose, arc, atol=1e-3)
+    lat, want_dth, _ = key_line_error(arc, key)
+    assert sigma == pytest.approx(lat / 5.0, abs=1e-3) and dth == pytest.approx(want_dth, abs=1e-3)
+    assert task._odometry_m == pytest.approx(2.0)
+    nav.applied(v, pr.ODOMETRY_SPAN_M / v, omega=0.0)  # past the span: no pose any more
+    (sigma, dth, valid, _), (pose, *_) = step(2)
+    assert not valid and pose is None and sigma == dth == 0.0

@@ -160,7 +160,12 @@ class Navigator:
         info, topics = getattr(av, "info", None), getattr(av, "topics", None)
         return out, (info() if info is not None else {}), (topics() if topics else {})
 
-    def applied(self, v: float, dt: float) -> None:
+    def applied(self, v: float, dt: float, omega: float | None = None) -> None:
         """Integrate the linear velocity the platform applied over ``dt`` [s] into the
-        integral of (v_hat - v) dt of law (13)."""
+        integral of (v_hat - v) dt of law (13); a primary task with ``applied(v, omega, dt)``
+        (lateral, image databases: odometry between resections) is given v and the applied
+        ``omega`` [rad/s] too."""
         self.v_integral += (self._v_hat - v) * dt
+        hook = getattr(self.primary, "applied", None)
+        if hook is not None and omega is not None:
+            hook(v, omega, dt)

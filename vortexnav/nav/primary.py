@@ -50,6 +50,9 @@ MAP_KEYS = (-1, 0, 1)  # the local map of key i: features of key images i-1, i, 
 MAX_JUMP_M = 5.0  # a resected pose farther than this from the key pose is not trusted
 INLIER_PX = 4.0  # image databases: a track's abscissa within this of the pose's [px] is an inlier
 RANSAC_SEED = 0  # the robust resection's samples (the same step gives the same pose)
+#: image databases: between resected poses the pose is carried by the applied velocities for
+#: at most this distance [m] (wheel odometry drifts ~1-2 % of it: 10-20 cm)
+ODOMETRY_SPAN_M = 10.0
 #: ``lateral_reason`` in ``/control`` (image databases): why the step has no valid pose, by code
 LATERAL_REASONS = (
     "",  # 0: a valid pose
@@ -121,9 +124,11 @@ class LateralTask:
     """
 
     name: ClassVar[str] = "lateral"
-    #: 2: the last key image is reached at its normal line only (:meth:`decides`); 1 (before)
-    #: let the switching rule's image test end the run there too. Part of a run's identity.
-    revision: ClassVar[int] = 2
+    #: 3: on image databases the pose is carried by odometry between resections (:meth:`applied`;
+    #: ideal databases as in 2); 2: the last key image is reached at its normal line only
+    #: (:meth:`decides`); 1 (before) let the switching rule's image test end the run there
+    #: too. Part of a run's identity.
+    revision: ClassVar[int] = 3
     summary: ClassVar[str] = PRIMARY_TASK_SUMMARIES["lateral"]
 
     def __init__(self, db, params, k: float = LATERAL_GAIN) -> None:
@@ -147,6 +152,10 @@ class LateralTask:
         self._last: np.ndarray | None = None
         self._cache: tuple | None = None
         self._matches: tuple | None = None  # (t_ns, index, Matches, match) of the step
+        # image databases: the pose carried by odometry since the last resection (3,), and the
+        # distance driven since then [m]; None before the first resected pose
+        self._odometry: np.ndarray | None = None
+        self._odometry_m = 0.0
 
     def observe(self, obs: Observation, index: int, matches: Matches, match=None) -> None:
         """The step's matches with key image ``index`` and ``match(k) -> Matches`` with key
@@ -207,7 +216,23 @@ class LateralTask:
             out = (*self._ideal_pose(obs, index), None, None)
         self._last = out[0]
         self._cache = (obs.t_ns, index, *out)
+        if self.tracks is not None and out[3] == "":
+            self._odometry, self._odometry_m = np.array(out[0], dtype=float), 0.0
         return out
+
+    def applied(self, v: float, omega: float, dt: float) -> None:
+        """The velocities the platform applied over the last ``dt`` [s] (v [m/s], omega
+        [rad/s]: the robot's odometry, no pose of the platform's): on image databases they
+        carry the last resected pose forward (unicycle, heading at mid-step), so a step with
+        no valid resection still has a pose within ``ODOMETRY_SPAN_M`` of driving."""
+        if self._odometry is None:
+            return
+        x, y, th = self._odometry
+        mid = th + 0.5 * omega * dt
+        self._odometry = np.array(
+            [x + v * dt * np.cos(mid), y + v * dt * np.sin(mid), th + omega * dt]
+        )
+        self._odometry_m += abs(v) * dt
 
     def _track_pose(self, obs: Observation, index: int) -> tuple:
         """(pose or None, points, inliers, reason) from the tracks of the step's matches."""
@@ -223,11 +248,21 @@ class LateralTask:
             pts, X, obs.phi, start, self.delta, threshold=self.threshold, seed=RANSAC_SEED
         )
         n_in = int(res.inliers.sum())
-        if not res.valid:
-            return None, len(X), n_in, res.reason
-        if np.hypot(*(res.pose[:2] - key_pose[:2])) > MAX_JUMP_M:
-            return None, len(X), n_in, "jump"
-        return res.pose, len(X), n_in, ""
+        reason = res.reason if not res.valid else ""
+        if res.valid and np.hypot(*(res.pose[:2] - key_pose[:2])) > MAX_JUMP_M:
+            reason = "jump"
+        if not reason:
+            return res.pose, len(X), n_in, ""
+        return self._carried(key_pose), len(X), n_in, reason
+
+    def _carried(self, key_pose: np.ndarray) -> np.ndarray | None:
+        """The pose carried by odometry from the last resection (None: none yet, driven more
+        than ``ODOMETRY_SPAN_M`` since, or more than ``MAX_JUMP_M`` from ``key_pose``)."""
+        if self._odometry is None or self._odometry_m > ODOMETRY_SPAN_M:
+            return None
+        if np.hypot(*(self._odometry[:2] - key_pose[:2])) > MAX_JUMP_M:
+            return None
+        return self._odometry.copy()
 
     def _ideal_pose(self, obs: Observation, index: int) -> tuple[np.ndarray | None, int]:
         """(pose or None, mapped points seen) from the ideal features' ids."""
@@ -310,7 +345,11 @@ class LateralTask:
         }
         if self.tracks is not None:  # image databases only: the ideal runs' fields unchanged
             _, _, n_in, reason = self._estimate(obs, index)
-            extra.update(lateral_inliers=n_in, lateral_reason=LATERAL_REASONS.index(reason))
+            extra.update(
+                lateral_inliers=n_in,
+                lateral_reason=LATERAL_REASONS.index(reason),
+                lateral_odometry_m=self._odometry_m if valid else 0.0,
+            )
         return cmd, extra
 
 

@@ -272,7 +272,7 @@ def drive(
         out = navigator.step(obs)
         clock.lap("navigate")
         applied = platform.act(out.command, dt)
-        navigator.applied(applied.v, dt)
+        navigator.applied(applied.v, dt, omega=applied.omega)
         clock.start()
         logger.step(step, obs, out, applied)
         clock.lap("logging")

@@ -13,6 +13,8 @@ A sweep file (TOML)::
     switch_rules = ["raw"]                    # optional; vortexnav.nav.SWITCH_RULES: variants
     safety_stop = [false]                     # optional; [false, true] adds the safety stop
     primary_tasks = ["paper"]                 # optional; vortexnav.nav.primary.PRIMARY_TASKS
+    # methods = [{ switch_rule = "robust", primary = "lateral" }, {}]  # or chosen (rule, task)
+    #                                         # pairs instead of every rule with every task
     max_time_s = 90.0                         # optional time limit of each replay
     vision = "analytic"                       # optional: "rendered" (default) or "analytic"
     image_rate_hz = 0.0                       # optional, analytic only: replay images per s

@@ -196,15 +196,15 @@ MAX_RUNS = 100_000
 
 def count_runs(spec: SweepSpec) -> int:
     """The runs of a sweep: feature draws x scenarios (files and random layouts) x seeds x
-    avoidance x switch rules x safety stops x primary tasks x the parameter grid."""
+    avoidance x methods (switch rules x primary tasks, or ``methods``) x safety stops x the
+    parameter grid."""
     n = len(spec.scenarios) + sum(g.count for g in spec.random_obstacles)
     for axis in (
         spec.feature_seeds,
         spec.seeds,
         spec.avoidance,
-        spec.switch_rules,
+        spec.method_pairs(),
         spec.safety_stop,
-        spec.primary_tasks,
         *(values for _, values in spec.params),
     ):
         n *= len(axis)
@@ -269,18 +269,31 @@ def plan(
             )
         draw = (fseed, tag, world_text, db_dir, db_ident)
         for scenario in scenarios():
-            for combo in itertools.product(
-                spec.seeds,
-                spec.avoidance,
-                spec.switch_rules,
-                spec.safety_stop,
-                spec.primary_tasks,
-                grid,
-            ):
+            for combo in _combos(spec, grid):
                 if limit is not None and len(runs) >= limit:
                     return teach_tasks, runs
                 runs.append(_run_task(spec, out, draw, scenario, combo))
     return teach_tasks, runs
+
+
+def _combos(spec: SweepSpec, grid: list) -> Iterator[tuple]:
+    """(seed, avoidance, switch rule, safety stop, primary task, parameter values) of every run
+    of one scenario in one draw, in the sweep's order (with ``methods``: each method in place
+    of the switch rules x primary tasks)."""
+    if spec.methods is None:
+        yield from itertools.product(
+            spec.seeds,
+            spec.avoidance,
+            spec.switch_rules,
+            spec.safety_stop,
+            spec.primary_tasks,
+            grid,
+        )
+        return
+    for seed, avoid, (rule, prim), safe, values in itertools.product(
+        spec.seeds, spec.avoidance, spec.methods, spec.safety_stop, grid
+    ):
+        yield seed, avoid, rule, safe, prim, values
 
 
 def _run_task(spec: SweepSpec, out: Path, draw: tuple, scenario: tuple, combo: tuple) -> RunTask:

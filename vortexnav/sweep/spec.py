@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import os
@@ -38,6 +39,7 @@ _TOP_KEYS = {
     "switch_rules",
     "safety_stop",
     "primary_tasks",
+    "methods",
     "max_time_s",
     "vision",
     "image_rate_hz",
@@ -103,6 +105,15 @@ class SweepSpec:
     features: str = "ideal"  # the taught databases' front-end (vortexnav.vision.features)
     noise: tuple[tuple[str, float], ...] = ()  # every replay's noise levels (changed ones)
     teach_rate_hz: float | None = None  # image databases: the teach drive's rate (None: 30 Hz)
+    #: (switch rule, primary task) pairs replacing the product switch_rules x primary_tasks
+    methods: tuple[tuple[str, str], ...] | None = None
+
+    def method_pairs(self) -> tuple[tuple[str, str], ...]:
+        """The (switch rule, primary task) of every method the sweep runs: ``methods``, or
+        every switch rule with every primary task."""
+        if self.methods is not None:
+            return self.methods
+        return tuple(itertools.product(self.switch_rules, self.primary_tasks))
 
 
 def _fail(file: Path, where: str, msg: str) -> ConfigError:
@@ -378,6 +389,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
     primaries = _choice_list(
         file, "primary_tasks", data.get("primary_tasks", ["paper"]), PRIMARY_TASKS
     )
+    methods = _methods(file, data, PRIMARY_TASKS)
     vision, image_rate = _vision(file, data)
     log_level = data.get("log", "full")
     if log_level not in LOG_LEVELS:
@@ -410,7 +422,44 @@ def load_sweep(path: str | Path) -> SweepSpec:
         features,
         noise,
         teach_rate,
+        methods,
     )
+
+
+def _methods(file: Path, data: dict, primaries) -> tuple[tuple[str, str], ...] | None:
+    """``methods``: a list of tables ``{switch_rule = "robust", primary = "lateral"}`` (each key
+    optional: "raw" and "paper"), the methods to compare instead of the product of
+    ``switch_rules`` and ``primary_tasks`` (which it excludes); None when absent."""
+    if "methods" not in data:
+        return None
+    for key in ("switch_rules", "primary_tasks"):
+        if key in data:
+            raise _fail(file, "methods", f"give methods or {key}, not both")
+    raw = data["methods"]
+    if not isinstance(raw, list) or not raw or not all(isinstance(m, dict) for m in raw):
+        raise _fail(file, "methods", f"expected a non-empty list of tables, got {raw!r}")
+    out = []
+    for i, m in enumerate(raw):
+        bad = set(m) - {"switch_rule", "primary"}
+        if bad:
+            raise _fail(file, f"methods[{i}].{sorted(bad)[0]}", "unknown key")
+        rule, prim = m.get("switch_rule", "raw"), m.get("primary", "paper")
+        if rule not in SWITCH_RULES:
+            raise _fail(
+                file,
+                f"methods[{i}].switch_rule",
+                f"expected one of {', '.join(SWITCH_RULES)}, got {rule!r}",
+            )
+        if prim not in primaries:
+            raise _fail(
+                file,
+                f"methods[{i}].primary",
+                f"expected one of {', '.join(primaries)}, got {prim!r}",
+            )
+        out.append((rule, prim))
+    if len(set(out)) != len(out):
+        raise _fail(file, "methods", "a method is given twice")
+    return tuple(out)
 
 
 def _teach_rate(file: Path, data: dict, features: str) -> float | None:
