@@ -166,3 +166,24 @@ def test_tracking_is_on_for_orb_and_off_for_sift_unless_asked():
     assert tracks_images(ReplayOptions(image_tracking=True), sift)
     assert not tracks_images(ReplayOptions(image_tracking=False), orb)
     assert not tracks_images(ReplayOptions(image_tracking=True), ideal)
+
+
+def test_precision_check_of_a_lateral_replay_matches_its_neighbour_keys(
+    orb_db, small_teach, tmp_path
+):
+    """The lateral task also matches key images i - 1 and i + 1 every step, so key i + 1 is
+    already tracked when it becomes the current one: the precision check matches them too and
+    sees every step's e exactly, across the key switches."""
+    from vortexnav.io.reader import Recording
+    from vortexnav.pipeline.replay import ReplayOptions, replay
+    from vortexnav.studies.precision import match_precision
+
+    scn = tmp_path / "small.toml"
+    world = (small_teach.parent / "small.toml").as_posix()
+    scn.write_text(f'name = "small"\ndescription = "no obstacle"\nworld = "{world}"\n')
+    opts = ReplayOptions(max_time_s=4.0, primary="lateral")
+    replay(orb_db.path, scn, tmp_path / "l.mcap", options=opts, progress=False)
+    df = Recording.open(tmp_path / "l.mcap").control_frame()
+    assert df["key_index"].nunique() >= 3 and df["tracked"].mean() >= 0.5
+    prec = match_precision(tmp_path / "l.mcap", orb_db.path, every=2, tracking=TrackSpec())
+    assert prec.e_mismatch == 0 and prec.steps == (len(df) + 1) // 2

@@ -34,10 +34,12 @@ RUNS = [
     for s in "ABCD"
     for fe, rule in (
         ("ideal", "raw"), ("orb", "raw"), ("orb", "raw-full"), ("orb", "robust"),
-        ("orb", "robust-full"), ("sift", "raw"), ("sift", "robust"),
+        ("orb", "robust-full"), ("sift", "raw"), ("sift", "robust"), ("orb", "lateral+robust"),
+        ("sift", "lateral+robust"),
     )
 ]  # fmt: skip
-"""(scenario, front-end, rule): a rule ending in ``-full`` runs without image tracking."""
+"""(scenario, front-end, rule): a rule ending in ``-full`` runs without image tracking, one
+starting with ``lateral+`` with the lateral primary task (the image-only variant)."""
 TIME_LIMIT_S = 900
 
 
@@ -135,10 +137,11 @@ def report(runs: dict) -> str:
         "# Robust switching on the textured world",
         "",
         "The paper's switching rule (`raw`) and the opt-in `robust` rule on the same databases "
-        "(ideal matching as the reference). ORB runs track their matched pairs from frame to "
-        "frame between full matches, SIFT runs match every frame in full (the replay's "
-        "defaults); a rule marked *full* matches every frame in full (`--no-image-tracking`). "
-        "Path: mean distance to the taught path over the "
+        "(ideal matching as the reference), and the image-only variant `lateral+robust` (the "
+        "lateral primary task, `--primary lateral`, with the robust rule). ORB runs track "
+        "their matched pairs from frame to frame between full matches, SIFT runs match every "
+        "frame in full (the replay's defaults); a rule marked *full* matches every frame in "
+        "full (`--no-image-tracking`). Path: mean distance to the taught path over the "
         f"run, and away from the boxes (farther than {NEAR_OBSTACLE_M:g} m of path length from "
         "every box).",
         "",
@@ -210,11 +213,13 @@ def main() -> None:
             continue
         scenario = f"datasets/scenarios/textured/{s}.toml"
         rec = a.work / f"{name}.mcap"
-        full = rule.endswith("-full")
+        full, lateral = rule.endswith("-full"), rule.startswith("lateral+")
+        switch = rule.removesuffix("-full").removeprefix("lateral+")
         wall = _cli(
             "replay", "--db", str(a.work / f"db-{fe}"), "--scenario", scenario,
-            "--out", str(rec), "--force", "--switch-rule", rule.removesuffix("-full"),
+            "--out", str(rec), "--force", "--switch-rule", switch,
             *(("--no-image-tracking",) if full else ()),
+            *(("--primary", "lateral") if lateral else ()),
         )  # fmt: skip
         runs[name] = measure(rec, a.work / f"db-{fe}", scenario, taught)
         if fe != "ideal":

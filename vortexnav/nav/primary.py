@@ -117,10 +117,14 @@ class LateralTask:
     current abscissa) pairs (``lateral_n`` of them), and :func:`robust_resect` (RANSAC over
     minimal sets, ``INLIER_PX``, seeded) gives the pose or says why there is none. A pose that
     is not valid (fewer than ``MIN_INLIERS`` inliers, degenerate geometry, residual above
-    ``MAX_RMS``, or more than ``MAX_JUMP_M`` from the key) makes the step the paper's task, as
-    above. Such runs also log ``lateral_inliers`` and ``lateral_reason`` (the index of the
-    reason in ``LATERAL_REASONS``: 0 for a valid pose, else
-    :class:`vortexnav.core.lateral.RobustResection`'s reason, ``jump`` or ``no_matches``).
+    ``MAX_RMS``, or more than ``MAX_JUMP_M`` from the key) is replaced by the last resected
+    pose carried forward by the applied velocities (:meth:`applied`: the robot's odometry)
+    for at most ``ODOMETRY_SPAN_M`` of driving; only a step with neither is the paper's task,
+    as above. Such runs also log ``lateral_inliers``, ``lateral_reason`` (the index of the
+    resection's reason in ``LATERAL_REASONS``: 0 for a resected pose, else
+    :class:`vortexnav.core.lateral.RobustResection`'s reason, ``jump`` or ``no_matches``, the
+    pose then carried when ``lateral_valid``) and ``lateral_odometry_m`` (the distance carried
+    since the last resection [m]).
     """
 
     name: ClassVar[str] = "lateral"

@@ -128,7 +128,8 @@ def match_precision(
     :class:`~vortexnav.vision.tracking.TrackSpec` to match as a replay's front-end with
     tracking does (:class:`~vortexnav.nav.image_frontend.ImageFrontEnd`: every step is
     matched in order, since a tracked step depends on the ones before; ``every`` then only
-    thins the steps checked); None matches each checked step in full."""
+    thins the steps checked, and the key images a lateral replay also matched, i - 1 and
+    i + 1, are matched too); None matches each checked step in full."""
     from vortexnav.database.store import load_database
     from vortexnav.errors import DatabaseError
     from vortexnav.io.reader import Recording
@@ -144,6 +145,7 @@ def match_precision(
     scn = parse_scenario(meta["scenario"], meta["scenario_file"], world=world)
     df = rec.control_frame()
     frontend = _frontend(db, matcher, tracking)
+    also = _also_matched(meta)
     every = max(1, int(every))
     stride = 1 if tracking is not None else every
     cam = world.camera
@@ -155,7 +157,11 @@ def match_precision(
             k = int(row.key_index)
             sim.reset(float(row.x), float(row.y), float(row.theta), float(row.phi))
             rgb, _ = sim.capture()
-            m = frontend.match(SimpleNamespace(image=rgb), db.keys[k])
+            obs = SimpleNamespace(image=rgb)
+            m = frontend.match(obs, db.keys[k])
+            for o in also:  # the keys the replay matched besides (tracked ones carry state)
+                if tracking is not None and 0 <= k + o < db.n_keys:
+                    frontend.match(obs, db.keys[k + o])
             if (i * stride) % every:
                 continue
             if k not in key_views:
@@ -180,6 +186,16 @@ def match_precision(
     if mismatch:
         log.warning("%s: %d of %d steps re-matched to a different e", recording, mismatch, steps)
     return Precision(errs, steps, occluded, skipped, mismatch)
+
+
+def _also_matched(meta) -> tuple[int, ...]:
+    """The offsets of the key images a replay matched every step besides the current one: the
+    lateral task's local map (key images i - 1 and i + 1); none for the paper's task."""
+    if meta.get("primary") != "lateral":
+        return ()
+    from vortexnav.nav.primary import MAP_KEYS
+
+    return tuple(o for o in MAP_KEYS if o != 0)
 
 
 def _frontend(db, matcher, tracking):
