@@ -97,16 +97,18 @@ def test_tiny_study_end_to_end(database, tmp_path):
 
 
 def test_image_sweep_loads_with_the_variant_beside_the_paper():
-    """The image variant's sweep: every noise of orb-robust has its paper counterpart (orb)
+    """The image variants' sweep: every noise of orb-robust and orb-lateral-robust has its
+    paper counterpart (orb)
     on the same scenarios and seeds, and each front-end's replay options are valid options."""
     from vortexnav.pipeline.replay import ReplayOptions
     from vortexnav.studies.robustness import REPLAY, load_report
 
     path = shipped("datasets/studies/robustness-image.toml")
     curves = load_curves(path)
-    variant = {(c.noise, c.scenarios, c.seeds) for c in curves if c.front_end == "orb-robust"}
     paper = {(c.noise, c.scenarios, c.seeds) for c in curves if c.front_end == "orb"}
-    assert variant and variant == paper
+    for fe in ("orb-robust", "orb-lateral-robust"):
+        variant = {(c.noise, c.scenarios, c.seeds) for c in curves if c.front_end == fe}
+        assert variant and variant == paper, fe
     assert load_report(path)["title"]
     for fe, opts in REPLAY.items():
         assert fe in FRONT_ENDS and ReplayOptions(**opts).switch_rule == opts["switch_rule"]

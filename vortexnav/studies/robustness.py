@@ -48,16 +48,26 @@ FRONT_ENDS = {
     "orb": ("datasets/worlds/textured.toml", "datasets/scenarios/textured", "rendered"),
     "orb-photometric": ("datasets/worlds/textured.toml", "datasets/scenarios/textured", "rendered"),
     "orb-robust": ("datasets/worlds/textured.toml", "datasets/scenarios/textured", "rendered"),
+    "orb-lateral-robust": (
+        "datasets/worlds/textured.toml",
+        "datasets/scenarios/textured",
+        "rendered",
+    ),
 }
 VISION = {"orb-photometric": {"matcher": {"refine_photometric": True}}}
 """build-db vision settings of a front-end beyond its detector kind (the opt-in variants)."""
-REPLAY = {"orb-robust": {"switch_rule": "robust"}}
+REPLAY = {
+    "orb-robust": {"switch_rule": "robust"},
+    "orb-lateral-robust": {"switch_rule": "robust", "primary": "lateral"},
+}
 """Replay options of a front-end beyond its vision mode (:class:`ReplayOptions` fields)."""
 DESCRIPTIONS = {
     "ideal": "the paper's ideal matching, paper world, analytic vision",
     "orb": "the paper's method on ORB image features, textured world, rendered",
     "orb-photometric": "`orb` with the opt-in photometric normalisation before refinement",
-    "orb-robust": "the image-only variant: the same ORB database, switching rule `robust`",
+    "orb-robust": "the same ORB database, switching rule `robust`",
+    "orb-lateral-robust": "the image-only variant: the same ORB database, the lateral primary "
+    "task with the switching rule `robust`",
 }
 TITLE = "Robustness of the paper's method to sensor and matching noise"
 SUCCESS_THRESHOLD = 0.9
