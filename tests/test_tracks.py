@@ -552,3 +552,45 @@ def test_lateral_pose_is_carried_by_odometry_between_resections(orb_db, monkeypa
     nav.applied(v, pr.ODOMETRY_SPAN_M / v, omega=0.0)  # past the span: no pose any more
     (sigma, dth, valid, _), (pose, *_) = step(2)
     assert not valid and pose is None and sigma == dth == 0.0
+
+
+def test_lateral_resection_far_from_the_carried_pose_is_gated(orb_db, monkeypatch) -> None:
+    """A resection within GATE_M of the pose carried by odometry moves it FIX_GAIN of the way;
+    one farther is refused (reason ``gated``, the carried pose kept) unless the resections
+    have been refused GATE_STEPS - 1 steps in a row, then it is taken (a wrong carried pose
+    is not kept for ever)."""
+    from types import SimpleNamespace
+
+    from vortexnav import Params
+    from vortexnav.core.lateral import RobustResection
+    from vortexnav.nav import primary as pr
+
+    key = np.array(orb_db.keys[3].pose, dtype=float)
+    answers = []
+
+    def resect(pts, X, phi, start, delta, **kw):
+        return RobustResection(answers.pop(0), 0.0, len(X), np.ones(len(X), bool), "")
+
+    monkeypatch.setattr(pr, "robust_resect", resect)
+    task = pr.make_primary("lateral", orb_db, Params())
+    matches = SimpleNamespace(track_ids=np.arange(8), XY=np.zeros((8, 2)))
+
+    def step(t_ns, answer):
+        answers.append(np.asarray(answer, dtype=float))
+        obs = SimpleNamespace(t_ns=t_ns, phi=0.0)
+        task.observe(obs, 3, matches)
+        pose, _, _, reason = task._estimate(obs, 3)
+        return pose, reason
+
+    pose, reason = step(0, key)  # the first resection: taken as it is
+    assert reason == "" and np.array_equal(pose, key)
+    near = key + np.array([0.5, 0.0, 0.1])
+    pose, reason = step(1, near)
+    assert reason == "" and np.allclose(pose, key + pr.FIX_GAIN * (near - key))
+    held = pose
+    far = held + np.array([0.0, 2.0, 0.0])
+    for t in range(2, 2 + pr.GATE_STEPS - 1):
+        pose, reason = step(t, far)
+        assert reason == "gated" and np.array_equal(pose, held)
+    pose, reason = step(99, far)  # refused GATE_STEPS - 1 times in a row: taken
+    assert reason == "" and np.allclose(pose, held + pr.FIX_GAIN * (far - held))

@@ -53,6 +53,14 @@ RANSAC_SEED = 0  # the robust resection's samples (the same step gives the same 
 #: image databases: between resected poses the pose is carried by the applied velocities for
 #: at most this distance [m] (wheel odometry drifts ~1-2 % of it: 10-20 cm)
 ODOMETRY_SPAN_M = 10.0
+#: image databases: a resected pose farther than this from the carried one is refused [m] ...
+GATE_M = 1.0
+#: ... unless the resections were refused this many steps minus one in a row (0.5 s at 30 Hz:
+#: then the carried pose is the wrong one)
+GATE_STEPS = 15
+#: image databases: an accepted resection moves the carried pose this fraction of the way (a
+#: first-order filter of ~3 steps: one resection's landmark errors do not jerk the command)
+FIX_GAIN = 0.3
 #: ``lateral_reason`` in ``/control`` (image databases): why the step has no valid pose, by code
 LATERAL_REASONS = (
     "",  # 0: a valid pose
@@ -62,6 +70,7 @@ LATERAL_REASONS = (
     "residual",  # 4: the inliers' rms above MAX_RMS
     "jump",  # 5: the pose is more than MAX_JUMP_M from the key pose
     "no_matches",  # 6: the front-end gave no matches with track ids
+    "gated",  # 7: the resected pose is more than GATE_M from the one carried by odometry
 )
 
 
@@ -117,21 +126,23 @@ class LateralTask:
     current abscissa) pairs (``lateral_n`` of them), and :func:`robust_resect` (RANSAC over
     minimal sets, ``INLIER_PX``, seeded) gives the pose or says why there is none. A pose that
     is not valid (fewer than ``MIN_INLIERS`` inliers, degenerate geometry, residual above
-    ``MAX_RMS``, or more than ``MAX_JUMP_M`` from the key) is replaced by the last resected
-    pose carried forward by the applied velocities (:meth:`applied`: the robot's odometry)
-    for at most ``ODOMETRY_SPAN_M`` of driving; only a step with neither is the paper's task,
-    as above. Such runs also log ``lateral_inliers``, ``lateral_reason`` (the index of the
-    resection's reason in ``LATERAL_REASONS``: 0 for a resected pose, else
-    :class:`vortexnav.core.lateral.RobustResection`'s reason, ``jump`` or ``no_matches``, the
-    pose then carried when ``lateral_valid``) and ``lateral_odometry_m`` (the distance carried
-    since the last resection [m]).
+    ``MAX_RMS``, or more than ``MAX_JUMP_M`` from the key) is replaced by the last pose
+    carried forward by the applied velocities (:meth:`applied`: the robot's odometry) for at
+    most ``ODOMETRY_SPAN_M`` of driving; only a step with neither is the paper's task, as
+    above. While a carried pose exists a valid resection corrects it by ``FIX_GAIN`` of the
+    difference, and one more than ``GATE_M`` away is refused (``gated``) unless
+    ``GATE_STEPS`` resections in a row say so. Such runs also log ``lateral_inliers``,
+    ``lateral_reason`` (the index of the resection's reason in ``LATERAL_REASONS``: 0 for an
+    accepted resection, else :class:`vortexnav.core.lateral.RobustResection`'s reason,
+    ``jump``, ``no_matches`` or ``gated``, the pose then carried when ``lateral_valid``) and
+    ``lateral_odometry_m`` (the distance carried since the last accepted resection [m]).
     """
 
     name: ClassVar[str] = "lateral"
-    #: 3: on image databases the pose is carried by odometry between resections (:meth:`applied`;
-    #: ideal databases as in 2); 2: the last key image is reached at its normal line only
-    #: (:meth:`decides`); 1 (before) let the switching rule's image test end the run there
-    #: too. Part of a run's identity.
+    #: 3: on image databases the pose is carried by odometry between resections and the
+    #: resections filtered and gated against it (:meth:`applied`; ideal databases as in 2);
+    #: 2: the last key image is reached at its normal line only (:meth:`decides`); 1 (before)
+    #: let the switching rule's image test end the run there too. Part of a run's identity.
     revision: ClassVar[int] = 3
     summary: ClassVar[str] = PRIMARY_TASK_SUMMARIES["lateral"]
 
@@ -160,6 +171,7 @@ class LateralTask:
         # distance driven since then [m]; None before the first resected pose
         self._odometry: np.ndarray | None = None
         self._odometry_m = 0.0
+        self._gated = 0  # consecutive resections refused as too far from the carried pose
 
     def observe(self, obs: Observation, index: int, matches: Matches, match=None) -> None:
         """The step's matches with key image ``index`` and ``match(k) -> Matches`` with key
@@ -255,9 +267,19 @@ class LateralTask:
         reason = res.reason if not res.valid else ""
         if res.valid and np.hypot(*(res.pose[:2] - key_pose[:2])) > MAX_JUMP_M:
             reason = "jump"
-        if not reason:
+        carried = self._carried(key_pose)
+        if reason:
+            return carried, len(X), n_in, reason
+        if carried is None:
+            self._gated = 0
             return res.pose, len(X), n_in, ""
-        return self._carried(key_pose), len(X), n_in, reason
+        d = res.pose - carried
+        d[2] = np.arctan2(np.sin(d[2]), np.cos(d[2]))
+        if np.hypot(d[0], d[1]) > GATE_M and self._gated + 1 < GATE_STEPS:
+            self._gated += 1
+            return carried, len(X), n_in, "gated"
+        self._gated = 0
+        return carried + FIX_GAIN * d, len(X), n_in, ""
 
     def _carried(self, key_pose: np.ndarray) -> np.ndarray | None:
         """The pose carried by odometry from the last resection (None: none yet, driven more
