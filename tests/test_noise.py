@@ -46,9 +46,36 @@ def test_default_is_no_noise_and_validation():
         ["typo=1"],
         ["blur_px"],
         ["blur_px=abc"],
+        ["odom_noise_pct=-1"],
+        ["odom_yaw_noise_deg_per_sqrt_m=-0.1"],
+        ["odom_scale_pct=-100"],
     ):
         with pytest.raises(ParameterError):
             NoiseSpec.from_items(bad)
+
+
+def test_odometry_drift_of_the_applied_velocities():
+    """The odom_* levels: the navigator's odometry is the applied step with OdometryDrift's
+    model (scale, heading drift per metre, random walks from the run's generator); without
+    them the velocities pass unchanged and nothing is drawn; the teach model is the same."""
+    from vortexnav.nav.noise import NoisyPlatform, OdometryDrift
+
+    spec = NoiseSpec(odom_scale_pct=2.0, odom_yaw_deg_per_m=0.5)
+    assert spec.active and spec.odometry_active and not spec.image_active
+    plat = NoisyPlatform(None, spec, np.random.default_rng(0), 10.0)
+    v, w = plat.odometry_velocities(2.0, 0.3, 0.1)
+    assert v == pytest.approx(2.0 * 1.02) and w == pytest.approx(0.3 + math.radians(0.5) * 2.0)
+    rng = np.random.default_rng(1)
+    state = rng.bit_generator.state
+    assert NoisyPlatform(None, NoiseSpec(scan_drop=0.1), rng, 10.0).odometry_velocities(
+        2.0, 0.3, 0.1
+    ) == (2.0, 0.3)
+    assert rng.bit_generator.state == state  # nothing drawn
+    walk = NoiseSpec(odom_noise_pct=1.0, odom_yaw_noise_deg_per_sqrt_m=0.5)
+    a = NoisyPlatform(None, walk, np.random.default_rng(7), 10.0).odometry_velocities(2, 0.3, 0.1)
+    drift = OdometryDrift(noise_pct=1.0, yaw_noise_deg_per_sqrt_m=0.5)
+    ds, dth = drift.step(0.2, 0.03, np.random.default_rng(7))
+    assert a == pytest.approx((ds / 0.1, dth / 0.1)) and a != (2.0, 0.3)
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -164,3 +191,35 @@ def test_cli_noise_option_refused_in_one_line(item, field, tmp_path):
     assert r.exit_code == 2
     lines = r.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("Error:") and field in lines[0]
+
+
+def test_drive_gives_the_navigator_the_platforms_odometry():
+    """The replay loop hands the navigator the applied v (law (13)'s integral) and, for the
+    primary task, the platform's odometry of the step when it has one (a drifting one)."""
+    from types import SimpleNamespace
+
+    from vortexnav.nav.types import Applied
+    from vortexnav.pipeline.replay import drive
+
+    seen = []
+
+    class Platform:
+        def observe(self, t_ns):
+            return SimpleNamespace(t_ns=t_ns, contact=None)
+
+        def act(self, command, dt):
+            return Applied(1.0, 0.5, 0.0, 0.0)
+
+        def odometry_velocities(self, v, omega, dt):
+            return 2.0 * v, omega + 0.1
+
+    class Navigator:
+        def step(self, obs):
+            return SimpleNamespace(command=None, error=SimpleNamespace(n_matched=0), switched=False)
+
+        def applied(self, v, dt, omega=None, odometry=None):
+            seen.append((v, dt, omega, odometry))
+
+    logger = SimpleNamespace(sensors=lambda obs: None, step=lambda *a: None)
+    drive(Platform(), Navigator(), logger, [0, 1], 0.1)
+    assert seen == [(1.0, 0.1, 0.5, (2.0, 0.6))] * 2

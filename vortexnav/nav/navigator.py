@@ -160,12 +160,18 @@ class Navigator:
         info, topics = getattr(av, "info", None), getattr(av, "topics", None)
         return out, (info() if info is not None else {}), (topics() if topics else {})
 
-    def applied(self, v: float, dt: float, omega: float | None = None) -> None:
+    def applied(
+        self,
+        v: float,
+        dt: float,
+        omega: float | None = None,
+        odometry: tuple[float, float] | None = None,
+    ) -> None:
         """Integrate the linear velocity the platform applied over ``dt`` [s] into the
         integral of (v_hat - v) dt of law (13); a primary task with ``applied(v, omega, dt)``
-        (lateral, image databases: odometry between resections) is given v and the applied
-        ``omega`` [rad/s] too."""
+        (lateral, image databases: odometry between resections) is given the ``odometry``
+        (v [m/s], omega [rad/s]) of the step, by default v and the applied ``omega``."""
         self.v_integral += (self._v_hat - v) * dt
         hook = getattr(self.primary, "applied", None)
         if hook is not None and omega is not None:
-            hook(v, omega, dt)
+            hook(*(odometry if odometry is not None else (v, omega)), dt)

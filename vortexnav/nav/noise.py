@@ -34,6 +34,15 @@ once per observation and key image matched (the switching rules may match the ob
 with several key images; each draws its own, and a key matched again at the same step gives
 the same pairs). Every draw is from the run's one generator, in that order: the same seed gives
 bit-identical noise, and a level of 0 draws nothing.
+
+- ``odom_scale_pct``, ``odom_yaw_deg_per_m``, ``odom_noise_pct``,
+  ``odom_yaw_noise_deg_per_sqrt_m``: the drift of the odometry the navigator is given (the
+  velocities the platform applied, as wheel odometry measures them: the model of
+  :class:`OdometryDrift` on each step's distance and turn, drawn after the step's observation;
+  :meth:`NoisyPlatform.odometry_velocities`). Only a primary task that reads odometry uses it
+  (the lateral task on image databases, between resections); the robot moves as commanded and
+  the paper's integral of v is the applied one. The teach drive's own drift is
+  ``vortexnav teach --odom-drift`` (:class:`OdometryDrift`).
 """
 
 from __future__ import annotations
@@ -62,13 +71,17 @@ class NoiseSpec:
     scan_drop: float = 0.0
     feature_dropout: float = 0.0
     outlier_fraction: float = 0.0
+    odom_scale_pct: float = 0.0
+    odom_yaw_deg_per_m: float = 0.0
+    odom_noise_pct: float = 0.0
+    odom_yaw_noise_deg_per_sqrt_m: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v):
                 raise ParameterError(f"noise {f.name} must be a finite number, got {v!r}")
-        for name in ("image_sigma", "blur_px", "scan_sigma_m"):
+        for name in ("image_sigma", "blur_px", "scan_sigma_m", "odom_noise_pct"):
             if getattr(self, name) < 0:
                 raise ParameterError(f"noise {name} must be >= 0, got {getattr(self, name)}")
         if self.blur_px > MAX_BLUR_PX:
@@ -78,6 +91,13 @@ class NoiseSpec:
                 raise ParameterError(f"noise {name} must be in [0, 1], got {getattr(self, name)}")
         if self.brightness_gain <= 0:
             raise ParameterError(f"noise brightness_gain must be > 0, got {self.brightness_gain}")
+        if self.odom_yaw_noise_deg_per_sqrt_m < 0:
+            raise ParameterError(
+                "noise odom_yaw_noise_deg_per_sqrt_m must be >= 0, got "
+                f"{self.odom_yaw_noise_deg_per_sqrt_m}"
+            )
+        if self.odom_scale_pct <= -100:
+            raise ParameterError(f"noise odom_scale_pct must be > -100, got {self.odom_scale_pct}")
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "noise") -> NoiseSpec:
@@ -126,6 +146,19 @@ class NoiseSpec:
     def active(self) -> bool:
         """Any noise at all."""
         return self != NoiseSpec()
+
+    @property
+    def odometry_active(self) -> bool:
+        return self.odometry_drift().active
+
+    def odometry_drift(self) -> OdometryDrift:
+        """The ``odom_*`` levels: the drift of the odometry the navigator is given."""
+        return OdometryDrift(
+            self.odom_scale_pct,
+            self.odom_yaw_deg_per_m,
+            self.odom_noise_pct,
+            self.odom_yaw_noise_deg_per_sqrt_m,
+        )
 
     @property
     def image_active(self) -> bool:
@@ -295,6 +328,17 @@ class NoisyPlatform:
     def act(self, command, dt: float):
         return self.inner.act(command, dt)
 
+    def odometry_velocities(self, v: float, omega: float, dt: float) -> tuple[float, float]:
+        """The odometry of the velocities the platform applied over ``dt`` [s]: (v [m/s],
+        omega [rad/s]) with the ``odom_*`` drift of the spec (:meth:`OdometryDrift.step` on
+        the step's distance and turn), drawn after the step's observation; unchanged (and
+        nothing drawn) without it."""
+        drift = self.spec.odometry_drift()
+        if not drift.active or dt <= 0:
+            return v, omega
+        ds, dth = drift.step(v * dt, omega * dt, self.rng)
+        return ds / dt, dth / dt
+
 
 @dataclass(frozen=True)
 class OdometryDrift:
@@ -361,6 +405,18 @@ class OdometryDrift:
     def active(self) -> bool:
         return self != OdometryDrift()
 
+    def step(self, ds: float, dth: float, rng: np.random.Generator) -> tuple[float, float]:
+        """The recorded (ds' [m], dtheta' [rad]) of one step's true distance ``ds`` and turn
+        ``dth`` (the model of the class docstring; the random parts drawn from ``rng``)."""
+        a = abs(ds)
+        ds_o = ds * (1.0 + self.scale_pct / 100.0)
+        if self.noise_pct > 0:
+            ds_o += rng.normal(0.0, self.noise_pct / 100.0 * math.sqrt(a))
+        dth_o = dth + math.radians(self.yaw_deg_per_m) * a
+        if self.yaw_noise_deg_per_sqrt_m > 0:
+            dth_o += rng.normal(0.0, math.radians(self.yaw_noise_deg_per_sqrt_m) * math.sqrt(a))
+        return ds_o, dth_o
+
 
 class DriftingOdometry:
     """Dead reckoning with the errors of an :class:`OdometryDrift`: feed it the true pose of
@@ -386,13 +442,7 @@ class DriftingOdometry:
         dth = math.remainder(theta - tth, math.tau)
         mid_t = tth + 0.5 * dth  # a unicycle's chord over one step lies along its mid heading
         ds = math.cos(mid_t) * (x - tx) + math.sin(mid_t) * (y - ty)
-        sp, a = self.spec, abs(ds)
-        ds_o = ds * (1.0 + sp.scale_pct / 100.0)
-        if sp.noise_pct > 0:
-            ds_o += self.rng.normal(0.0, sp.noise_pct / 100.0 * math.sqrt(a))
-        dth_o = dth + math.radians(sp.yaw_deg_per_m) * a
-        if sp.yaw_noise_deg_per_sqrt_m > 0:
-            dth_o += self.rng.normal(0.0, math.radians(sp.yaw_noise_deg_per_sqrt_m) * math.sqrt(a))
+        ds_o, dth_o = self.spec.step(ds, dth, self.rng)
         ox, oy, oth = self._odom
         mid = oth + 0.5 * dth_o
         th_o = math.remainder(oth + dth_o, math.tau)

@@ -272,7 +272,9 @@ def drive(
         out = navigator.step(obs)
         clock.lap("navigate")
         applied = platform.act(out.command, dt)
-        navigator.applied(applied.v, dt, omega=applied.omega)
+        odometry = getattr(platform, "odometry_velocities", None)  # a drifting odometry
+        measured = odometry(applied.v, applied.omega, dt) if odometry is not None else None
+        navigator.applied(applied.v, dt, omega=applied.omega, odometry=measured)
         clock.start()
         logger.step(step, obs, out, applied)
         clock.lap("logging")
