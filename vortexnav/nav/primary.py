@@ -140,7 +140,8 @@ class LateralTask:
 
     name: ClassVar[str] = "lateral"
     #: 3: on image databases the pose is carried by odometry between resections and the
-    #: resections filtered and gated against it (:meth:`applied`; ideal databases as in 2);
+    #: resections filtered and gated against it (:meth:`applied`), and a key image is left on
+    #: a pose of the step's image only (ideal databases as in 2);
     #: 2: the last key image is reached at its normal line only (:meth:`decides`); 1 (before)
     #: let the switching rule's image test end the run there too. Part of a run's identity.
     revision: ClassVar[int] = 3
@@ -322,11 +323,18 @@ class LateralTask:
         lat, dth, _ = key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))
         return float(np.clip(lat / z, -MAX_SIGMA, MAX_SIGMA)), dth, True, n
 
+    def _measured(self, obs: Observation, index: int) -> bool:
+        """Whether the step's pose rests on this step's image: a resection taken (image
+        databases), any pose (ideal ones); a pose carried by odometry does not."""
+        return self._estimate(obs, index)[3] in ("", None)
+
     def passed(self, obs: Observation, index: int) -> bool:
         """The resected pose has crossed the line through key ``index`` normal to its heading:
-        the key image is reached (the visual-memory controllers' switching)."""
+        the key image is reached (the visual-memory controllers' switching). Only a pose of
+        this step's image switches: a key image is never left on a pose carried by odometry
+        (a switch cannot be undone, and a carried pose is only as good as its last fix)."""
         pose, _ = self._pose(obs, index)
-        if pose is None:
+        if pose is None or not self._measured(obs, index):
             return False
         return key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2] > 0.0
 
@@ -347,6 +355,8 @@ class LateralTask:
         pose, _ = self._pose(obs, index)
         if pose is None:
             return None
+        if not self._measured(obs, index):  # carried by odometry: home waits for an image
+            return False
         return key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2] > 0.0
 
     def command(
