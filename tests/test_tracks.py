@@ -507,8 +507,9 @@ def test_lateral_pose_is_carried_by_odometry_between_resections(orb_db, monkeypa
     """On an image database a step whose resection fails keeps the last resected pose carried
     by the applied velocities (within 1 mm of the exact arc of constant v and omega), logged
     as valid with the resection's reason and the distance carried; beyond ODOMETRY_SPAN_M of
-    driving there is no pose (sigma = dtheta = 0, law (13)); the navigator passes the applied
-    omega on."""
+    driving there is no pose (sigma = dtheta = 0, law (13)); a carried pose past the key's
+    normal line neither leaves the key image nor ends the run; the navigator passes the
+    applied omega on."""
     from types import SimpleNamespace
 
     from vortexnav import Params
@@ -549,6 +550,11 @@ def test_lateral_pose_is_carried_by_odometry_between_resections(orb_db, monkeypa
     lat, want_dth, _ = key_line_error(arc, key)
     assert sigma == pytest.approx(lat / 5.0, abs=1e-3) and dth == pytest.approx(want_dth, abs=1e-3)
     assert task._odometry_m == pytest.approx(2.0)
+    # the carried pose is 2 m past the key's normal line, but a key image is left (and home
+    # declared) on a pose of the step's image only
+    obs = SimpleNamespace(t_ns=1, phi=0.0)
+    assert key_line_error(pose, key)[2] > 0
+    assert not task.passed(obs, 3) and task.decides(obs, 3, has_next=False) is False
     nav.applied(v, pr.ODOMETRY_SPAN_M / v, omega=0.0)  # past the span: no pose any more
     (sigma, dth, valid, _), (pose, *_) = step(2)
     assert not valid and pose is None and sigma == dth == 0.0
