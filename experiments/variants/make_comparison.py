@@ -186,9 +186,11 @@ def load_study(dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
         same = g[["completed", "collisions", "key_images_reached", "steps"]].astype(str)
         if len(same.drop_duplicates()) > 1:
             raise SystemExit(f"run {tuple(g.iloc[0][key])}: two folders give different metrics")
+    taught = [Path(db).parent / "world.toml" for db in world_of]  # a draw's world file
     checked = {
         "rows": {shown_path(d): int((rows.sweep_dir == str(d)).sum()) for d in dirs},
         "duplicates": int(rows.duplicated(key).sum()),
+        "world_file": next((str(w) for w in taught if w.is_file()), None),
     }
     return rows.drop_duplicates(key).reset_index(drop=True), checked
 
@@ -286,7 +288,10 @@ def main(args: list[str]) -> None:
             kinds[name] = by_kind(rows)
         fails = failure_locations(results)
         fig, ax = plt.subplots(figsize=(7, 5))
-        plot_failures(ax, path_xy, fails, list(table["method"]), name)
+        study_path = path_xy  # the study's own world (a drawn one has the taught path of its own)
+        if checked["world_file"] is not None:
+            study_path = load_world(checked["world_file"]).path.points
+        plot_failures(ax, study_path, fails, list(table["method"]), name)
         fig.tight_layout()
         fig.savefig(HERE / name / "failures.png", dpi=110)
         plt.close(fig)
