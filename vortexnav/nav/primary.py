@@ -61,9 +61,10 @@ GATE_STEPS = 15
 #: image databases: an accepted resection moves the carried pose this fraction of the way (a
 #: first-order filter of ~3 steps: one resection's landmark errors do not jerk the command)
 FIX_GAIN = 0.3
-#: ``lateral_reason`` in ``/control`` (image databases): why the step has no valid pose, by code
+#: ``lateral_reason`` in ``/control`` (image databases): why the step's resection was not taken,
+#: by code (the pose is then carried by odometry when there is one)
 LATERAL_REASONS = (
-    "",  # 0: a valid pose
+    "",  # 0: a resection taken
     "few_points",  # 1: fewer than MIN_INLIERS matched points in a track
     "few_inliers",  # 2: no pose with MIN_INLIERS inliers
     "degenerate",  # 3: the inliers do not fix the pose
@@ -240,8 +241,8 @@ class LateralTask:
     def applied(self, v: float, omega: float, dt: float) -> None:
         """The velocities the platform applied over the last ``dt`` [s] (v [m/s], omega
         [rad/s]: the robot's odometry, no pose of the platform's): on image databases they
-        carry the last resected pose forward (unicycle, heading at mid-step), so a step with
-        no valid resection still has a pose within ``ODOMETRY_SPAN_M`` of driving."""
+        carry the last pose forward (unicycle, heading at mid-step), so a step with no
+        resection taken still has a pose within ``ODOMETRY_SPAN_M`` of driving."""
         if self._odometry is None:
             return
         x, y, th = self._odometry
