@@ -81,7 +81,14 @@ class NoiseSpec:
             v = getattr(self, f.name)
             if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v):
                 raise ParameterError(f"noise {f.name} must be a finite number, got {v!r}")
-        for name in ("image_sigma", "blur_px", "scan_sigma_m", "odom_noise_pct"):
+        nonnegative = (
+            "image_sigma",
+            "blur_px",
+            "scan_sigma_m",
+            "odom_noise_pct",
+            "odom_yaw_noise_deg_per_sqrt_m",
+        )
+        for name in nonnegative:
             if getattr(self, name) < 0:
                 raise ParameterError(f"noise {name} must be >= 0, got {getattr(self, name)}")
         if self.blur_px > MAX_BLUR_PX:
@@ -91,11 +98,6 @@ class NoiseSpec:
                 raise ParameterError(f"noise {name} must be in [0, 1], got {getattr(self, name)}")
         if self.brightness_gain <= 0:
             raise ParameterError(f"noise brightness_gain must be > 0, got {self.brightness_gain}")
-        if self.odom_yaw_noise_deg_per_sqrt_m < 0:
-            raise ParameterError(
-                "noise odom_yaw_noise_deg_per_sqrt_m must be >= 0, got "
-                f"{self.odom_yaw_noise_deg_per_sqrt_m}"
-            )
         if self.odom_scale_pct <= -100:
             raise ParameterError(f"noise odom_scale_pct must be > -100, got {self.odom_scale_pct}")
 
@@ -308,6 +310,7 @@ class NoisyPlatform:
         self.spec = spec
         self.rng = rng
         self.range_max = float(range_max)
+        self._drift = spec.odometry_drift()  # the odometry's, made once (read every step)
 
     def __getattr__(self, name):
         return getattr(self.inner, name)
@@ -333,7 +336,7 @@ class NoisyPlatform:
         omega [rad/s]) with the ``odom_*`` drift of the spec (:meth:`OdometryDrift.step` on
         the step's distance and turn), drawn after the step's observation; unchanged (and
         nothing drawn) without it."""
-        drift = self.spec.odometry_drift()
+        drift = self._drift
         if not drift.active or dt <= 0:
             return v, omega
         ds, dth = drift.step(v * dt, omega * dt, self.rng)

@@ -264,6 +264,7 @@ def drive(
     navigator, apply its command for ``dt`` [s], log the step, and ask ``stop``."""
     clock = clock or StageClock()
     stats = RunStats()
+    odometry = getattr(platform, "odometry_velocities", None)  # a drifting odometry, if any
     for step, t_ns in enumerate(times_ns):
         obs = platform.observe(t_ns)
         clock.start()
@@ -272,7 +273,6 @@ def drive(
         out = navigator.step(obs)
         clock.lap("navigate")
         applied = platform.act(out.command, dt)
-        odometry = getattr(platform, "odometry_velocities", None)  # a drifting odometry
         measured = odometry(applied.v, applied.omega, dt) if odometry is not None else None
         navigator.applied(applied.v, dt, omega=applied.omega, odometry=measured)
         clock.start()

@@ -50,6 +50,14 @@ _TOP_KEYS = {
     "teach_rate_hz",
     "noise",
 }
+_MOVING_BANDS = (
+    "speed_mps",
+    "vehicle_speed_mps",
+    "timing_s",
+    "cross_from_m",
+    "head_on_trigger_m",
+    "overtake_trigger_m",
+)
 _RANDOM_KEYS = {
     "count",
     "boxes",
@@ -65,22 +73,9 @@ _RANDOM_KEYS = {
     "prefix",
     "start",
     "moving_kinds",
-    "speed_mps",
-    "vehicle_speed_mps",
-    "timing_s",
-    "cross_from_m",
-    "head_on_trigger_m",
-    "overtake_trigger_m",
+    *_MOVING_BANDS,
     "progress_mps",
 }
-_MOVING_BANDS = (
-    "speed_mps",
-    "vehicle_speed_mps",
-    "timing_s",
-    "cross_from_m",
-    "head_on_trigger_m",
-    "overtake_trigger_m",
-)
 
 
 @dataclass(frozen=True)
