@@ -507,8 +507,7 @@ def test_lateral_pose_is_carried_by_odometry_between_resections(orb_db, monkeypa
     """On an image database a step whose resection fails keeps the last resected pose carried
     by the applied velocities (within 1 mm of the exact arc of constant v and omega), logged
     as valid with the resection's reason and the distance carried; beyond ODOMETRY_SPAN_M of
-    driving there is no pose (sigma = dtheta = 0, law (13)); a carried pose past the key's
-    normal line neither leaves the key image nor ends the run; the navigator passes the
+    driving there is no pose (sigma = dtheta = 0, law (13)); the navigator passes the
     applied omega on."""
     from types import SimpleNamespace
 
@@ -550,14 +549,65 @@ def test_lateral_pose_is_carried_by_odometry_between_resections(orb_db, monkeypa
     lat, want_dth, _ = key_line_error(arc, key)
     assert sigma == pytest.approx(lat / 5.0, abs=1e-3) and dth == pytest.approx(want_dth, abs=1e-3)
     assert task._odometry_m == pytest.approx(2.0)
-    # the carried pose is 2 m past the key's normal line, but a key image is left (and home
-    # declared) on a pose of the step's image only
+    # the carried pose is well past the key's normal line (more than CARRIED_SWITCH_MARGIN
+    # per metre carried): the key image is left, home declared
     obs = SimpleNamespace(t_ns=1, phi=0.0)
-    assert key_line_error(pose, key)[2] > 0
-    assert not task.passed(obs, 3) and task.decides(obs, 3, has_next=False) is False
+    assert key_line_error(pose, key)[2] > pr.CARRIED_SWITCH_MARGIN * 2.0
+    assert task.passed(obs, 3) and task.decides(obs, 3, has_next=False) is True
     nav.applied(v, pr.ODOMETRY_SPAN_M / v, omega=0.0)  # past the span: no pose any more
     (sigma, dth, valid, _), (pose, *_) = step(2)
     assert not valid and pose is None and sigma == dth == 0.0
+
+
+def test_a_carried_pose_switches_only_past_its_margin(orb_db, monkeypatch) -> None:
+    """A resected pose leaves key image i at its normal line; a pose carried by odometry only
+    CARRIED_SWITCH_MARGIN per metre carried past it (and so ends the run at the last key)."""
+    from types import SimpleNamespace
+
+    from vortexnav import Params
+    from vortexnav.core.lateral import RobustResection, key_line_error
+    from vortexnav.nav import primary as pr
+
+    answers = []
+
+    def resect(pts, X, phi, start, delta, **kw):
+        pose = answers.pop(0)
+        if pose is None:
+            return RobustResection(None, math.nan, len(X), np.zeros(len(X), bool), "few_points")
+        return RobustResection(pose, 0.0, len(X), np.ones(len(X), bool), "")
+
+    monkeypatch.setattr(pr, "robust_resect", resect)
+    matches = SimpleNamespace(track_ids=np.arange(8), XY=np.zeros((8, 2)))
+
+    def step(task, t_ns, answer, index):
+        answers.append(answer)
+        obs = SimpleNamespace(t_ns=t_ns, phi=0.0)
+        task.observe(obs, index, matches)
+        return obs
+
+    last = len(orb_db.keys) - 1
+    for index in (3, last):
+        has_next = index < last
+        key = np.array(orb_db.keys[index].pose, dtype=float)
+        heading = np.array([np.cos(key[2]), np.sin(key[2]), 0.0])
+        task = pr.make_primary("lateral", orb_db, Params())
+        obs = step(task, 0, key + 0.02 * heading, index)  # resected 2 cm past: switches
+        assert task.passed(obs, index)
+        assert task.decides(obs, index, has_next) is (None if has_next else True)
+        task = pr.make_primary("lateral", orb_db, Params())
+        obs = step(task, 0, key - 0.5 * heading, index)  # resected 0.5 m before
+        assert not task.passed(obs, index)
+        task.applied(1.0, 0.0, 0.52)  # carried 0.52 m: 2 cm past, under its 5.2 cm margin
+        obs = step(task, 1, None, index)
+        pose = task._estimate(obs, index)[0]
+        assert key_line_error(pose, key)[2] == pytest.approx(0.02)
+        assert not task.passed(obs, index)
+        assert task.decides(obs, index, has_next) is (None if has_next else False)
+        task.applied(1.0, 0.0, 0.1)  # 12 cm past, margin 6.2 cm: switches
+        obs = step(task, 2, None, index)
+        assert pr.CARRIED_SWITCH_MARGIN * task._odometry_m == pytest.approx(0.062)
+        assert task.passed(obs, index)
+        assert task.decides(obs, index, has_next) is (None if has_next else True)
 
 
 def test_lateral_resection_far_from_the_carried_pose_is_gated(orb_db, monkeypatch) -> None:

@@ -61,6 +61,11 @@ GATE_STEPS = 15
 #: image databases: an accepted resection moves the carried pose this fraction of the way (a
 #: first-order filter of ~3 steps: one resection's landmark errors do not jerk the command)
 FIX_GAIN = 0.3
+#: image databases: a pose carried by odometry leaves a key image (or ends the run at the last
+#: one) only this far past the key's normal line per metre carried [m/m]: ~7 times the
+#: along-track drift of a wheel odometry (1-1.5 % of the distance), so a carried pose that
+#: switches is past the line on the ground too; a resected pose switches at the line itself
+CARRIED_SWITCH_MARGIN = 0.1
 #: ``lateral_reason`` in ``/control`` (image databases): why the step's resection was not taken,
 #: by code (the pose is then carried by odometry when there is one)
 LATERAL_REASONS = (
@@ -132,7 +137,9 @@ class LateralTask:
     most ``ODOMETRY_SPAN_M`` of driving; only a step with neither is the paper's task, as
     above. While a carried pose exists a valid resection corrects it by ``FIX_GAIN`` of the
     difference, and one more than ``GATE_M`` away is refused (``gated``) unless
-    ``GATE_STEPS`` resections in a row say so. Such runs also log ``lateral_inliers``,
+    ``GATE_STEPS`` resections in a row say so; a carried pose switches (:meth:`passed`,
+    :meth:`decides`) only ``CARRIED_SWITCH_MARGIN`` per metre carried past the key's normal
+    line. Such runs also log ``lateral_inliers``,
     ``lateral_reason`` (the index of the resection's reason in ``LATERAL_REASONS``: 0 for an
     accepted resection, else :class:`vortexnav.core.lateral.RobustResection`'s reason,
     ``jump``, ``no_matches`` or ``gated``, the pose then carried when ``lateral_valid``) and
@@ -140,12 +147,14 @@ class LateralTask:
     """
 
     name: ClassVar[str] = "lateral"
+    #: 4: on image databases a carried pose switches too, ``CARRIED_SWITCH_MARGIN`` per
+    #: metre carried past the key's normal line (ideal databases as in 2);
     #: 3: on image databases the pose is carried by odometry between resections and the
     #: resections filtered and gated against it (:meth:`applied`), and a key image is left on
-    #: a pose of the step's image only (ideal databases as in 2);
+    #: a pose of the step's image only;
     #: 2: the last key image is reached at its normal line only (:meth:`decides`); 1 (before)
     #: let the switching rule's image test end the run there too. Part of a run's identity.
-    revision: ClassVar[int] = 3
+    revision: ClassVar[int] = 4
     summary: ClassVar[str] = PRIMARY_TASK_SUMMARIES["lateral"]
 
     def __init__(self, db, params, k: float = LATERAL_GAIN) -> None:
@@ -329,21 +338,37 @@ class LateralTask:
         databases), any pose (ideal ones); a pose carried by odometry does not."""
         return self._estimate(obs, index)[3] in ("", None)
 
-    def passed(self, obs: Observation, index: int) -> bool:
-        """The resected pose has crossed the line through key ``index`` normal to its heading:
-        the key image is reached (the visual-memory controllers' switching). Only a pose of
-        this step's image switches: a key image is never left on a pose carried by odometry
-        (a switch cannot be undone, and a carried pose is only as good as its last fix)."""
+    def _margin(self, obs: Observation, index: int) -> float:
+        """How far past a key's normal line the step's pose must be to switch [m]: 0 for a
+        pose of this step's image (a resection taken; any pose of an ideal database), else
+        ``CARRIED_SWITCH_MARGIN`` per metre carried by odometry since the last resection."""
+        if self._measured(obs, index):
+            return 0.0
+        return CARRIED_SWITCH_MARGIN * self._odometry_m
+
+    def _past_line(self, obs: Observation, index: int) -> bool | None:
+        """Whether the step's pose is past key ``index``'s normal line by :meth:`_margin`
+        (None: no pose)."""
         pose, _ = self._pose(obs, index)
-        if pose is None or not self._measured(obs, index):
-            return False
-        return key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2] > 0.0
+        if pose is None:
+            return None
+        along = key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2]
+        return bool(along > self._margin(obs, index))
+
+    def passed(self, obs: Observation, index: int) -> bool:
+        """The pose has crossed the line through key ``index`` normal to its heading: the key
+        image is reached (the visual-memory controllers' switching). A pose of this step's
+        image switches at the line; one carried by odometry only ``CARRIED_SWITCH_MARGIN``
+        per metre carried past it (a switch cannot be undone, and a carried pose is only as
+        good as its last fix; but a robot that passes a key image while its features are
+        lost must not wait there for them)."""
+        return bool(self._past_line(obs, index))
 
     def decides(self, obs: Observation, index: int, has_next: bool) -> bool | None:
         """Home at the last key pose: at the last key image (``has_next`` false) with a valid
-        resected pose, the key image is reached exactly when :meth:`passed` (the pose crosses
-        the key's normal line), and the switching rule's image test does not count; None
-        (the rule's test or :meth:`passed`) otherwise.
+        pose, the key image is reached exactly when :meth:`passed` (the pose crosses the key's
+        normal line, a carried one by its margin), and the switching rule's image test does
+        not count; None (the rule's test or :meth:`passed`) otherwise.
 
         Why: the last key image is where the run ends and where Delta is measured. While the
         lateral term turns the robot back onto the key's line, e falls slowly on the final
@@ -353,12 +378,7 @@ class LateralTask:
         over to the next key image, so the paper's test is kept there."""
         if has_next:
             return None
-        pose, _ = self._pose(obs, index)
-        if pose is None:
-            return None
-        if not self._measured(obs, index):  # carried by odometry: home waits for an image
-            return False
-        return key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2] > 0.0
+        return self._past_line(obs, index)
 
     def command(
         self,
