@@ -610,6 +610,56 @@ def test_a_carried_pose_switches_only_past_its_margin(orb_db, monkeypatch) -> No
         assert task.decides(obs, index, has_next) is (None if has_next else True)
 
 
+def test_the_rule_s_test_waits_until_the_pose_is_near_the_key(orb_db, database, monkeypatch):
+    """On an image database a key image other than the last is not left (``decides`` False,
+    whatever the switching rule says) while the step's pose, resected or carried, is more than
+    EARLY_SWITCH_M before the key's normal line; nearer, the rule decides (None). On an ideal
+    database ``decides`` leaves every key image but the last to the rule."""
+    from types import SimpleNamespace
+
+    from vortexnav import Params
+    from vortexnav.core.lateral import RobustResection
+    from vortexnav.nav import primary as pr
+
+    answers = []
+
+    def resect(pts, X, phi, start, delta, **kw):
+        pose = answers.pop(0)
+        if pose is None:
+            return RobustResection(None, math.nan, len(X), np.zeros(len(X), bool), "few_points")
+        return RobustResection(pose, 0.0, len(X), np.ones(len(X), bool), "")
+
+    monkeypatch.setattr(pr, "robust_resect", resect)
+    matches = SimpleNamespace(track_ids=np.arange(8), XY=np.zeros((8, 2)))
+    key = np.array(orb_db.keys[3].pose, dtype=float)
+    heading = np.array([np.cos(key[2]), np.sin(key[2]), 0.0])
+    for before, want in [(1.5, False), (0.9, None), (0.3, None)]:
+        task = pr.make_primary("lateral", orb_db, Params())  # a first resection: taken as is
+        answers.append(key - before * heading)
+        obs = SimpleNamespace(t_ns=0, phi=0.0)
+        task.observe(obs, 3, matches)
+        assert task.decides(obs, 3, has_next=True) is want
+    task = pr.make_primary("lateral", orb_db, Params())
+    answers.append(key - 3.0 * heading)
+    obs = SimpleNamespace(t_ns=0, phi=0.0)
+    task.observe(obs, 3, matches)
+    assert task.decides(obs, 3, has_next=True) is False
+    task.applied(1.0, 0.0, 1.8)  # carried to 1.2 m before: still waits
+    answers.append(None)
+    obs = SimpleNamespace(t_ns=1, phi=0.0)
+    task.observe(obs, 3, matches)
+    assert task.decides(obs, 3, has_next=True) is False
+    task.applied(1.0, 0.0, 0.5)  # carried to 0.7 m before: the rule decides
+    answers.append(None)
+    obs = SimpleNamespace(t_ns=2, phi=0.0)
+    task.observe(obs, 3, matches)
+    assert task.decides(obs, 3, has_next=True) is None
+    ideal = pr.make_primary("lateral", database, Params())
+    k = np.array(database.keys[3].pose, dtype=float)
+    monkeypatch.setattr(ideal, "_pose", lambda obs, index: (k - 3.0 * heading, 20))
+    assert ideal.decides(SimpleNamespace(t_ns=0, phi=0.0), 3, has_next=True) is None
+
+
 def test_lateral_resection_far_from_the_carried_pose_is_gated(orb_db, monkeypatch) -> None:
     """A resection within GATE_M of the pose carried by odometry moves it FIX_GAIN of the way;
     one farther is refused (reason ``gated``, the carried pose kept) unless the resections

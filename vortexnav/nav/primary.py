@@ -66,6 +66,11 @@ FIX_GAIN = 0.3
 #: along-track drift of a wheel odometry (1-1.5 % of the distance), so a carried pose that
 #: switches is past the line on the ground too; a resected pose switches at the line itself
 CARRIED_SWITCH_MARGIN = 0.1
+#: image databases: the switching rule's image test does not leave a key image while the step's
+#: pose (resected or carried) is more than this before the key's normal line [m] (key images
+#: are ~1.7 m apart: a run of similar images, a long straight towards far posters, otherwise
+#: lets the test fire key after key metres early, until no pose is near its key any more)
+EARLY_SWITCH_M = 1.0
 #: ``lateral_reason`` in ``/control`` (image databases): why the step's resection was not taken,
 #: by code (the pose is then carried by odometry when there is one)
 LATERAL_REASONS = (
@@ -139,7 +144,8 @@ class LateralTask:
     difference, and one more than ``GATE_M`` away is refused (``gated``) unless
     ``GATE_STEPS`` resections in a row say so; a carried pose switches (:meth:`passed`,
     :meth:`decides`) only ``CARRIED_SWITCH_MARGIN`` per metre carried past the key's normal
-    line. Such runs also log ``lateral_inliers``,
+    line, and the switching rule's test does not leave a key image while the pose is more than
+    ``EARLY_SWITCH_M`` before it. Such runs also log ``lateral_inliers``,
     ``lateral_reason`` (the index of the resection's reason in ``LATERAL_REASONS``: 0 for an
     accepted resection, else :class:`vortexnav.core.lateral.RobustResection`'s reason,
     ``jump``, ``no_matches`` or ``gated``, the pose then carried when ``lateral_valid``) and
@@ -148,7 +154,8 @@ class LateralTask:
 
     name: ClassVar[str] = "lateral"
     #: 4: on image databases a carried pose switches too, ``CARRIED_SWITCH_MARGIN`` per
-    #: metre carried past the key's normal line (ideal databases as in 2);
+    #: metre carried past the key's normal line, and the rule's test waits until the pose
+    #: is within ``EARLY_SWITCH_M`` of the line (ideal databases as in 2);
     #: 3: on image databases the pose is carried by odometry between resections and the
     #: resections filtered and gated against it (:meth:`applied`), and a key image is left on
     #: a pose of the step's image only;
@@ -368,17 +375,34 @@ class LateralTask:
         """Home at the last key pose: at the last key image (``has_next`` false) with a valid
         pose, the key image is reached exactly when :meth:`passed` (the pose crosses the key's
         normal line, a carried one by its margin), and the switching rule's image test does
-        not count; None (the rule's test or :meth:`passed`) otherwise.
+        not count. At any other key image of an image database, False while the pose is more
+        than ``EARLY_SWITCH_M`` before the key's normal line (:meth:`_not_yet`); None (the
+        rule's test or :meth:`passed`) otherwise.
 
         Why: the last key image is where the run ends and where Delta is measured. While the
         lateral term turns the robot back onto the key's line, e falls slowly on the final
         straight and a heading correction can make it rise by a few hundredths of a pixel
         just under tau, 2.2 m before the key (3 of 250 two-box layouts in revision 1 ended
         2.2-2.3 m from home that way). At any other key image an early switch only hands
-        over to the next key image, so the paper's test is kept there."""
+        over to the next key image, so the paper's test is kept there, but on image
+        databases not metres early: there an early switch leaves the robot with a key
+        image, and a local map, it is too far from to resect (a cascade of switches 2-9 m
+        early ended two of 100 drawn D runs with the features lost)."""
         if has_next:
-            return None
+            return self._not_yet(obs, index)
         return self._past_line(obs, index)
+
+    def _not_yet(self, obs: Observation, index: int) -> bool | None:
+        """False (key image ``index`` is not left) on an image database whose step pose is
+        more than ``EARLY_SWITCH_M`` before the key's normal line; None (the switching rule's
+        test or :meth:`passed`) otherwise, and always on ideal databases."""
+        if self.tracks is None:
+            return None
+        pose, _ = self._pose(obs, index)
+        if pose is None:
+            return None
+        along = key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2]
+        return False if along < -EARLY_SWITCH_M else None
 
     def command(
         self,
