@@ -3,6 +3,7 @@ a short noisy replay (recorded in the metadata, seeded, the default untouched)."
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -223,3 +224,37 @@ def test_drive_gives_the_navigator_the_platforms_odometry():
     logger = SimpleNamespace(sensors=lambda obs: None, step=lambda *a: None)
     drive(Platform(), Navigator(), logger, [0, 1], 0.1)
     assert seen == [(1.0, 0.1, 0.5, (2.0, 0.6))] * 2
+
+
+def test_a_paper_run_reads_no_odometry(database, tmp_path):
+    """The paper's law (13) reads no odometry: a replay with the odom_* levels on draws nothing
+    for them (its /control is that of the same noise without them, scan noise drawing from the
+    same generator), and a sweep gives both the same identity; a lateral run's differs."""
+    from vortexnav.io.reader import Recording
+    from vortexnav.pipeline.replay import ReplayOptions, replay
+    from vortexnav.resources import shipped
+    from vortexnav.sweep.plan import run_identity
+    from vortexnav.world import load_scenario
+
+    scn = load_scenario(shipped("datasets/scenarios/A.toml"))
+    base = NoiseSpec(scan_sigma_m=0.02, feature_dropout=0.2)
+    odom = dataclasses.replace(base, odom_scale_pct=1.5, odom_noise_pct=1.0)
+    frames = []
+    for name, spec in (("base", base), ("odom", odom)):
+        opts = ReplayOptions(max_time_s=2.0, vision="analytic", image_rate_hz=0.0, noise=spec)
+        replay(database.path, scn, tmp_path / f"{name}.mcap", options=opts, progress=False)
+        with Recording(tmp_path / f"{name}.mcap") as rec:
+            frames.append(rec.control_frame())
+    assert frames[0].equals(frames[1])
+    common = dict(
+        scenario_text="s", world_text="w", database="d", params={}, max_time_s=1.0, seed=0,
+        feature_seed=None, avoidance=True, switch_rule="raw",
+    )  # fmt: skip
+
+    def ident(primary, spec):
+        return run_identity(
+            **common, primary=primary, noise=tuple(spec.to_dict(changed_only=True).items())
+        )
+
+    assert ident("paper", base) == ident("paper", odom)
+    assert ident("lateral", base) != ident("lateral", odom)

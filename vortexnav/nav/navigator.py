@@ -160,6 +160,12 @@ class Navigator:
         info, topics = getattr(av, "info", None), getattr(av, "topics", None)
         return out, (info() if info is not None else {}), (topics() if topics else {})
 
+    @property
+    def reads_odometry(self) -> bool:
+        """Whether the primary task is given odometry (:meth:`applied`): the lateral task's;
+        the paper's law (13) reads the applied v only."""
+        return getattr(self.primary, "applied", None) is not None
+
     def applied(
         self,
         v: float,

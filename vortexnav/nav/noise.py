@@ -57,6 +57,14 @@ from vortexnav.nav.types import Features, Matches, Observation, ScanData
 
 MIN_RANGE_M = 0.01
 MAX_BLUR_PX = 50.0  # a 401 px kernel: a frame blurred past any feature, still ~ms per frame
+#: the :class:`NoiseSpec` levels of the odometry the navigator is given (read by a primary task
+#: that carries its pose on odometry only)
+ODOMETRY_LEVELS = (
+    "odom_scale_pct",
+    "odom_yaw_deg_per_m",
+    "odom_noise_pct",
+    "odom_yaw_noise_deg_per_sqrt_m",
+)
 
 
 @dataclass(frozen=True)

@@ -264,7 +264,11 @@ def drive(
     navigator, apply its command for ``dt`` [s], log the step, and ask ``stop``."""
     clock = clock or StageClock()
     stats = RunStats()
-    odometry = getattr(platform, "odometry_velocities", None)  # a drifting odometry, if any
+    # a drifting odometry, if any, measured only for a primary task that reads it (a paper's
+    # run draws nothing for it: its result does not depend on the odometry's levels)
+    odometry = getattr(platform, "odometry_velocities", None)
+    if not getattr(navigator, "reads_odometry", True):
+        odometry = None
     for step, t_ns in enumerate(times_ns):
         obs = platform.observe(t_ns)
         clock.start()

@@ -84,7 +84,8 @@ def run_identity(
     contents, every controller parameter (the defaults included), the time limit, the seeds,
     the avoidance (the flag, or a method's name), the switch rule, the safety stop (when on),
     the primary task and its revision (when not the paper's), the vision mode and image rate,
-    the log level (when light: the recording differs), the noise levels (when any), the
+    the log level (when light: the recording differs), the noise levels (when any; the
+    odometry's ``odom_*`` not for the paper's primary task, which reads no odometry), the
     database content (its checksum, or for a taught one the world it is taught in and its
     front-end) and the package version."""
     from vortexnav import __version__
@@ -114,8 +115,13 @@ def run_identity(
             identity["primary_revision"] = revision
     if log != "full":  # the recording differs (the result does not): a run of its own
         identity["log"] = log
-    if noise:  # only when any: noiseless runs keep their identities
-        identity["noise"] = dict(noise)
+    levels = dict(noise)
+    if primary == "paper":  # its replay measures no odometry: the odom_* levels change nothing
+        from vortexnav.nav.noise import ODOMETRY_LEVELS
+
+        levels = {k: v for k, v in levels.items() if k not in ODOMETRY_LEVELS}
+    if levels:  # only when any: noiseless runs keep their identities
+        identity["noise"] = levels
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
