@@ -109,10 +109,12 @@ def load_run(recording_path: str | Path, db: Database) -> LoadedRun:
     return LoadedRun(Path(recording_path), name, control, dict(meta), scenario)
 
 
-def metrics_of(run: LoadedRun, db: Database) -> RunMetrics:
+def metrics_of(run: LoadedRun, db: Database, key_poses: np.ndarray | None = None) -> RunMetrics:
+    """The run's metrics against ``key_poses`` ((N, 3): the true key poses of a drifted teach,
+    :func:`true_key_poses`), by default the database's."""
     return compute_metrics(
         run.control,
-        db.key_poses,
+        db.key_poses if key_poses is None else key_poses,
         run.meta.get("completed", "false"),
         stop_reason=run.meta.get("stop_reason"),
         taught_xy=run.scenario.world.path.points,
@@ -320,10 +322,42 @@ def default_claims_path() -> Path | None:
         return None
 
 
-def run_metrics(recording_path: str | Path, db_path: str | Path | Database) -> RunMetrics:
-    """Metrics of one replay recording."""
+def true_key_poses(teach_path: str | Path, db: Database) -> np.ndarray | None:
+    """(N, 3) true poses (x [m], y [m], theta [rad], world frame) where ``db``'s key images
+    were taken, from the ``/ground_truth/pose`` of its teach recording (a simulated drive whose
+    recorded odometry drifts: the database's key poses are that odometry's); None when the
+    recording has no such topic (its key poses are the truth, or there is none).
+    RecordingError when a key image's time has no true pose."""
+    from vortexnav.io import topics
+    from vortexnav.io.reader import Recording
+
+    with Recording(teach_path) as rec:
+        if rec.message_count(topics.GROUND_TRUTH_POSE) == 0:
+            return None
+        truth = {}
+        for _, t_ns, msg in rec.messages([topics.GROUND_TRUTH_POSE]):
+            q = msg.pose.orientation
+            truth[t_ns] = (msg.pose.position.x, msg.pose.position.y, 2.0 * np.arctan2(q.z, q.w))
+    missing = [k.t_ns for k in db.keys if k.t_ns not in truth]
+    if missing:
+        raise RecordingError(
+            f"{teach_path}: {topics.GROUND_TRUTH_POSE} has no pose at key image time(s) "
+            f"t_ns={missing[:3]}: not the teach recording of {db.path}"
+        )
+    return np.array([truth[k.t_ns] for k in db.keys], dtype=float)
+
+
+def run_metrics(
+    recording_path: str | Path,
+    db_path: str | Path | Database,
+    truth: str | Path | None = None,
+) -> RunMetrics:
+    """Metrics of one replay recording; with ``truth`` (the database's teach recording) Δ and
+    the key-image measures against the key images' true poses when it has them
+    (:func:`true_key_poses`)."""
     db = db_path if isinstance(db_path, Database) else load_database(db_path)
-    return metrics_of(load_run(recording_path, db), db)
+    key_poses = true_key_poses(truth, db) if truth is not None else None
+    return metrics_of(load_run(recording_path, db), db, key_poses)
 
 
 @dataclass(frozen=True)

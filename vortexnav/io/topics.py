@@ -17,6 +17,10 @@ GRID = "/grid"
 VORTEX = "/vortex"
 OBSTACLES = "/obstacles"
 KEY_IMAGE = "/key_image"
+GROUND_TRUTH_POSE = "/ground_truth/pose"
+"""foxglove.PoseInFrame: a simulated teach drive's true pose, written only when the recorded
+odometry (``/robot/pose``, ``/tf`` world -> base_link) drifts; read by evaluation only (Δ
+against where the key images were really taken), never by build-db or a navigator."""
 
 SENSOR_TOPICS = (IMAGE, CALIBRATION, FEATURES, SCAN, TF, POSE)
 """What every teach and replay recording carries for each frame."""

@@ -178,6 +178,13 @@ class RunLogger:
             s.pose(t, obs.pose.x, obs.pose.y, obs.pose.theta)
         self.flush()
 
+    def ground_truth(self, t_ns: int, pose) -> None:
+        """The true pose (x, y, theta) of a simulated drive whose recorded odometry drifts, on
+        ``/ground_truth/pose`` (evaluation only), at both levels."""
+        for s in self.sinks:
+            s.pose(t_ns, pose.x, pose.y, pose.theta, topic=topics.GROUND_TRUTH_POSE)
+        self.flush()
+
     def step(self, step: int, obs: Observation, out: NavOutput, applied: Applied) -> None:
         """The navigator's topics of one step: ``/control``, ``/grid``, ``/vortex`` and the
         throttled ``/obstacles`` and ``/key_image`` (``/control`` and ``/obstacles`` only at the

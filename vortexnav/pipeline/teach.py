@@ -168,6 +168,20 @@ def _odometry(odom_drift, seed: int, meta: dict):
     return DriftingOdometry(odom_drift, np.random.default_rng(seed))
 
 
+def _odometry_obs(obs, pose: Pose2D):
+    """``obs`` as a robot with a drifting odometry records it: ``pose`` (its dead reckoning)
+    as the pose and as the ``/tf`` world -> base_link edge (the other edges as they are)."""
+    edges = obs.transforms
+    if edges is not None:
+        base = np.array([pose.x, pose.y, 0.0])
+        quat = np.array([0.0, 0.0, math.sin(pose.theta / 2), math.cos(pose.theta / 2)])
+        edges = [
+            (p, c, base, quat) if (p, c) == ("world", "base_link") else (p, c, t, q)
+            for p, c, t, q in edges
+        ]
+    return dataclasses.replace(obs, pose=pose, transforms=edges)
+
+
 def _check_teach_options(v_hat, lookahead_m, dt, vision, log_level, frames, key_frames) -> None:
     """Raise :class:`ParameterError` for options :func:`teach` cannot run with."""
     from vortexnav.nav.logger import LOG_LEVELS
@@ -220,8 +234,10 @@ def _follow_path(platform, logger, bar, path, drive, frames, slots, odometry=Non
     for step in range(max_steps):
         obs = true_obs = platform.observe(step_time_ns(step, dt))
         if odometry is not None:
-            obs = dataclasses.replace(obs, pose=Pose2D(*odometry.update(*obs.pose)))
+            obs = _odometry_obs(obs, Pose2D(*odometry.update(*obs.pose)))
         logger.sensors(obs)
+        if odometry is not None:
+            logger.ground_truth(true_obs.t_ns, true_obs.pose)
         if slots is not None:
             frames.append(recorded_frame(obs, b""))
             slots.append(platform.image_slot)

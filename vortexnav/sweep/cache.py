@@ -57,7 +57,7 @@ def cached_metrics(task: RunTask, done: Path, mcap: Path) -> tuple[dict | None, 
             return None, "replay.mcap changed since its metrics were computed"
         from vortexnav.evaluate import run_metrics
 
-        metrics = run_metrics(mcap, task.db_dir).to_dict()
+        metrics = run_metrics(mcap, task.db_dir, truth=task.truth_file).to_dict()
     except VortexnavError as err:
         return None, f"recording unreadable ({err})"
     if _canonical_metrics(metrics) != _canonical_metrics(stored["metrics"]):

@@ -32,6 +32,8 @@ class TeachTask:
     vision: str = "rendered"
     features: str = "ideal"  # the database's front-end: "ideal" or an image front-end
     teach_dt_s: float | None = None  # the teach drive's period (None: vortexnav teach's)
+    #: the teach drive's odometry drift (OdometryDrift levels), () for none
+    teach_odometry: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -57,9 +59,13 @@ class RunTask:
     primary: str = "paper"
     log: str = "full"  # what replay.mcap keeps (vortexnav.nav.choices.LOG_LEVELS)
     noise: tuple[tuple[str, float], ...] = ()  # NoiseSpec levels that differ from no noise
+    #: the teach recording whose /ground_truth/pose gives the key images' true poses (a
+    #: drifting teach odometry: Delta is measured against them), or None
+    truth_file: str | None = None
 
 
-_PATH_FIELDS = ("scenario_file", "db_dir", "run_dir")  # where things are, not what they are
+#: where things are, not what they are
+_PATH_FIELDS = ("scenario_file", "db_dir", "run_dir", "truth_file")
 
 
 def run_identity(
@@ -115,15 +121,22 @@ def run_identity(
             identity["primary_revision"] = revision
     if log != "full":  # the recording differs (the result does not): a run of its own
         identity["log"] = log
-    levels = dict(noise)
-    if primary == "paper":  # its replay measures no odometry: the odom_* levels change nothing
-        from vortexnav.nav.noise import ODOMETRY_LEVELS
-
-        levels = {k: v for k, v in levels.items() if k not in ODOMETRY_LEVELS}
+    levels = dict(run_noise(noise, primary))
     if levels:  # only when any: noiseless runs keep their identities
         identity["noise"] = levels
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def run_noise(noise: tuple[tuple[str, float], ...], primary: str) -> tuple[tuple[str, float], ...]:
+    """The noise levels a run of ``primary`` is given: the sweep's, but for the paper's task
+    without the odometry's ``odom_*`` (its replay measures no odometry: they change nothing,
+    and its identity and stored task stay those of the same run without them)."""
+    if primary != "paper":
+        return noise
+    from vortexnav.nav.noise import ODOMETRY_LEVELS
+
+    return tuple((k, v) for k, v in noise if k not in ODOMETRY_LEVELS)
 
 
 def world_text_with_seed(text: str, seed: int) -> str:
@@ -187,13 +200,23 @@ def _database_identity(spec: SweepSpec, world_text: str) -> str:
         if spec.features == "ideal":
             return taught
         rate = "" if spec.teach_rate_hz is None else f":{spec.teach_rate_hz:g}hz"
-        return f"{taught}:{spec.features}{rate}"
+        drift = _teach_odometry_tag(spec)
+        return f"{taught}:{spec.features}{rate}" + (f":{drift}" if drift else "")
     from vortexnav.database.store import load_database
 
     try:
         return "db:" + load_database(spec.db).content_sha256
     except VortexnavError as err:  # no run could replay it: refused before any is planned
         raise _fail(spec.file, "db", str(err)) from None
+
+
+def _teach_odometry_tag(spec: SweepSpec) -> str:
+    """``odom-`` and 8 hex digits of the teach drive's odometry drift levels ("" for none): a
+    drifted teach is a database (and a teach folder) of its own."""
+    if not spec.teach_odometry:
+        return ""
+    text = json.dumps(dict(spec.teach_odometry), sort_keys=True)
+    return "odom-" + hashlib.sha256(text.encode()).hexdigest()[:8]
 
 
 MAX_RUNS = 100_000
@@ -262,6 +285,8 @@ def plan(
         tag = "world" if fseed is None else f"features-{fseed:03d}"
         if spec.teach_rate_hz is not None:
             tag += f"-{spec.teach_rate_hz:g}hz"
+        if spec.teach_odometry:
+            tag += "-" + _teach_odometry_tag(spec)
         wdir = out / "teach" / tag
         world_file = str(spec.world) if fseed is None else str(wdir / "world.toml")
         db_dir = str(spec.db) if spec.db else str(wdir / "db")
@@ -271,9 +296,13 @@ def plan(
             dt = None if spec.teach_rate_hz is None else 1.0 / spec.teach_rate_hz
             teach_file = str(wdir / "teach.mcap")
             teach_tasks.append(
-                TeachTask(fseed, world_file, teach_file, db_dir, spec.vision, spec.features, dt)
-            )
-        draw = (fseed, tag, world_text, db_dir, db_ident)
+                TeachTask(
+                    fseed, world_file, teach_file, db_dir, spec.vision, spec.features, dt,
+                    spec.teach_odometry,
+                )
+            )  # fmt: skip
+        truth = str(wdir / "teach.mcap") if spec.teach_odometry and spec.db is None else None
+        draw = (fseed, tag, world_text, db_dir, db_ident, truth)
         for scenario in scenarios():
             for combo in _combos(spec, grid):
                 if limit is not None and len(runs) >= limit:
@@ -304,14 +333,16 @@ def _combos(spec: SweepSpec, grid: list) -> Iterator[tuple]:
 
 def _run_task(spec: SweepSpec, out: Path, draw: tuple, scenario: tuple, combo: tuple) -> RunTask:
     """The replay of one scenario (name, text, file) in one feature ``draw`` (seed, tag, world
-    text, database folder and identity) for one ``combo`` of seed, avoidance, switch rule,
-    safety stop, primary task and parameter values."""
+    text, database folder and identity, the teach recording of true key poses or None) for
+    one ``combo`` of seed, avoidance, switch rule, safety stop, primary task and parameter
+    values."""
     from vortexnav.params import Params
 
-    fseed, tag, world_text, db_dir, db_ident = draw
+    fseed, tag, world_text, db_dir, db_ident, truth = draw
     sname, stext, sfile = scenario
     seed, avoid, rule, safe, prim, values = combo
     pv = tuple(zip([k for k, _ in spec.params], values, strict=True))
+    noise = run_noise(spec.noise, prim)
     ident = run_identity(
         scenario_text=stext,
         world_text=world_text,
@@ -327,14 +358,14 @@ def _run_task(spec: SweepSpec, out: Path, draw: tuple, scenario: tuple, combo: t
         safety_stop=safe,
         primary=prim,
         log=spec.log,
-        noise=spec.noise,
+        noise=noise,
     )
     label = "_".join(
         [sname, tag, f"seed{seed}", _avoid_label(avoid)]
         + ([] if rule == "raw" else [rule])
         + (["safety-stop"] if safe else [])
         + ([] if prim == "paper" else [prim])
-        + (["noise"] if spec.noise else [])
+        + (["noise"] if noise else [])
         + [f"{k}{v:g}" for k, v in pv]
         + [ident[:10]]
     )
@@ -357,7 +388,8 @@ def _run_task(spec: SweepSpec, out: Path, draw: tuple, scenario: tuple, combo: t
         safe,
         prim,
         spec.log,
-        spec.noise,
+        noise,
+        truth,
     )
 
 

@@ -9,6 +9,7 @@ import os
 import re
 import tomllib
 from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +49,7 @@ _TOP_KEYS = {
     "random_obstacles",
     "features",
     "teach_rate_hz",
+    "teach_odometry",
     "noise",
 }
 _MOVING_BANDS = (
@@ -102,6 +104,9 @@ class SweepSpec:
     teach_rate_hz: float | None = None  # image databases: the teach drive's rate (None: 30 Hz)
     #: (switch rule, primary task) pairs replacing the product switch_rules x primary_tasks
     methods: tuple[tuple[str, str], ...] | None = None
+    #: image databases: the teach drive's odometry drift (OdometryDrift levels that differ
+    #: from none), () for none
+    teach_odometry: tuple[tuple[str, float], ...] = ()
 
     def method_pairs(self) -> tuple[tuple[str, str], ...]:
         """The (switch rule, primary task) of every method the sweep runs: ``methods``, or
@@ -393,6 +398,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         raise _fail(file, "image_rate_hz", 'asks for images, but log = "light" keeps none')
     features, noise = _features(file, data, vision, db), _noise(file, data)
     teach_rate = _teach_rate(file, data, features)
+    teach_odometry = _teach_odometry(file, data, features)
     name = data.get("name", file.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise _fail(file, "name", f"expected a plain name, got {name!r}")
@@ -418,6 +424,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         noise,
         teach_rate,
         methods,
+        teach_odometry,
     )
 
 
@@ -469,6 +476,32 @@ def _teach_rate(file: Path, data: dict, features: str) -> float | None:
     if isinstance(rate, bool) or not isinstance(rate, int | float) or not 1 <= rate <= 30:
         raise _fail(file, "teach_rate_hz", f"expected a number in [1, 30] Hz, got {rate!r}")
     return float(rate)
+
+
+def _teach_odometry(file: Path, data: dict, features: str) -> tuple[tuple[str, float], ...]:
+    """``[teach_odometry]``: the drift of the odometry an image database's teach drive records
+    (:class:`vortexnav.nav.noise.OdometryDrift` levels: its key poses are that dead reckoning;
+    Δ is then measured against the key images' true poses). () for none."""
+    from vortexnav.nav.noise import OdometryDrift
+
+    raw = data.get("teach_odometry", {})
+    if not isinstance(raw, dict):
+        raise _fail(file, "teach_odometry", "expected a table of odometry drift levels")
+    if raw and features == "ideal":
+        raise _fail(
+            file, "teach_odometry", "drifts the teach drive of image databases: set features"
+        )
+    for key, value in raw.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise _fail(file, f"teach_odometry.{key}", f"expected a number, got {value!r}")
+    try:
+        drift = OdometryDrift(**raw)
+    except TypeError:
+        known = ", ".join(f.name for f in dataclass_fields(OdometryDrift))
+        raise _fail(file, "teach_odometry", f"unknown level; expected one of {known}") from None
+    except VortexnavError as err:
+        raise _fail(file, "teach_odometry", str(err)) from None
+    return tuple((k, v) for k, v in drift.to_dict().items() if v != 0.0)
 
 
 def _vision(file: Path, data: dict) -> tuple[str, float | None]:

@@ -47,14 +47,18 @@ class ControlRows:
         df.insert(0, "t_ns", np.asarray(self.times, dtype=np.int64))
         return df
 
-    def metrics(self, db, scenario, result):
+    def metrics(self, db, scenario, result, truth=None):
         """The :class:`~vortexnav.evaluate.metrics.RunMetrics` of the replay whose
         :class:`~vortexnav.pipeline.replay.ReplayResult` is ``result``, as
-        :func:`vortexnav.evaluate.recordings.run_metrics` computes them from the file."""
+        :func:`vortexnav.evaluate.recordings.run_metrics` computes them from the file (with
+        ``truth``, the teach recording: against the key images' true poses)."""
         from vortexnav.evaluate.metrics import compute_metrics
+        from vortexnav.evaluate.recordings import true_key_poses
 
+        key_poses = true_key_poses(truth, db) if truth is not None else None
         return compute_metrics(
-            self.frame(), db.key_poses, bool(result.completed), stop_reason=result.stop_reason,
+            self.frame(), db.key_poses if key_poses is None else key_poses,
+            bool(result.completed), stop_reason=result.stop_reason,
             taught_xy=scenario.world.path.points, closed_path=True,
         )  # fmt: skip
 
@@ -98,10 +102,14 @@ def _prepare_teach(task: TeachTask, world_src: str) -> dict:
 def _teach_image_database(task: TeachTask) -> None:
     """Worker: ``vortexnav teach`` (a full recording: the images and /tf the image front-end
     and its feature tracks read) and ``vortexnav build-db --features`` of one feature draw."""
+    from vortexnav.nav.noise import OdometryDrift
     from vortexnav.pipeline.build_db import build_database
     from vortexnav.pipeline.teach import teach
 
     rate = {} if task.teach_dt_s is None else {"dt": task.teach_dt_s}
+    if task.teach_odometry:  # the drift's random walk drawn per feature draw
+        drift = OdometryDrift(**dict(task.teach_odometry))
+        rate |= {"odom_drift": drift, "seed": task.feature_seed or 0}
     teach(task.world_file, task.teach_file, progress=False, force=True, vision=task.vision, **rate)
     build_database(task.teach_file, task.db_dir, features=task.features, force=True)
 
@@ -165,7 +173,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
         db_arg = db if str(db.path) == task.db_dir else task.db_dir
         kept = ControlRows()  # the metrics from memory, not from the recording read back
         r = replay(db_arg, scenario, mcap, options=opts, force=True, progress=False, sinks=(kept,))
-        metrics = kept.metrics(db, scenario, r).to_dict()
+        metrics = kept.metrics(db, scenario, r, truth=task.truth_file).to_dict()
         atomic_write_text(
             done,
             json.dumps(
