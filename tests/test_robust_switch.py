@@ -235,7 +235,7 @@ def test_drift_spec_from_items_and_errors():
 def test_teach_records_drifting_odometry(tmp_path):
     """teach with a 1 % scale drift: /robot/pose (and the frames build-db reads) is the dead
     reckoning, 1 % longer over the loop, of a drive of as many steps as without drift; the
-    spec is in the metadata."""
+    true pose is on /ground_truth/pose (and only then); the spec is in the metadata."""
     from vortexnav.io.reader import Recording
     from vortexnav.pipeline.teach import teach
 
@@ -253,9 +253,19 @@ def test_teach_records_drifting_odometry(tmp_path):
             (m.pose.position.x, m.pose.position.y) for _, _, m in rec.messages(["/robot/pose"])
         ]
         assert np.allclose(np.array(logged), poses[:, :2])
-        runs[name] = (poses, rec.metadata["vortexnav"])
+        truth = (
+            [
+                (m.pose.position.x, m.pose.position.y)
+                for _, _, m in rec.messages(["/ground_truth/pose"])
+            ]
+            if "/ground_truth/pose" in rec.topics
+            else []
+        )
+        runs[name] = (poses, rec.metadata["vortexnav"], np.array(truth).reshape(-1, 2))
     clean, drift = runs["clean"][0], runs["drift"][0]
     assert len(clean) == len(drift) and "odom_drift" not in runs["clean"][1]
+    # the true pose beside the dead reckoning, only when it drifts: the clean drive's poses
+    assert len(runs["clean"][2]) == 0 and np.allclose(runs["drift"][2], clean[:, :2])
     assert json.loads(runs["drift"][1]["odom_drift"])["scale_pct"] == 1.0
     length = np.hypot(*np.diff(clean[:, :2], axis=0).T).sum()
     drift_length = np.hypot(*np.diff(drift[:, :2], axis=0).T).sum()

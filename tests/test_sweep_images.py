@@ -143,3 +143,93 @@ def test_teach_rate_enters_the_teach_tasks_and_the_identity(tmp_path) -> None:
     ]:
         with pytest.raises(ConfigError, match=needle):
             load_sweep(_spec(tmp_path, extra))
+
+
+TEACH_DRIFT = "[teach_odometry]\nscale_pct = 2.0\nyaw_deg_per_m = 0.5\n"
+
+
+def test_teach_odometry_enters_the_teach_tasks_and_the_identity(tmp_path) -> None:
+    """``[teach_odometry]`` (image databases only) drifts each draw's teach drive: a teach
+    folder and database identity of its own, and every run measured against the teach
+    recording's true key poses (``truth_file``); without it nothing changes. A paper's run is
+    given the noise without the odometry's levels (it reads no odometry), a lateral one all."""
+    odom = "[noise]\nscan_sigma_m = 0.02\nodom_scale_pct = 1.5\n"
+    methods = (
+        'methods = [{switch_rule = "raw", primary = "paper"},'
+        ' {switch_rule = "robust", primary = "lateral"}]\n'
+    )
+    base_teach, base = plan(
+        load_sweep(_spec(tmp_path, f'features = "orb"\n{methods}{odom}')), tmp_path / "a"
+    )
+    teach, runs = plan(
+        load_sweep(_spec(tmp_path, f'features = "orb"\n{methods}{odom}{TEACH_DRIFT}')),
+        tmp_path / "b",
+    )
+    assert [t.teach_odometry for t in base_teach] == [(), ()]
+    assert [dict(t.teach_odometry) for t in teach] == [{"scale_pct": 2.0, "yaw_deg_per_m": 0.5}] * 2
+    assert all(Path(t.teach_file).parent.name.startswith("features-001-odom-") for t in teach[:1])
+    assert [r.truth_file for r in base] == [None] * 4
+    assert [r.truth_file for r in runs] == [t.teach_file for t in teach for _ in range(2)]
+    assert {r.identity_sha256 for r in runs}.isdisjoint({r.identity_sha256 for r in base})
+    assert [dict(r.noise) for r in base[:2]] == [
+        {"scan_sigma_m": 0.02},
+        {"scan_sigma_m": 0.02, "odom_scale_pct": 1.5},
+    ]
+    _, plain = plan(load_sweep(_spec(tmp_path, f'features = "orb"\n{methods}')), tmp_path / "c")
+    _, scan = plan(
+        load_sweep(_spec(tmp_path, f'features = "orb"\n{methods}[noise]\nscan_sigma_m = 0.02\n')),
+        tmp_path / "d",
+    )
+    assert base[0].identity_sha256 == scan[0].identity_sha256  # paper: as without odom_*
+    assert base[1].identity_sha256 != scan[1].identity_sha256  # lateral: its own
+    assert plain[0].identity_sha256 != scan[0].identity_sha256
+    for extra, needle in [
+        (TEACH_DRIFT, "set features"),
+        ('features = "orb"\n[teach_odometry]\nscale = 1.0', "unknown level"),
+        ('features = "orb"\n[teach_odometry]\nnoise_pct = -1.0', "noise_pct"),
+        ('features = "orb"\n[teach_odometry]\nscale_pct = "1"', r"teach_odometry\.scale_pct"),
+        ('features = "orb"\nteach_odometry = 2', "teach_odometry"),
+    ]:
+        with pytest.raises(ConfigError, match=needle):
+            load_sweep(_spec(tmp_path, extra))
+
+
+@pytest.mark.slow
+def test_a_drifted_teach_is_measured_against_the_true_key_poses(tmp_path) -> None:
+    """A sweep whose teach odometry drifts (3 %, 1 deg/m): the database's key poses are the
+    dead reckoning, metres off at the loop's end; Delta is the distance to the true last key
+    pose (from the teach's /ground_truth/pose), recomputed alike when the cached run is
+    reused (~1 min on 2 cores)."""
+    import numpy as np
+
+    from vortexnav.database.store import load_database
+    from vortexnav.evaluate.recordings import run_metrics, true_key_poses
+    from vortexnav.io.reader import Recording
+    from vortexnav.sweep.run import run_sweep
+
+    (tmp_path / "world.toml").write_text(SMALL_WORLD)
+    (tmp_path / "one.toml").write_text(SMALL_SCENARIO)
+    drift = "[teach_odometry]\nscale_pct = 3.0\nyaw_deg_per_m = 1.0\n"
+    spec = _spec(
+        tmp_path, f'features = "orb"\n{drift}', tmp_path / "world.toml", tmp_path / "one.toml"
+    )
+    spec.write_text(spec.read_text().replace("feature_seeds = [1, 2]", "feature_seeds = [1]"))
+    out = tmp_path / "out"
+    result = run_sweep(spec, out, workers=1, progress=False)
+    (row,) = result.rows
+    assert row["status"] == "ok", row
+    (teach_dir,) = (out / "teach").iterdir()
+    db = load_database(teach_dir / "db")
+    truth = true_key_poses(teach_dir / "teach.mcap", db)
+    off = np.hypot(*(np.asarray(db.key_poses)[:, :2] - truth[:, :2]).T)
+    assert off[0] < 0.05 and off[-1] > 0.5  # the recorded key poses drift away from the truth
+    mcap = out / "runs" / row["run_id"] / "replay.mcap"
+    with Recording(mcap) as rec:
+        *_, (_, _, last) = rec.messages(["/robot/pose"])
+    final = np.array([last.pose.position.x, last.pose.position.y])
+    assert row["delta_cm"] == pytest.approx(100 * np.hypot(*(final - truth[-1, :2])), abs=1e-6)
+    recorded = run_metrics(mcap, db).delta_cm
+    assert abs(recorded - row["delta_cm"]) > 10  # against the drifted pose: another number
+    again = run_sweep(spec, out, workers=1, progress=False)
+    assert [r["cached"] for r in again.rows] == [True]
+    assert again.rows[0]["delta_cm"] == row["delta_cm"]
