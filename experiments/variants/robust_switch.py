@@ -145,6 +145,13 @@ def report(runs: dict) -> str:
         f"run, and away from the boxes (farther than {NEAR_OBSTACLE_M:g} m of path length from "
         "every box).",
         "",
+        "Regenerate (one replay at a time; `--only A-orb-robust,...` reruns some rows):",
+        "",
+        "```bash",
+        "python -m experiments.variants.robust_switch --work runs/robust-switch "
+        "--out reports/robust-switch",
+        "```",
+        "",
         "| scenario | front-end | rule | completed | collisions | Δ [cm] | ē [px] | key images "
         "| path [m] | away from boxes [m] |",
         "| --- | --- | --- | :---: | ---: | ---: | ---: | ---: | ---: | ---: |",
