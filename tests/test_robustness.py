@@ -94,6 +94,24 @@ def test_tiny_study_end_to_end(database, tmp_path):
     after = {f.name: f.stat().st_mtime_ns for f in (tmp_path / "work" / "runs").iterdir()}
     assert before == after
     assert "scan_drop" in (tmp_path / "out" / "report.md").read_text()
+    assert all(r["primary_revision"] == 1 for r in rows)
+
+
+def test_a_run_of_another_primary_revision_is_not_reused(tmp_path, monkeypatch):
+    """A stored run is reused only when it was replayed with its front-end's primary-task
+    revision (runs stored without one count as revision 1): a changed variant runs again."""
+    from vortexnav.nav.primary import LateralTask
+    from vortexnav.studies import robustness as rb
+
+    file = tmp_path / "run.json"
+    file.write_text(json.dumps({"stop_reason": "completed"}))
+    assert rb._done(file, "orb") and rb._done(file, "orb-robust")
+    assert rb.primary_revision("orb-lateral-robust") == LateralTask.revision > 1
+    assert not rb._done(file, "orb-lateral-robust")
+    file.write_text(json.dumps({"primary_revision": LateralTask.revision}))
+    assert rb._done(file, "orb-lateral-robust")
+    monkeypatch.setattr(LateralTask, "revision", LateralTask.revision + 1)
+    assert not rb._done(file, "orb-lateral-robust") and not rb._done(tmp_path / "no", "orb")
 
 
 def test_image_sweep_loads_with_the_variant_beside_the_paper():

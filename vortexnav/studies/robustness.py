@@ -61,6 +61,26 @@ REPLAY = {
     "orb-lateral-robust": {"switch_rule": "robust", "primary": "lateral"},
 }
 """Replay options of a front-end beyond its vision mode (:class:`ReplayOptions` fields)."""
+
+
+def primary_revision(front_end: str) -> int:
+    """The revision of the primary task a front-end's runs replay with (1: the paper's): a
+    stored run of another revision is not reused."""
+    from vortexnav.nav.primary import PRIMARY_TASKS
+
+    name = REPLAY.get(front_end, {}).get("primary", "paper")
+    return int(getattr(PRIMARY_TASKS[name], "revision", 1))
+
+
+def _done(file: Path, front_end: str) -> bool:
+    """Whether ``file`` holds a run of ``front_end`` replayed with its primary task's revision
+    (runs stored without one: revision 1)."""
+    if not file.is_file():
+        return False
+    stored = json.loads(file.read_text())
+    return int(stored.get("primary_revision", 1)) == primary_revision(front_end)
+
+
 DESCRIPTIONS = {
     "ideal": "the paper's ideal matching, paper world, analytic vision",
     "orb": "the paper's method on ORB image features, textured world, rendered",
@@ -195,6 +215,7 @@ def _replay_task(run: Run, db: str, out: str, max_time_s: float | None) -> dict:
         "steps": r.steps,
         "cpu_s": cpu,
         "wall_s": wall,
+        "primary_revision": primary_revision(run.front_end),
     }
 
 
@@ -241,7 +262,7 @@ def run_study(
     todo = [
         r
         for r in runs_of(curves)
-        if r.front_end in front_ends and not (work / "runs" / f"{r.name}.json").is_file()
+        if r.front_end in front_ends and not _done(work / "runs" / f"{r.name}.json", r.front_end)
     ]
     load_start = os.getloadavg()[0]
     if todo:
@@ -261,7 +282,7 @@ def run_study(
     rows = []
     for r in runs_of(curves):
         file = work / "runs" / f"{r.name}.json"
-        if file.is_file():
+        if _done(file, r.front_end):
             rows.append(json.loads(file.read_text()))
     result = summarise(curves, rows) | load_report(spec) | {"spec": Path(spec).name}
     if todo:  # the load while this call ran its runs (none: a report of cached runs)
