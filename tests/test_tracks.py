@@ -559,13 +559,12 @@ def test_lateral_pose_is_carried_by_odometry_between_resections(orb_db, monkeypa
     assert not valid and pose is None and sigma == dth == 0.0
 
 
-def test_a_carried_pose_switches_only_past_its_margin(orb_db, monkeypatch) -> None:
-    """A resected pose leaves key image i at its normal line; a pose carried by odometry only
-    CARRIED_SWITCH_MARGIN per metre carried past it (and so ends the run at the last key)."""
+def _scripted_resections(monkeypatch):
+    """``robust_resect`` replaced by a script: each call pops the next pose of the returned
+    list (None: no valid pose, ``few_points``); and matches of 8 tracked points for a step."""
     from types import SimpleNamespace
 
-    from vortexnav import Params
-    from vortexnav.core.lateral import RobustResection, key_line_error
+    from vortexnav.core.lateral import RobustResection
     from vortexnav.nav import primary as pr
 
     answers = []
@@ -577,7 +576,19 @@ def test_a_carried_pose_switches_only_past_its_margin(orb_db, monkeypatch) -> No
         return RobustResection(pose, 0.0, len(X), np.ones(len(X), bool), "")
 
     monkeypatch.setattr(pr, "robust_resect", resect)
-    matches = SimpleNamespace(track_ids=np.arange(8), XY=np.zeros((8, 2)))
+    return answers, SimpleNamespace(track_ids=np.arange(8), XY=np.zeros((8, 2)))
+
+
+def test_a_carried_pose_switches_only_past_its_margin(orb_db, monkeypatch) -> None:
+    """A resected pose leaves key image i at its normal line; a pose carried by odometry only
+    CARRIED_SWITCH_MARGIN per metre carried past it (and so ends the run at the last key)."""
+    from types import SimpleNamespace
+
+    from vortexnav import Params
+    from vortexnav.core.lateral import key_line_error
+    from vortexnav.nav import primary as pr
+
+    answers, matches = _scripted_resections(monkeypatch)
 
     def step(task, t_ns, answer, index):
         answers.append(answer)
@@ -618,19 +629,9 @@ def test_the_rule_s_test_waits_until_the_pose_is_near_the_key(orb_db, database, 
     from types import SimpleNamespace
 
     from vortexnav import Params
-    from vortexnav.core.lateral import RobustResection
     from vortexnav.nav import primary as pr
 
-    answers = []
-
-    def resect(pts, X, phi, start, delta, **kw):
-        pose = answers.pop(0)
-        if pose is None:
-            return RobustResection(None, math.nan, len(X), np.zeros(len(X), bool), "few_points")
-        return RobustResection(pose, 0.0, len(X), np.ones(len(X), bool), "")
-
-    monkeypatch.setattr(pr, "robust_resect", resect)
-    matches = SimpleNamespace(track_ids=np.arange(8), XY=np.zeros((8, 2)))
+    answers, matches = _scripted_resections(monkeypatch)
     key = np.array(orb_db.keys[3].pose, dtype=float)
     heading = np.array([np.cos(key[2]), np.sin(key[2]), 0.0])
     for before, want in [(1.5, False), (0.9, None), (0.3, None)]:
