@@ -353,14 +353,19 @@ class LateralTask:
             return 0.0
         return CARRIED_SWITCH_MARGIN * self._odometry_m
 
-    def _past_line(self, obs: Observation, index: int) -> bool | None:
-        """Whether the step's pose is past key ``index``'s normal line by :meth:`_margin`
-        (None: no pose)."""
+    def _along(self, obs: Observation, index: int) -> float | None:
+        """How far the step's pose is past key ``index``'s normal line [m] (< 0: before it;
+        None: no pose)."""
         pose, _ = self._pose(obs, index)
         if pose is None:
             return None
-        along = key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2]
-        return bool(along > self._margin(obs, index))
+        return key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2]
+
+    def _past_line(self, obs: Observation, index: int) -> bool | None:
+        """Whether the step's pose is past key ``index``'s normal line by :meth:`_margin`
+        (None: no pose)."""
+        along = self._along(obs, index)
+        return None if along is None else bool(along > self._margin(obs, index))
 
     def passed(self, obs: Observation, index: int) -> bool:
         """The pose has crossed the line through key ``index`` normal to its heading: the key
@@ -398,11 +403,8 @@ class LateralTask:
         test or :meth:`passed`) otherwise, and always on ideal databases."""
         if self.tracks is None:
             return None
-        pose, _ = self._pose(obs, index)
-        if pose is None:
-            return None
-        along = key_line_error(pose, np.asarray(self.keys[index].pose, dtype=float))[2]
-        return False if along < -EARLY_SWITCH_M else None
+        along = self._along(obs, index)
+        return False if along is not None and along < -EARLY_SWITCH_M else None
 
     def command(
         self,
