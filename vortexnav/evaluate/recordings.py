@@ -109,12 +109,11 @@ def load_run(recording_path: str | Path, db: Database) -> LoadedRun:
     return LoadedRun(Path(recording_path), name, control, dict(meta), scenario)
 
 
-def metrics_of(run: LoadedRun, db: Database, key_poses: np.ndarray | None = None) -> RunMetrics:
-    """The run's metrics against ``key_poses`` ((N, 3): the true key poses of a drifted teach,
-    :func:`true_key_poses`), by default the database's."""
+def metrics_of(run: LoadedRun, db: Database, truth: str | Path | None = None) -> RunMetrics:
+    """The run's metrics against :func:`measured_key_poses` (``truth``: the teach recording)."""
     return compute_metrics(
         run.control,
-        db.key_poses if key_poses is None else key_poses,
+        measured_key_poses(db, truth),
         run.meta.get("completed", "false"),
         stop_reason=run.meta.get("stop_reason"),
         taught_xy=run.scenario.world.path.points,
@@ -347,6 +346,14 @@ def true_key_poses(teach_path: str | Path, db: Database) -> np.ndarray | None:
     return np.array([truth[k.t_ns] for k in db.keys], dtype=float)
 
 
+def measured_key_poses(db: Database, truth: str | Path | None = None) -> np.ndarray:
+    """(N, 3) key poses a run is measured against: with ``truth`` (the database's teach
+    recording) the key images' true poses when it has them (:func:`true_key_poses`), else
+    the database's."""
+    poses = true_key_poses(truth, db) if truth is not None else None
+    return np.asarray(db.key_poses) if poses is None else poses
+
+
 def run_metrics(
     recording_path: str | Path,
     db_path: str | Path | Database,
@@ -356,8 +363,7 @@ def run_metrics(
     the key-image measures against the key images' true poses when it has them
     (:func:`true_key_poses`)."""
     db = db_path if isinstance(db_path, Database) else load_database(db_path)
-    key_poses = true_key_poses(truth, db) if truth is not None else None
-    return metrics_of(load_run(recording_path, db), db, key_poses)
+    return metrics_of(load_run(recording_path, db), db, truth)
 
 
 @dataclass(frozen=True)

@@ -484,16 +484,11 @@ def _teach_odometry(file: Path, data: dict, features: str) -> tuple[tuple[str, f
     Δ is then measured against the key images' true poses). () for none."""
     from vortexnav.nav.noise import OdometryDrift
 
-    raw = data.get("teach_odometry", {})
-    if not isinstance(raw, dict):
-        raise _fail(file, "teach_odometry", "expected a table of odometry drift levels")
+    raw = _number_table(file, data, "teach_odometry", "odometry drift levels")
     if raw and features == "ideal":
         raise _fail(
             file, "teach_odometry", "drifts the teach drive of image databases: set features"
         )
-    for key, value in raw.items():
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise _fail(file, f"teach_odometry.{key}", f"expected a number, got {value!r}")
     try:
         drift = OdometryDrift(**raw)
     except TypeError:
@@ -545,18 +540,25 @@ def _features(file: Path, data: dict, vision: str, db: Path | None) -> str:
     return features
 
 
+def _number_table(file: Path, data: dict, key: str, what: str) -> dict:
+    """The table ``key`` of the sweep file ({} when absent), every value a number (ConfigError
+    naming ``key``, or ``key.name`` for a value, otherwise)."""
+    raw = data.get(key, {})
+    if not isinstance(raw, dict):
+        raise _fail(file, key, f"expected a table of {what}")
+    for name, value in raw.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise _fail(file, f"{key}.{name}", f"expected a number, got {value!r}")
+    return raw
+
+
 def _noise(file: Path, data: dict) -> tuple[tuple[str, float], ...]:
     """The ``[noise]`` table: noise levels of every replay of the sweep
     (:class:`vortexnav.nav.noise.NoiseSpec` fields), as (name, value) pairs of the levels that
     differ from no noise, in the spec's field order; () for none."""
     from vortexnav.nav.noise import NoiseSpec
 
-    raw = data.get("noise", {})
-    if not isinstance(raw, dict):
-        raise _fail(file, "noise", "expected a table of noise levels")
-    for key, value in raw.items():
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise _fail(file, f"noise.{key}", f"expected a number, got {value!r}")
+    raw = _number_table(file, data, "noise", "noise levels")
     try:
         spec = NoiseSpec.from_dict(raw, "noise")
     except VortexnavError as err:

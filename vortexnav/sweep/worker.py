@@ -53,12 +53,11 @@ class ControlRows:
         :func:`vortexnav.evaluate.recordings.run_metrics` computes them from the file (with
         ``truth``, the teach recording: against the key images' true poses)."""
         from vortexnav.evaluate.metrics import compute_metrics
-        from vortexnav.evaluate.recordings import true_key_poses
+        from vortexnav.evaluate.recordings import measured_key_poses
 
-        key_poses = true_key_poses(truth, db) if truth is not None else None
         return compute_metrics(
-            self.frame(), db.key_poses if key_poses is None else key_poses,
-            bool(result.completed), stop_reason=result.stop_reason,
+            self.frame(), measured_key_poses(db, truth), bool(result.completed),
+            stop_reason=result.stop_reason,
             taught_xy=scenario.world.path.points, closed_path=True,
         )  # fmt: skip
 
