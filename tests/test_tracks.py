@@ -559,6 +559,43 @@ def test_lateral_pose_is_carried_by_odometry_between_resections(orb_db, monkeypa
     assert not valid and pose is None and sigma == dth == 0.0
 
 
+def test_a_run_holding_a_pose_is_not_lost(orb_db, database, monkeypatch) -> None:
+    """A step without a matched feature is lost (``features_lost`` after ``lost_steps`` such
+    steps) unless the primary task holds a pose: the lateral task on an image database holds
+    one while it carries its last resection by odometry, not past ODOMETRY_SPAN_M; on an ideal
+    database it never does (its runs stop as the paper's)."""
+    from types import SimpleNamespace
+
+    from vortexnav import Params
+    from vortexnav.nav import primary as pr
+    from vortexnav.pipeline.replay import StopRule
+
+    def out(holds):
+        return SimpleNamespace(done=False, error=SimpleNamespace(n_matched=0),
+                               holds_pose=holds, extra={})  # fmt: skip
+
+    obs = SimpleNamespace(contact=None)
+    stop = StopRule(3)
+    assert [stop(obs, out(True)) for _ in range(10)] == [None] * 10
+    assert [stop(obs, out(False)) for _ in range(3)] == [None, None, "features_lost"]
+    answers, matches = _scripted_resections(monkeypatch)
+    key = np.array(orb_db.keys[3].pose, dtype=float)
+    task = pr.make_primary("lateral", orb_db, Params())
+    for t_ns, answer in enumerate([key] + [None] * 10):  # back and forth, 0.1 span a step
+        answers.append(answer)
+        step = SimpleNamespace(t_ns=t_ns, phi=0.0)
+        task.observe(step, 3, matches)
+        assert task.holds_pose(step, 3)  # resected, then carried
+        task.applied((-1) ** t_ns * 2.0, 0.0, 0.1 * pr.ODOMETRY_SPAN_M / 2.0)
+    answers.append(None)
+    step = SimpleNamespace(t_ns=11, phi=0.0)
+    task.observe(step, 3, matches)
+    assert task._odometry_m > pr.ODOMETRY_SPAN_M and not task.holds_pose(step, 3)
+    ideal = pr.make_primary("lateral", database, Params())
+    monkeypatch.setattr(ideal, "_pose", lambda obs, index: (key, 20))
+    assert not ideal.holds_pose(step, 3)
+
+
 def _scripted_resections(monkeypatch):
     """``robust_resect`` replaced by a script: each call pops the next pose of the returned
     list (None: no valid pose, ``few_points``); and matches of 8 tracked points for a step."""

@@ -147,7 +147,14 @@ class Navigator:
             v_integral=v_integral,
             extra=extra,
             topics=topics,
+            holds_pose=self._holds_pose(obs, index),
         )
+
+    def _holds_pose(self, obs: Observation, index: int) -> bool:
+        """Whether the primary task navigated on a pose of its own at this step (the
+        paper's method: never)."""
+        holds = getattr(self.primary, "holds_pose", None)
+        return bool(holds(obs, index)) if holds is not None else False
 
     def _avoid(self, obs: Observation):
         """The avoidance's output for ``obs``, its own ``/control`` fields and JSON topics

@@ -51,8 +51,11 @@ MAX_JUMP_M = 5.0  # a resected pose farther than this from the key pose is not t
 INLIER_PX = 4.0  # image databases: a track's abscissa within this of the pose's [px] is an inlier
 RANSAC_SEED = 0  # the robust resection's samples (the same step gives the same pose)
 #: image databases: between resected poses the pose is carried by the applied velocities for
-#: at most this distance [m] (wheel odometry drifts ~1-2 % of it: 10-20 cm)
-ODOMETRY_SPAN_M = 10.0
+#: at most this distance [m] (wheel odometry drifts ~1-2 % of it along the path, 20-40 cm, and
+#: 0.3 deg/m of heading bends it ~1 m sideways: still within the 5 m a resection may jump and
+#: the 1 m gate a fix is pulled back through; an avoidance detour that keeps the camera off the
+#: taught views drives 10-15 m)
+ODOMETRY_SPAN_M = 20.0
 #: image databases: a resected pose farther than this from the carried one is refused [m] ...
 GATE_M = 1.0
 #: ... unless the resections were refused this many steps minus one in a row (0.5 s at 30 Hz:
@@ -153,6 +156,9 @@ class LateralTask:
     """
 
     name: ClassVar[str] = "lateral"
+    #: 5: on image databases a run is not lost while the task holds a pose (:meth:`holds_pose`:
+    #: it drives on its carried pose through steps without a matched feature), and the pose is
+    #: carried up to ``ODOMETRY_SPAN_M`` = 20 m (was 10);
     #: 4: on image databases a carried pose switches too, ``CARRIED_SWITCH_MARGIN`` per
     #: metre carried past the key's normal line, and the rule's test waits until the pose
     #: is within ``EARLY_SWITCH_M`` of the line (ideal databases as in 2);
@@ -161,7 +167,7 @@ class LateralTask:
     #: a pose of the step's image only;
     #: 2: the last key image is reached at its normal line only (:meth:`decides`); 1 (before)
     #: let the switching rule's image test end the run there too. Part of a run's identity.
-    revision: ClassVar[int] = 4
+    revision: ClassVar[int] = 5
     summary: ClassVar[str] = PRIMARY_TASK_SUMMARIES["lateral"]
 
     def __init__(self, db, params, k: float = LATERAL_GAIN) -> None:
@@ -396,6 +402,13 @@ class LateralTask:
         if has_next:
             return self._not_yet(obs, index)
         return self._past_line(obs, index)
+
+    def holds_pose(self, obs: Observation, index: int) -> bool:
+        """Whether an image database's step has a pose, resected or carried by odometry (the
+        run is not lost while it has: the task drives on it through steps without a matched
+        feature). False on ideal databases: their runs are lost, as the paper's, when no
+        feature matches."""
+        return self.tracks is not None and self._pose(obs, index)[0] is not None
 
     def _not_yet(self, obs: Observation, index: int) -> bool | None:
         """False (key image ``index`` is not left) on an image database whose step pose is

@@ -218,6 +218,9 @@ class NavOutput:
         v_hat: the desired linear velocity [m/s].
         v_integral: the integral of (v_hat - v) dt the law used [m].
         extra: more ``/control`` fields (front-end numbers such as ``n_inliers``).
+        holds_pose: the primary task navigates on a pose of its own this step (the lateral
+            task on an image database: resected or carried by odometry), so a step without a
+            matched feature is not lost; False for the paper's method.
         topics: more JSON topics of the step, ``{topic: message}`` (the obstacle observer's
             ``/tracks``); empty for the paper's method.
     """
@@ -235,3 +238,4 @@ class NavOutput:
     v_integral: float
     extra: Mapping[str, Any] = field(default_factory=dict)
     topics: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    holds_pose: bool = False

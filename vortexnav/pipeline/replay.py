@@ -200,8 +200,9 @@ class ReplayResult:
 
 class StopRule:
     """When a closed-loop run ends: the last key image reached (``completed``), no feature
-    matched for ``lost_steps`` steps in a row (``features_lost``), or a contact when
-    ``stop_on_collision`` (``collision``). Called once per step; None to go on."""
+    matched for ``lost_steps`` steps in a row (``features_lost``; a step whose primary task
+    navigates on a pose of its own, :attr:`NavOutput.holds_pose`, is not lost), or a contact
+    when ``stop_on_collision`` (``collision``). Called once per step; None to go on."""
 
     def __init__(self, lost_steps: int, stop_on_collision: bool = False) -> None:
         self.lost_steps = lost_steps
@@ -211,7 +212,8 @@ class StopRule:
     def __call__(self, obs: Observation, out: NavOutput) -> str | None:
         if out.done:
             return "completed"
-        self._lost = self._lost + 1 if out.error.n_matched == 0 else 0
+        lost = out.error.n_matched == 0 and not out.holds_pose
+        self._lost = self._lost + 1 if lost else 0
         if self._lost >= self.lost_steps:
             return "features_lost"
         if self.stop_on_collision and obs.contact is not None and obs.contact.collision:
