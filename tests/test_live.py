@@ -131,9 +131,11 @@ def test_cli_replay_live(database, tmp_path):
     from click.testing import CliRunner
 
     from vortexnav.cli.main import cli
+    from vortexnav.resources import shipped
 
     out = tmp_path / "r.mcap"
-    args = ["replay", "--db", str(database.path), "--scenario", "datasets/scenarios/A.toml"]
+    scenario = str(shipped("datasets/scenarios/A.toml"))
+    args = ["replay", "--db", str(database.path), "--scenario", scenario]
     args += ["--out", str(out), "--max-time", "0.5", "--live", "--port", "0"]
     r = CliRunner().invoke(cli, args)
     assert r.exit_code == 0, r.output

@@ -238,13 +238,14 @@ def test_teach_records_drifting_odometry(tmp_path):
     true pose is on /ground_truth/pose (and only then); the spec is in the metadata."""
     from vortexnav.io.reader import Recording
     from vortexnav.pipeline.teach import teach
+    from vortexnav.resources import shipped
 
     runs = {}
     for name, drift in (("clean", None), ("drift", OdometryDrift(scale_pct=1.0))):
         frames: list = []
         out = tmp_path / f"{name}.mcap"
         teach(
-            "datasets/worlds/paper.toml", out, vision="analytic", log_level="light",
+            shipped("datasets/worlds/paper.toml"), out, vision="analytic", log_level="light",
             frames=frames, odom_drift=drift, progress=False,
         )  # fmt: skip
         poses = np.array([f.pose for f in frames])
