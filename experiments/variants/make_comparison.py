@@ -123,6 +123,14 @@ def _obstacles(text: str) -> str:
     return json.dumps(tomllib.loads(text).get("obstacles", []), sort_keys=True)
 
 
+def _scenario_world(task: dict) -> Path:
+    """The world file a stored task's scenario names (relative to the scenario's file)."""
+    import tomllib
+
+    world = Path(tomllib.loads(task["scenario_text"]).get("world", ""))
+    return world if world.is_absolute() else Path(task["scenario_file"]).parent / world
+
+
 def finished_runs(sweep: Path) -> tuple[pd.DataFrame, list[dict]]:
     """The rows of a sweep folder's finished runs (``runs/*/metrics.json``: a study still
     running, or stopped, gives the runs it finished; results.csv is only written at the end)
@@ -187,6 +195,7 @@ def load_study(dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
         if len(same.drop_duplicates()) > 1:
             raise SystemExit(f"run {tuple(g.iloc[0][key])}: two folders give different metrics")
     taught = [Path(db).parent / "world.toml" for db in world_of]  # a draw's world file
+    taught += [_scenario_world(t) for t in tasks[:1]]  # else the world the scenarios name
     checked = {
         "rows": {shown_path(d): int((rows.sweep_dir == str(d)).sum()) for d in dirs},
         "duplicates": int(rows.duplicated(key).sum()),
@@ -282,15 +291,15 @@ def main(args: list[str]) -> None:
         fig.tight_layout()
         fig.savefig(HERE / name / "success.png", dpi=110)
         plt.close(fig)
+        study_path = path_xy  # the study's own world (a drawn one has the taught path of its own)
+        if checked["world_file"] is not None:
+            study_path = load_world(checked["world_file"]).path.points
         if rows["scenario"].nunique() > 4:  # random layouts: check them, and count per kind
-            lay = layouts(rows, path_xy, half_width)
+            lay = layouts(rows, study_path, half_width)
             checks[name] = (len(lay), int(lay.blocks.sum()), int(lay.passable.sum()))
             kinds[name] = by_kind(rows)
         fails = failure_locations(results)
         fig, ax = plt.subplots(figsize=(7, 5))
-        study_path = path_xy  # the study's own world (a drawn one has the taught path of its own)
-        if checked["world_file"] is not None:
-            study_path = load_world(checked["world_file"]).path.points
         plot_failures(ax, study_path, fails, list(table["method"]), name)
         fig.tight_layout()
         fig.savefig(HERE / name / "failures.png", dpi=110)
