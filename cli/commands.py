@@ -43,9 +43,22 @@ COPY = "Copy"
     type=click.Path(dir_okay=False),
     help="Claims table to check runs against (default: datasets/claims/section5.toml).",
 )
+@option(
+    IO,
+    "--truth",
+    default=None,
+    type=click.Path(dir_okay=False, exists=True),
+    help="The database's teach recording: when its odometry drifted (it has "
+    "/ground_truth/pose), measure Delta against the key images' true poses.",
+)
 @option(IO, "--force", is_flag=True, help="Replace an existing non-empty --out.")
 def evaluate(
-    recordings: tuple[str, ...], db: str, out: str, claims: str | None, force: bool
+    recordings: tuple[str, ...],
+    db: str,
+    out: str,
+    claims: str | None,
+    truth: str | None,
+    force: bool,
 ) -> None:
     """Metrics (e, Delta, collisions, ...), paper-style figures and a report from replays.
 
@@ -57,7 +70,10 @@ def evaluate(
     from vortexnav.io.atomic import check_output_path
 
     check_output_path(out, force, directory=True, inputs=[*recordings, db])
-    r = run(list(recordings), db, out, force=force, claims=claims, progress=progress_mode())
+    r = run(
+        list(recordings), db, out, force=force, claims=claims, progress=progress_mode(),
+        truth=truth,
+    )  # fmt: skip
     click.echo(r.to_pandas().to_string(index=False))
     if r.claims:
         held = sum(1 for c in r.claims if c.held is True)

@@ -271,3 +271,37 @@ def test_teach_records_drifting_odometry(tmp_path):
     length = np.hypot(*np.diff(clean[:, :2], axis=0).T).sum()
     drift_length = np.hypot(*np.diff(drift[:, :2], axis=0).T).sum()
     assert drift_length / length - 1 == pytest.approx(0.01, abs=1e-6)
+
+
+def test_evaluate_measures_a_drifted_teach_against_its_true_key_poses(tmp_path):
+    """``vortexnav evaluate --truth TEACH``: Delta of a replay against the key images' true
+    poses (the teach's /ground_truth/pose), as ``run_metrics(truth=)`` gives it, and not the
+    drifted ones of the database; without ``--truth`` the database's key poses."""
+    from click.testing import CliRunner
+
+    from vortexnav.cli.main import cli
+    from vortexnav.evaluate import run_metrics
+    from vortexnav.pipeline.build_db import build_database
+    from vortexnav.pipeline.replay import ReplayOptions, replay
+    from vortexnav.pipeline.teach import teach
+    from vortexnav.resources import shipped
+
+    teach_mcap = tmp_path / "teach.mcap"
+    teach(
+        shipped("datasets/worlds/paper.toml"), teach_mcap, vision="analytic",
+        odom_drift=OdometryDrift(scale_pct=3.0, yaw_deg_per_m=1.0), progress=False,
+    )  # fmt: skip
+    db = build_database(teach_mcap, tmp_path / "db")
+    run = tmp_path / "A.mcap"
+    opts = ReplayOptions(vision="analytic", max_time_s=3.0)
+    replay(db, shipped("datasets/scenarios/A.toml"), run, options=opts, progress=False)
+    delta = {}
+    for name, extra in (("db", []), ("truth", ["--truth", str(teach_mcap)])):
+        out = tmp_path / f"report-{name}"
+        args = ["evaluate", str(run), "--db", str(db.path), "--out", str(out), *extra]
+        r = CliRunner().invoke(cli, args)
+        assert r.exit_code == 0, r.output
+        delta[name] = json.loads((out / "metrics.json").read_text())["runs"]["A"]["delta_cm"]
+    assert delta["truth"] == pytest.approx(run_metrics(run, db, truth=teach_mcap).delta_cm)
+    assert delta["db"] == pytest.approx(run_metrics(run, db).delta_cm)
+    assert abs(delta["truth"] - delta["db"]) > 10.0

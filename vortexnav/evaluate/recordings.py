@@ -388,12 +388,16 @@ def evaluate(
     force: bool = False,
     claims: str | Path | None = None,
     progress=None,
+    truth: str | Path | None = None,
 ) -> EvaluationResult:
     """Evaluate replay recordings against database ``db_path`` into the folder ``out``:
     ``<run>/metrics.json``, ``metrics.json``, ``metrics.csv``, figures (PNG + SVG), report.md,
     and ``claims.json``/``claims.csv``: every run named after a paper scenario checked against
     the Section V claims table ``claims`` (default: the shipped ``datasets/claims/section5.toml``).
     ``progress``: see :mod:`vortexnav.progress` (recordings read, then the figures).
+    ``truth``: the database's teach recording; when it has true poses (a teach whose odometry
+    drifts, :func:`true_key_poses`) the metrics (Δ, the key-image measures) are measured
+    against the key images' true poses; the figures draw the database's key poses.
     """
     from vortexnav.io.writer import atomic_output_dir
     from vortexnav.progress import Progress
@@ -403,7 +407,7 @@ def evaluate(
     db = load_database(db_path)
     bar = Progress(len(recordings) + 1, "evaluate", "steps", progress)
     runs = _load_runs(recordings, db, bar)
-    metrics = {name: metrics_of(run, db) for name, run in runs.items()}
+    metrics = {name: metrics_of(run, db, truth) for name, run in runs.items()}
     claims_path = Path(claims) if claims is not None else default_claims_path()
     table = load_claims(claims_path) if claims_path is not None else None
     h_threshold = table.settings["h_threshold"] if table else 0.01
