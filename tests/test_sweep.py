@@ -53,6 +53,35 @@ def test_plan_grid_and_random_obstacles(tmp_path):
     assert sum("[[obstacles]]" in r.scenario_text for r in runs) == len(runs)
 
 
+def test_random_layouts_have_the_same_identity_wherever_their_files_are(tmp_path):
+    """A sweep of random layouts planned from two copies of its spec and world in different
+    folders: the same run ids, and a run stored by one is the other's (its scenario text
+    names the world by an absolute path: the world's content stands for it); a world of
+    other content gives other ids."""
+    from dataclasses import asdict
+
+    from vortexnav.sweep.cache import _same_task
+
+    def copy(name, world_text):
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "world.toml").write_text(world_text)
+        f = folder / "layouts.toml"
+        f.write_text(
+            'world = "world.toml"\nscenarios = []\nseeds = [0]\n'
+            "[random_obstacles]\ncount = 3\nboxes = 2\n"
+        )
+        return plan(load_sweep(f), folder / "out")[1]
+
+    text = WORLD.read_text()
+    a, b = copy("here", text), copy("there", text)
+    assert str(tmp_path / "here") in a[0].scenario_text
+    assert [r.run_id for r in a] == [r.run_id for r in b]
+    assert [_same_task(asdict(x), y) for x, y in zip(a, b, strict=True)] == [""] * 3
+    other = copy("other", world_text_with_seed(text, 99))
+    assert not {r.run_id for r in other} & {r.run_id for r in a}
+
+
 def test_world_seed_rewrite():
     text = WORLD.read_text()
     new = world_text_with_seed(text, 42)

@@ -10,7 +10,7 @@ from typing import Any
 
 from vortexnav.errors import VortexnavError
 from vortexnav.io.reader import file_sha256
-from vortexnav.sweep.plan import _PATH_FIELDS, RunTask
+from vortexnav.sweep.plan import _PATH_FIELDS, RunTask, portable_scenario_text
 
 
 def _same_task(stored: Any, task: RunTask) -> str:
@@ -26,6 +26,8 @@ def _same_task(stored: Any, task: RunTask) -> str:
         a, b = stored.get(key, defaults.get(key)), new.get(key)
         if key in ("params", "noise") and isinstance(a, list):
             a = tuple(tuple(x) if isinstance(x, list) else x for x in a)
+        if key == "scenario_text" and isinstance(a, str) and isinstance(b, str):
+            a, b = portable_scenario_text(a), portable_scenario_text(b)  # where files are aside
         if a != b:
             return f"stored task differs in {key}"
     return ""

@@ -68,6 +68,16 @@ class RunTask:
 _PATH_FIELDS = ("scenario_file", "db_dir", "run_dir", "truth_file")
 
 
+#: a scenario's top-level ``world`` line naming an absolute path (POSIX or a drive letter)
+_ABSOLUTE_WORLD = re.compile(r'(?m)^world\s*=\s*"(?:/|[A-Za-z]:[/\\\\])[^"\n]*"[ \t]*$')
+
+
+def portable_scenario_text(text: str) -> str:
+    """``text`` with an absolute world path replaced by ``<absolute>``: what a run's identity
+    and the reuse of a stored run compare (the world's content is compared apart)."""
+    return _ABSOLUTE_WORLD.sub('world = "<absolute>"', text)
+
+
 def run_identity(
     *,
     scenario_text: str,
@@ -93,12 +103,14 @@ def run_identity(
     the log level (when light: the recording differs), the noise levels (when any; the
     odometry's ``odom_*`` not for the paper's primary task, which reads no odometry), the
     database content (its checksum, or for a taught one the world it is taught in and its
-    front-end) and the package version."""
+    front-end) and the package version. An absolute world path in the scenario text (the
+    random layouts name the sweep's world so) is left out, the world's content standing for
+    it: a study's identities do not depend on where its files are."""
     from vortexnav import __version__
 
     identity = {
         "version": __version__,
-        "scenario": scenario_text,
+        "scenario": portable_scenario_text(scenario_text),
         "world": world_text,
         "database": database,
         "params": params,
