@@ -18,8 +18,9 @@ taught in), else the script stops and names the difference. A run present in two
 (same method, layout and draw) is taken once, and its metrics must agree.
 
 Each study's rows are written to reports/variants/<name>/results.csv, with ``success.png``
-(success per method, 95 % Wilson intervals) and ``failures.png`` (a top view: where each failed
-run lost its way, i.e. its pose when it reached its last key image, and where it ended).
+(success per method, 95 % Wilson intervals), ``deltas.png`` (per method, the share of its runs
+that completed within a Δ) and ``failures.png`` (a top view: where each failed run lost its
+way, i.e. its pose when it reached its last key image, and where it ended).
 ``--out DIR`` (first) writes them to DIR instead (a trial).
 
 The tables name each study's folders relative to the repository root (by their name when they
@@ -56,6 +57,35 @@ def plot_success(ax, table: pd.DataFrame, title: str) -> None:
     ax.set_xlabel("success (completed, no collision) [%], 95 % Wilson interval")
     ax.set_title(title)
     ax.grid(axis="x", alpha=0.3)
+
+
+def plot_deltas(ax, rows: pd.DataFrame, title: str) -> None:
+    """Per method, the share of its completed runs that end within a Delta (an empirical
+    distribution, Delta on a log axis), with the 50 cm mark and the 2 m of a success."""
+    import numpy as np
+
+    done = rows[rows["completed"].astype(str).str.lower().eq("true")]
+    for method, g in done.groupby("method", sort=False):
+        d = np.sort(pd.to_numeric(g["delta_cm"], errors="coerce").dropna().to_numpy())
+        if d.size:
+            share = 100 * np.arange(1, d.size + 1) / (rows["method"] == method).sum()
+            ax.step(np.maximum(d, 1.0), share, where="post", label=f"{method} ({d.size} completed)")
+    for x, what in ((50, "50 cm"), (HOME_CM, "success: 2 m")):
+        ax.axvline(x, color="grey", ls=":", lw=1)
+        ax.text(x, 2, f" {what}", color="grey", fontsize=7, rotation=90, va="bottom")
+    ax.set_xscale("log")
+    ax.set_ylim(0, 102)
+    ax.set_xlabel("Δ: final distance to the last key pose [cm] (log)")
+    ax.set_ylabel("completed within Δ [% of runs]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+
+
+def _save(fig, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def failure_locations(results: pd.DataFrame) -> pd.DataFrame:
@@ -288,9 +318,10 @@ def main(args: list[str]) -> None:
         studies[name] = table
         fig, ax = plt.subplots(figsize=(6, 0.6 * len(table) + 1.2))
         plot_success(ax, table, name)
-        fig.tight_layout()
-        fig.savefig(HERE / name / "success.png", dpi=110)
-        plt.close(fig)
+        _save(fig, HERE / name / "success.png")
+        fig, ax = plt.subplots(figsize=(6, 4))
+        plot_deltas(ax, rows, name)
+        _save(fig, HERE / name / "deltas.png")
         study_path = path_xy  # the study's own world (a drawn one has the taught path of its own)
         if checked["world_file"] is not None:
             study_path = load_world(checked["world_file"]).path.points
@@ -301,9 +332,7 @@ def main(args: list[str]) -> None:
         fails = failure_locations(results)
         fig, ax = plt.subplots(figsize=(7, 5))
         plot_failures(ax, study_path, fails, list(table["method"]), name)
-        fig.tight_layout()
-        fig.savefig(HERE / name / "failures.png", dpi=110)
-        plt.close(fig)
+        _save(fig, HERE / name / "failures.png")
         shown = results
         if len(results) > EVERY_RUN_UP_TO:
             s = summarize_success(results, HOME_CM)
