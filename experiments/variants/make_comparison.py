@@ -37,6 +37,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import numpy as np
 import pandas as pd
 
 from experiments import ROOT
@@ -62,8 +63,6 @@ def plot_success(ax, table: pd.DataFrame, title: str) -> None:
 def plot_deltas(ax, rows: pd.DataFrame, title: str) -> None:
     """Per method, the share of its completed runs that end within a Delta (an empirical
     distribution, Delta on a log axis), with the 50 cm mark and the 2 m of a success."""
-    import numpy as np
-
     done = rows[rows["completed"].astype(str).str.lower().eq("true")]
     for method, g in done.groupby("method", sort=False):
         d = np.sort(pd.to_numeric(g["delta_cm"], errors="coerce").dropna().to_numpy())
@@ -188,9 +187,10 @@ def load_study(dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
     from vortexnav.database.store import load_database
     from vortexnav.evaluate.variants import methods_of
 
-    frames, world_of = [], {}
+    frames, world_of, named = [], {}, []
     for d in dirs:
         df, tasks = finished_runs(d)
+        named.append(_scenario_world(tasks[0]))
         texts, configs = [], []
         for task in tasks:
             db = task["db_dir"]
@@ -225,7 +225,7 @@ def load_study(dirs: list[Path]) -> tuple[pd.DataFrame, dict]:
         if len(same.drop_duplicates()) > 1:
             raise SystemExit(f"run {tuple(g.iloc[0][key])}: two folders give different metrics")
     taught = [Path(db).parent / "world.toml" for db in world_of]  # a draw's world file
-    taught += [_scenario_world(t) for t in tasks[:1]]  # else the world the scenarios name
+    taught += named  # else the world the scenarios name
     checked = {
         "rows": {shown_path(d): int((rows.sweep_dir == str(d)).sum()) for d in dirs},
         "duplicates": int(rows.duplicated(key).sum()),

@@ -8,7 +8,8 @@ command and logs the step. The desired key image switches when e < tau and e sta
 until the last one is reached.
 
 Stop reasons (``stop_reason`` in the metadata): ``completed`` (last key image reached),
-``features_lost`` (no feature matched for longer than ``lost_timeout_s``), ``time_limit``, and
+``features_lost`` (no feature matched for longer than ``lost_timeout_s``, while the primary task
+holds no pose of its own: :class:`StopRule`), ``time_limit``, and
 ``collision`` only when ``stop_on_collision`` is set (a collision is otherwise just logged), and
 ``blocked`` with the opt-in safety stop (:mod:`vortexnav.nav.safety`) when v_hat has stayed 0 for
 its ``blocked_s``.
@@ -65,7 +66,8 @@ class ReplayOptions:
         seed: seeds the run's one random generator (pixel noise, when asked).
         pixel_noise_px: std of Gaussian noise added to feature pixel coordinates (0: ideal).
         max_time_s: time limit; None -> 2 x the teach duration + 10 s.
-        lost_timeout_s: stop when no feature has matched for this long.
+        lost_timeout_s: stop when no feature has matched for this long (and the primary
+            task held no pose of its own: :class:`StopRule`).
         stop_on_collision: stop at the first contact.
         switch_rule: how the key-image switch is decided, a name of
             :data:`vortexnav.nav.switching.SWITCH_RULES`: "raw" (the paper's rule, the default)
