@@ -69,7 +69,7 @@ _PATH_FIELDS = ("scenario_file", "db_dir", "run_dir", "truth_file")
 
 
 #: a scenario's top-level ``world`` line naming an absolute path (POSIX or a drive letter)
-_ABSOLUTE_WORLD = re.compile(r'(?m)^world\s*=\s*"(?:/|[A-Za-z]:[/\\\\])[^"\n]*"[ \t]*$')
+_ABSOLUTE_WORLD = re.compile(r'(?m)^world\s*=\s*"(?:/|[A-Za-z]:[/\\])[^"\n]*"[ \t]*$')
 
 
 def portable_scenario_text(text: str) -> str:
