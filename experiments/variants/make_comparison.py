@@ -160,14 +160,37 @@ def _scenario_world(task: dict) -> Path:
     return world if world.is_absolute() else Path(task["scenario_file"]).parent / world
 
 
+def _listed_runs(sweep: Path, stored: list[Path]) -> list[Path]:
+    """The runs of ``stored`` (``runs/*/metrics.json``) to read: a folder swept again keeps
+    the runs of its earlier sweeps (another revision, another spec), which its results.csv
+    does not list; those older than the results.csv are left out (and said). A run newer than
+    it means a sweep is running (it writes results.csv at its end): then every finished run
+    is read."""
+    csv = sweep / "results.csv"
+    if not csv.is_file():
+        return stored
+    listed = set(pd.read_csv(csv, usecols=["run_id"])["run_id"].astype(str))
+    others = [f for f in stored if f.parent.name not in listed]
+    if not others:
+        return stored
+    if max(f.stat().st_mtime for f in others) > csv.stat().st_mtime:
+        print(f"{sweep}: runs newer than its results.csv (a sweep running?): every finished "
+              f"run read ({len(stored)})", file=sys.stderr)  # fmt: skip
+        return stored
+    print(f"{sweep}: {len(others)} finished runs of an earlier sweep (not in its results.csv) "
+          f"left out", file=sys.stderr)  # fmt: skip
+    return [f for f in stored if f.parent.name in listed]
+
+
 def finished_runs(sweep: Path) -> tuple[pd.DataFrame, list[dict]]:
     """The rows of a sweep folder's finished runs (``runs/*/metrics.json``: a study still
-    running, or stopped, gives the runs it finished; results.csv is only written at the end)
-    and their tasks, in run id order; the columns of the sweep's results.csv."""
+    running, or stopped, gives the runs it finished; results.csv is only written at the end,
+    and when it is there only the runs it lists are read: :func:`_listed_runs`) and their
+    tasks, in run id order; the columns of the sweep's results.csv."""
     from vortexnav.sweep.run import result_columns
 
     rows, tasks = [], []
-    for f in sorted((sweep / "runs").glob("*/metrics.json")):
+    for f in _listed_runs(sweep, sorted((sweep / "runs").glob("*/metrics.json"))):
         stored = json.loads(f.read_text())
         t = stored["task"]
         row = {k: t[k] for k in ("run_id", "feature_seed", "seed", "avoidance", "switch_rule")}
