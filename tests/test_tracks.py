@@ -451,6 +451,27 @@ def test_landmarks_against_the_scene(orb_db, small_teach) -> None:
     assert errs["ground_median_m"] < 1.0 and errs["relative_median"] < 0.12
 
 
+def _check_logged_poses(df) -> None:
+    """The poses an image database's lateral run logs: the one it steered by (``lateral_*``:
+    zeros exactly where there is none) and the step's resection (``resected_*``: there when
+    the resection was taken, gated or too far; absent when it gave no pose), both near the
+    simulator's pose on most steps."""
+    from vortexnav.nav.primary import LATERAL_REASONS
+
+    pose = df[["lateral_x", "lateral_y", "lateral_theta"]].to_numpy()
+    assert ((pose == 0).all(axis=1) == ~df.lateral_valid).all()
+    code = {r: LATERAL_REASONS.index(r) for r in ("", "jump", "gated")}
+    has_pose = df.lateral_reason.isin(list(code.values()))
+    assert (df.resected_valid == has_pose).all()
+    res = df[["resected_x", "resected_y", "resected_theta"]].to_numpy()
+    assert (res[~df.resected_valid.to_numpy()] == 0).all()
+    truth = df[["x", "y"]].to_numpy()
+    for xy, valid in ((pose[:, :2], df.lateral_valid), (res[:, :2], df.resected_valid)):
+        err = np.hypot(*(xy - truth)[valid.to_numpy()].T)
+        assert len(err) and np.median(err) < 0.3
+    assert (np.abs(df[["lateral_theta", "resected_theta"]].to_numpy()) <= math.pi).all()
+
+
 def test_lateral_on_an_image_database_closed_loop(orb_db, small_teach, tmp_path) -> None:
     """A short closed-loop replay with --primary lateral on the ORB database: it runs, logs
     the new fields beside the existing ones, its valid poses are near the simulator's (the
@@ -469,6 +490,7 @@ def test_lateral_on_an_image_database_closed_loop(orb_db, small_teach, tmp_path)
     assert {"lateral_odometry_m"} <= set(df.columns)
     carried = df.lateral_odometry_m > 0  # a pose carried by odometry since the last resection
     assert (((df.lateral_reason == 0) | carried) == df.lateral_valid).all()
+    _check_logged_poses(df)
     assert (df.lateral_inliers <= df.lateral_n).all() and df.lateral_valid.mean() >= 0.5
     bad = df[~df.lateral_valid]
     assert (bad.lateral_sigma == 0).all() and (bad.lateral_dtheta == 0).all()

@@ -25,6 +25,7 @@ choices are its names and summaries in :data:`vortexnav.nav.choices.PRIMARY_TASK
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -152,7 +153,12 @@ class LateralTask:
     ``lateral_reason`` (the index of the resection's reason in ``LATERAL_REASONS``: 0 for an
     accepted resection, else :class:`vortexnav.core.lateral.RobustResection`'s reason,
     ``jump``, ``no_matches`` or ``gated``, the pose then carried when ``lateral_valid``) and
-    ``lateral_odometry_m`` (the distance carried since the last accepted resection [m]).
+    ``lateral_odometry_m`` (the distance carried since the last accepted resection [m]),
+    ``lateral_x``, ``lateral_y``, ``lateral_theta`` (the pose the step steered by, resected
+    and filtered or carried, in the frame of the database's key poses; zeros when
+    ``lateral_valid`` is false) and ``resected_x``, ``resected_y``, ``resected_theta``,
+    ``resected_valid`` (the step's robust resection before the jump test, the gate and the
+    filter: what the image alone says; zeros and False when it gave no pose).
     """
 
     name: ClassVar[str] = "lateral"
@@ -196,6 +202,7 @@ class LateralTask:
         self._odometry: np.ndarray | None = None
         self._odometry_m = 0.0
         self._gated = 0  # consecutive resections refused as too far from the carried pose
+        self._resected: tuple | None = None  # (t_ns, key index, valid resection or None)
 
     def observe(self, obs: Observation, index: int, matches: Matches, match=None) -> None:
         """The step's matches with key image ``index`` and ``match(k) -> Matches`` with key
@@ -287,6 +294,7 @@ class LateralTask:
         res = robust_resect(
             pts, X, obs.phi, start, self.delta, threshold=self.threshold, seed=RANSAC_SEED
         )
+        self._resected = (obs.t_ns, index, res.pose if res.valid else None)
         n_in = int(res.inliers.sum())
         reason = res.reason if not res.valid else ""
         if res.valid and np.hypot(*(res.pose[:2] - key_pose[:2])) > MAX_JUMP_M:
@@ -440,13 +448,26 @@ class LateralTask:
             "lateral_n": n,
         }
         if self.tracks is not None:  # image databases only: the ideal runs' fields unchanged
-            _, _, n_in, reason = self._estimate(obs, index)
+            pose, _, n_in, reason = self._estimate(obs, index)
             extra.update(
                 lateral_inliers=n_in,
                 lateral_reason=LATERAL_REASONS.index(reason),
                 lateral_odometry_m=self._odometry_m if valid else 0.0,
             )
+            extra.update(_pose_fields("lateral", pose))
+            step = (obs.t_ns, index)
+            resected = self._resected[2] if self._resected and self._resected[:2] == step else None
+            extra.update(_pose_fields("resected", resected), resected_valid=resected is not None)
         return cmd, extra
+
+
+def _pose_fields(prefix: str, pose: np.ndarray | None) -> dict[str, float]:
+    """``{prefix}_x``, ``_y``, ``_theta`` of a pose (3,) [m, rad], its heading wrapped; zeros
+    for None (/control carries no NaN: a flag says whether there is one)."""
+    if pose is None:
+        return {f"{prefix}_x": 0.0, f"{prefix}_y": 0.0, f"{prefix}_theta": 0.0}
+    th = math.atan2(math.sin(pose[2]), math.cos(pose[2]))  # in (-pi, pi], as /control's theta
+    return {f"{prefix}_x": float(pose[0]), f"{prefix}_y": float(pose[1]), f"{prefix}_theta": th}
 
 
 #: every primary task by name; "paper" first (the default)
