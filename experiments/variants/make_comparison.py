@@ -184,9 +184,9 @@ def _listed_runs(sweep: Path, stored: list[Path]) -> list[Path]:
 
 def finished_runs(sweep: Path) -> tuple[pd.DataFrame, list[dict]]:
     """The rows of a sweep folder's finished runs (``runs/*/metrics.json``: a study still
-    running, or stopped, gives the runs it finished; results.csv is only written at the end,
-    and when it is there only the runs it lists are read: :func:`_listed_runs`) and their
-    tasks, in run id order; the columns of the sweep's results.csv."""
+    running, or stopped, gives the runs it finished; results.csv is only written at the end;
+    a folder swept more than once: :func:`_listed_runs`) and their tasks, in run id order; the
+    columns of the sweep's results.csv."""
     from vortexnav.sweep.run import result_columns
 
     rows, tasks = [], []
