@@ -460,8 +460,7 @@ def _check_logged_poses(df) -> None:
 
     pose = df[["lateral_x", "lateral_y", "lateral_theta"]].to_numpy()
     assert ((pose == 0).all(axis=1) == ~df.lateral_valid).all()
-    code = {r: LATERAL_REASONS.index(r) for r in ("", "jump", "gated")}
-    has_pose = df.lateral_reason.isin(list(code.values()))
+    has_pose = df.lateral_reason.isin([LATERAL_REASONS.index(r) for r in ("", "jump", "gated")])
     assert (df.resected_valid == has_pose).all()
     res = df[["resected_x", "resected_y", "resected_theta"]].to_numpy()
     assert (res[~df.resected_valid.to_numpy()] == 0).all()
@@ -563,7 +562,7 @@ def test_lateral_pose_is_carried_by_odometry_between_resections(orb_db, monkeypa
     v, omega, dt = 2.0, 0.4, 1 / 30
     for _ in range(30):  # 1 s: 2 m along an arc of radius 5 m
         nav.applied(v, dt, omega=omega)
-    (sigma, dth, valid, _), (pose, _, _, reason) = step(1)
+    (sigma, dth, valid, _), (pose, _, _, reason, _) = step(1)
     th = key[2] + omega * 1.0
     turn = [np.sin(th) - np.sin(key[2]), np.cos(key[2]) - np.cos(th), omega * 1.0]
     arc = key + np.array([v / omega, v / omega, 1.0]) * turn
@@ -745,7 +744,7 @@ def test_lateral_resection_far_from_the_carried_pose_is_gated(orb_db, monkeypatc
         answers.append(np.asarray(answer, dtype=float))
         obs = SimpleNamespace(t_ns=t_ns, phi=0.0)
         task.observe(obs, 3, matches)
-        pose, _, _, reason = task._estimate(obs, 3)
+        pose, _, _, reason, _ = task._estimate(obs, 3)
         return pose, reason
 
     pose, reason = step(0, key)  # the first resection: taken as it is

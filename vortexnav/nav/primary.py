@@ -202,7 +202,6 @@ class LateralTask:
         self._odometry: np.ndarray | None = None
         self._odometry_m = 0.0
         self._gated = 0  # consecutive resections refused as too far from the carried pose
-        self._resected: tuple | None = None  # (t_ns, key index, valid resection or None)
 
     def observe(self, obs: Observation, index: int, matches: Matches, match=None) -> None:
         """The step's matches with key image ``index`` and ``match(k) -> Matches`` with key
@@ -254,13 +253,14 @@ class LateralTask:
         return self._estimate(obs, index)[:2]
 
     def _estimate(self, obs: Observation, index: int) -> tuple:
-        """(pose or None, points, inliers, reason) of the step, computed once."""
+        """(pose or None, points, inliers, reason, the step's valid resection or None) of the
+        step, computed once."""
         if self._cache is not None and self._cache[:2] == (obs.t_ns, index):
             return self._cache[2:]
         if self.tracks is not None:
             out = self._track_pose(obs, index)
         else:
-            out = (*self._ideal_pose(obs, index), None, None)
+            out = (*self._ideal_pose(obs, index), None, None, None)
         self._last = out[0]
         self._cache = (obs.t_ns, index, *out)
         if self.tracks is not None and out[3] == "":
@@ -282,9 +282,10 @@ class LateralTask:
         self._odometry_m += abs(v) * dt
 
     def _track_pose(self, obs: Observation, index: int) -> tuple:
-        """(pose or None, points, inliers, reason) from the tracks of the step's matches."""
+        """(pose or None, points, inliers, reason, the robust resection's pose or None) from
+        the tracks of the step's matches."""
         if not self._matches or self._matches[:2] != (obs.t_ns, index):
-            return None, 0, 0, "no_matches"
+            return None, 0, 0, "no_matches", None
         ids, X = self._tracked(index)
         pts = self.tracks.landmarks(ids)[:, :2]
         key_pose = np.asarray(self.keys[index].pose, dtype=float)
@@ -294,24 +295,24 @@ class LateralTask:
         res = robust_resect(
             pts, X, obs.phi, start, self.delta, threshold=self.threshold, seed=RANSAC_SEED
         )
-        self._resected = (obs.t_ns, index, res.pose if res.valid else None)
+        raw = res.pose if res.valid else None
         n_in = int(res.inliers.sum())
         reason = res.reason if not res.valid else ""
         if res.valid and np.hypot(*(res.pose[:2] - key_pose[:2])) > MAX_JUMP_M:
             reason = "jump"
         carried = self._carried(key_pose)
         if reason:
-            return carried, len(X), n_in, reason
+            return carried, len(X), n_in, reason, raw
         if carried is None:
             self._gated = 0
-            return res.pose, len(X), n_in, ""
+            return res.pose, len(X), n_in, "", raw
         d = res.pose - carried
         d[2] = np.arctan2(np.sin(d[2]), np.cos(d[2]))
         if np.hypot(d[0], d[1]) > GATE_M and self._gated + 1 < GATE_STEPS:
             self._gated += 1
-            return carried, len(X), n_in, "gated"
+            return carried, len(X), n_in, "gated", raw
         self._gated = 0
-        return carried + FIX_GAIN * d, len(X), n_in, ""
+        return carried + FIX_GAIN * d, len(X), n_in, "", raw
 
     def _carried(self, key_pose: np.ndarray) -> np.ndarray | None:
         """The pose carried by odometry from the last resection (None: none yet, driven more
@@ -448,15 +449,13 @@ class LateralTask:
             "lateral_n": n,
         }
         if self.tracks is not None:  # image databases only: the ideal runs' fields unchanged
-            pose, _, n_in, reason = self._estimate(obs, index)
+            pose, _, n_in, reason, resected = self._estimate(obs, index)
             extra.update(
                 lateral_inliers=n_in,
                 lateral_reason=LATERAL_REASONS.index(reason),
                 lateral_odometry_m=self._odometry_m if valid else 0.0,
             )
             extra.update(_pose_fields("lateral", pose))
-            step = (obs.t_ns, index)
-            resected = self._resected[2] if self._resected and self._resected[:2] == step else None
             extra.update(_pose_fields("resected", resected), resected_valid=resected is not None)
         return cmd, extra
 
