@@ -140,3 +140,62 @@ def test_distance_band_equals_the_exact_distances_compared():
         e = np.column_stack((x, y)) + normal * off[:, None] * rng.choice([-1, 1], 400)[:, None]
         de = path.distance_to(e)
         np.testing.assert_array_equal(path.within(e, lo, hi), (de >= lo) & (de <= hi))
+
+
+def _linearise_reference(P, X, phi, q, delta):
+    """The resection's residuals and Jacobian written with whole-array numpy operations."""
+    import math
+
+    yaw = q[2] + phi
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    ct, st = math.cos(q[2]), math.sin(q[2])
+    d = P - (q[:2] + delta * np.array([ct, st]))
+    xc = d[:, 0] * sy - d[:, 1] * cy
+    zc = d[:, 0] * cy + d[:, 1] * sy
+    if (zc <= 1e-6).any():
+        return None
+    dd = -delta * np.array([-st, ct])
+    dxc_th = dd[0] * sy - dd[1] * cy + zc
+    dzc_th = dd[0] * cy + dd[1] * sy - xc
+    z2 = zc * zc
+    J = np.column_stack(
+        [(-sy * zc + xc * cy) / z2, (cy * zc + xc * sy) / z2, (dxc_th * zc - xc * dzc_th) / z2]
+    )
+    return xc / zc - X, J
+
+
+def test_resection_linearisation_equals_the_whole_array_reference():
+    """Both paths of the resection's linearisation (plain floats for a RANSAC sample, numpy
+    for more points) give the reference's bits, and refuse the same poses."""
+    from vortexnav.core.lateral import SCALAR_POINTS, _linearise
+
+    rng = np.random.default_rng(11)
+    refused = 0
+    for trial in range(400):
+        n = int(rng.integers(1, 3 * SCALAR_POINTS))
+        P = rng.uniform(-15, 15, (n, 2))
+        X = rng.normal(0, 0.5, n)
+        q = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi)])
+        phi, delta = float(rng.uniform(-1.5, 1.5)), float(rng.uniform(0.0, 0.5))
+        got, want = _linearise(P, X, phi, q, delta), _linearise_reference(P, X, phi, q, delta)
+        if want is None:
+            refused += 1
+            assert got is None, trial
+            continue
+        assert got[0].tobytes() == want[0].tobytes(), trial
+        assert got[1].tobytes() == want[1].tobytes(), trial
+    assert 0 < refused < 400  # both outcomes were exercised
+
+
+def test_resection_least_squares_equals_numpy_lstsq():
+    from vortexnav.core.lateral import _lstsq
+
+    rng = np.random.default_rng(12)
+    for trial in range(300):
+        m = int(rng.integers(1, 40))
+        J, b = rng.normal(size=(m, 3)), rng.normal(size=m)
+        if trial % 5 == 0:
+            J[:, 2] = J[:, 0]  # rank-deficient
+        rcond = np.finfo(np.float64).eps * max(m, 3)
+        want = np.linalg.lstsq(J, b, rcond=None)[0]
+        assert _lstsq(J, b, rcond).tobytes() == want.tobytes(), trial

@@ -46,6 +46,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numpy.linalg import _umath_linalg
 
 from vortexnav.core.activation import activation
 from vortexnav.core.visual import Command, LawParams, secondary_tasks_law, visual_row
@@ -132,9 +133,10 @@ def _gauss_newton(P, X, phi, q, delta, iterations) -> Resection | None:
     lin = _linearise(P, X, phi, q, delta)
     if lin is None:
         return None
+    rcond = np.finfo(np.float64).eps * max(len(P), 3)  # numpy.linalg.lstsq's default
     for _ in range(iterations):
         r, J = lin
-        step, *_ = np.linalg.lstsq(J, -r, rcond=None)
+        step = _lstsq(J, -r, rcond)
         for _halving in range(6):  # keep every point in front of the camera
             new = _linearise(P, X, phi, q + step, delta)
             if new is not None and float(new[0] @ new[0]) <= float(r @ r) + 1e-30:
@@ -149,27 +151,73 @@ def _gauss_newton(P, X, phi, q, delta, iterations) -> Resection | None:
     return Resection(q, float(np.sqrt(np.mean(r**2))), len(P))
 
 
+def _lstsq_failed(err, flag):
+    raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares")
+
+
+def _lstsq(J: np.ndarray, b: np.ndarray, rcond: float) -> np.ndarray:
+    """``numpy.linalg.lstsq(J, b, rcond)[0]`` for a (m, 3) float64 J and (m,) b: the same
+    LAPACK routine on the same arrays (so the same bits), without the wrapper's checks and
+    conversions, which cost more than the solve of a resection's small systems."""
+    with np.errstate(call=_lstsq_failed, invalid="call", over="ignore", divide="ignore",
+                     under="ignore"):  # fmt: skip
+        x = _umath_linalg.lstsq(J, b[:, None], rcond, signature="ddd->ddid")[0]
+    return x[:, 0]
+
+
 def _linearise(P, X, phi, q, delta):
     """(residuals X(q) - X (n,), their Jacobian (n, 3) with respect to (x, y, theta)), or None
-    when a point is not in front of the camera at q."""
+    when a point is not in front of the camera at q. A few points (a RANSAC sample) in plain
+    floats, more in numpy: the same operations in the same order, so the same bits."""
+    if len(P) <= SCALAR_POINTS:
+        return _linearise_few(P, X, phi, q, delta)
     yaw = q[2] + phi
     cy, sy = math.cos(yaw), math.sin(yaw)
     ct, st = math.cos(q[2]), math.sin(q[2])
-    d = P - (q[:2] + delta * np.array([ct, st]))
-    xc = d[:, 0] * sy - d[:, 1] * cy
-    zc = d[:, 0] * cy + d[:, 1] * sy
-    if (zc <= 1e-6).any():
+    d0 = P[:, 0] - (q[0] + delta * ct)  # the offset from the optical centre
+    d1 = P[:, 1] - (q[1] + delta * st)
+    xc = d0 * sy - d1 * cy
+    zc = d0 * cy + d1 * sy
+    if np.count_nonzero(zc <= 1e-6):
         return None
     # d(xc, zc)/d(x, y): the offset d changes by -I; d/dtheta: d changes by -delta (-st, ct),
     # and the yaw too (d xc/d yaw = zc, d zc/d yaw = -xc)
-    dd = -delta * np.array([-st, ct])
-    dxc_th = dd[0] * sy - dd[1] * cy + zc
-    dzc_th = dd[0] * cy + dd[1] * sy - xc
+    dd0, dd1 = -delta * -st, -delta * ct
+    dxc_th = dd0 * sy - dd1 * cy + zc
+    dzc_th = dd0 * cy + dd1 * sy - xc
     z2 = zc * zc
-    J = np.column_stack(
-        [(-sy * zc + xc * cy) / z2, (cy * zc + xc * sy) / z2, (dxc_th * zc - xc * dzc_th) / z2]
-    )
+    J = np.empty((len(P), 3))
+    np.divide(-sy * zc + xc * cy, z2, out=J[:, 0])
+    np.divide(cy * zc + xc * sy, z2, out=J[:, 1])
+    np.divide(dxc_th * zc - xc * dzc_th, z2, out=J[:, 2])
     return xc / zc - X, J
+
+
+SCALAR_POINTS = 8  # _linearise in plain floats up to this many points (numpy's per-call cost)
+
+
+def _linearise_few(P, X, phi, q, delta):
+    """:func:`_linearise` of a few points, element by element in plain floats."""
+    th = float(q[2])
+    yaw = th + phi
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    ct, st = math.cos(th), math.sin(th)
+    ox, oy = float(q[0]) + delta * ct, float(q[1]) + delta * st
+    dd0, dd1 = -delta * -st, -delta * ct
+    res, rows = [], []
+    for (px, py), x in zip(P.tolist(), X.tolist(), strict=True):
+        d0, d1 = px - ox, py - oy
+        xc = d0 * sy - d1 * cy
+        zc = d0 * cy + d1 * sy
+        if zc <= 1e-6:
+            return None
+        dxc_th = dd0 * sy - dd1 * cy + zc
+        dzc_th = dd0 * cy + dd1 * sy - xc
+        z2 = zc * zc
+        rows.append(((-sy * zc + xc * cy) / z2, (cy * zc + xc * sy) / z2,
+                     (dxc_th * zc - xc * dzc_th) / z2))  # fmt: skip
+        res.append(xc / zc - x)
+    return np.array(res), np.array(rows)
 
 
 class RobustResection(NamedTuple):
