@@ -199,3 +199,44 @@ def test_resection_least_squares_equals_numpy_lstsq():
         rcond = np.finfo(np.float64).eps * max(m, 3)
         want = np.linalg.lstsq(J, b, rcond=None)[0]
         assert _lstsq(J, b, rcond).tobytes() == want.tobytes(), trial
+
+
+def _noisy_image_reference(image, spec, rng):
+    """Image noise with a new array at every step."""
+    import cv2
+
+    img = np.asarray(image, dtype=np.float32)
+    if spec.brightness_gain != 1 or spec.brightness_offset != 0:
+        img = spec.brightness_gain * img + spec.brightness_offset
+    if spec.blur_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), sigmaX=spec.blur_px, sigmaY=spec.blur_px)
+    if spec.image_sigma > 0:
+        cv2.setRNGSeed(int(rng.integers(2**31)))
+        noise = np.empty(img.shape, np.float32)
+        sigma = (float(spec.image_sigma),) * (img.shape[2] if img.ndim == 3 else 1)
+        cv2.randn(noise, (0.0,) * len(sigma), sigma)
+        img = img + noise
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def test_noisy_image_in_place_equals_a_new_array_per_step():
+    from vortexnav.nav.noise import NoiseSpec, noisy_image
+
+    rng = np.random.default_rng(13)
+    specs = [
+        NoiseSpec(image_sigma=3.0, blur_px=0.6, brightness_gain=0.84),
+        NoiseSpec(image_sigma=8.0),
+        NoiseSpec(blur_px=1.5),
+        NoiseSpec(brightness_gain=1.3, brightness_offset=-20.0),
+        NoiseSpec(brightness_gain=0.7),
+    ]
+    for k, spec in enumerate(specs):
+        images = [rng.integers(0, 256, (60, 80, 3), dtype=np.uint8) for _ in range(4)]
+        images.append(images[0].astype(np.float32))  # a float image is not written to
+        kept = images[-1].copy()
+        got_rng, want_rng = np.random.default_rng(k), np.random.default_rng(k)
+        for i, image in enumerate(images):
+            got = noisy_image(image, spec, got_rng)
+            want = _noisy_image_reference(image, spec, want_rng)
+            assert got.dtype == np.uint8 and np.array_equal(got, want), (k, i)
+        assert np.array_equal(images[-1], kept)
