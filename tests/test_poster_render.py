@@ -191,3 +191,34 @@ def test_the_paper_world_paints_no_poster():
     scn = load_scenario(SCEN / "A.toml")
     with Simulator(scn.world, scn.obstacles) as sim:
         assert sim._posters is None and not sim._poster_ids
+
+
+@pytest.mark.parametrize("world", ["textured", "textured-rect"])
+def test_spheres_hidden_behind_posters_change_no_pixel(world):
+    """The spheres a poster hides wholly are not given to the renderer
+    (``PosterPainter.covered``): every frame, mask, depth image and feature is what it is with
+    all of them drawn, over seeded poses off the path, turned and panned; and a good share of
+    the spheres in view is spared (the textured worlds' far spheres stand behind posters)."""
+    from vortexnav.world import load_world
+
+    w = load_world(SCEN.parent / "worlds" / f"{world}.toml")
+    rng = np.random.default_rng(21)
+    with Simulator(w) as culled, Simulator(w) as drawn:
+        drawn._posters.covered = lambda pos, rot, pts, r: np.zeros(len(pts), dtype=bool)
+        spared = in_view = 0
+        for i in range(40):
+            x, y, th = w.path.pose_at(rng.uniform(0, w.path.length))
+            dx, dy = rng.normal(0, 1.0, 2)
+            pose = (x + dx, y + dy, th + rng.normal(0, 0.5), rng.uniform(-1.5, 1.5) * (i % 2))
+            culled.reset(*pose)
+            drawn.reset(*pose)
+            (rgb_a, seg_a), (rgb_b, seg_b) = culled.capture(), drawn.capture()
+            assert np.array_equal(rgb_a, rgb_b) and np.array_equal(seg_a, seg_b), i
+            fa, fb = culled.extract_features(seg_a), drawn.extract_features(seg_b)
+            for name in ("ids", "uv", "XY", "n_pixels"):
+                assert np.array_equal(getattr(fa, name), getattr(fb, name)), (i, name)
+            spared += int((culled._shown != drawn._shown).sum())
+            in_view += int(drawn._shown.sum())
+            if i % 8 == 0:
+                assert np.array_equal(culled.depth_image(), drawn.depth_image()), i
+        assert spared > 0.25 * in_view

@@ -40,6 +40,8 @@ AMBIENT = 0.6
 DIFFUSE = 0.35
 """The tiny renderer's ambient and diffuse coefficients (pybullet's defaults)."""
 _CULL_MARGIN_PX = 2.0
+COVER_MARGIN_M = 0.05
+"""How much nearer than a sphere a poster must be to hide it from the renderer [m]."""
 
 
 def side_intensity(normal: np.ndarray, light_direction: Sequence[float]) -> np.ndarray:
@@ -94,6 +96,7 @@ class PosterPainter:
                 pair.append(rgba)
             self._lit.append(tuple(pair))
         self._cam = camera
+        self._last_view: tuple | None = None  # (pos, rot bytes), what _view gave
         w, h = camera.width, camera.height
         self._tan_h = (w / 2 + _CULL_MARGIN_PX) / camera.fx
         self._tan_v = (h / 2 + _CULL_MARGIN_PX) / camera.fy
@@ -139,14 +142,9 @@ class PosterPainter:
             rgba: (H, W, 4) uint8 image to paint, or None (the depth only).
             seg: (H, W) int segmentation mask, given the poster's body id where painted.
         """
-        basis = rot[:, [1, 2, 0]] * np.array([-1.0, -1.0, 1.0])
-        pc = (self._corners - pos) @ basis  # (P, 4, 3) in the optical frame
-        idx = self.in_view(pc)
+        idx, straddle, boxes, warps, planes = self._view(pos, rot)
         if not len(idx):
             return []
-        straddle = (pc[idx, :, 2] < self._cam.near).any(axis=1)
-        boxes = self._boxes(pc[idx], straddle)
-        warps, planes = self._warps(idx, pos, basis, boxes)
         shown = []
         rgba32 = None if rgba is None else rgba.view(np.uint32)[:, :, 0]
         xs, ys, lit, ids = self._xs, self._ys, self._lit, self._ids
@@ -177,6 +175,88 @@ class PosterPainter:
                 np.copyto(seg[v0:v1, u0:u1], ids[i], where=mask, casting="unsafe")
             shown.append(i)
         return shown
+
+    def _view(self, pos: np.ndarray, rot: np.ndarray) -> tuple:
+        """The posters in view from ``pos``, ``rot`` (as :meth:`paint`'s) and their geometry:
+        (indices (k,), straddle (k,) bool: clipped at the near plane, image boxes, warps,
+        planes: see :meth:`_boxes` and :meth:`_warps`); the last view's kept, as
+        :meth:`covered` and :meth:`paint` of one frame ask for the same."""
+        key = (pos.tobytes(), rot.tobytes())
+        if self._last_view is not None and self._last_view[0] == key:
+            return self._last_view[1]
+        basis = rot[:, [1, 2, 0]] * np.array([-1.0, -1.0, 1.0])
+        pc = (self._corners - pos) @ basis  # (P, 4, 3) in the optical frame
+        idx = self.in_view(pc)
+        if not len(idx):
+            view = (idx, np.zeros(0, dtype=bool), [], [], [])
+        else:
+            straddle = (pc[idx, :, 2] < self._cam.near).any(axis=1)
+            boxes = self._boxes(pc[idx], straddle)
+            view = (idx, straddle, boxes, *self._warps(idx, pos, basis, boxes))
+        self._last_view = (key, view)
+        return view
+
+    def covered(self, pos, rot, points, radius: float) -> np.ndarray:
+        """(k,) bool: which spheres of centres ``points`` (k, 3) (optical frame: x right, y
+        down, z forward) [m] and ``radius`` [m] a poster in front hides wholly, so that
+        drawing them changes no pixel, depth or mask value of the frame :meth:`paint` paints.
+
+        A sphere is covered by a poster wholly beyond the near plane when every pixel its
+        bounding cube's image reaches (``_CULL_MARGIN_PX`` more on each side, within the
+        image) lies in the poster's image box, maps inside the poster's texture (one texel
+        from its edges) by the warp :meth:`paint` draws it with, and has the poster's depth
+        below that of the sphere's nearest point less ``COVER_MARGIN_M``: :meth:`paint` then
+        paints each of those pixels whether the sphere is drawn or not. The pixel box is
+        convex and the homography keeps it convex in front of the camera, so its four
+        corners decide (the depth is affine in the pixel). Arguments as :meth:`paint`'s."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        out = np.zeros(len(pts), dtype=bool)
+        cam = self._cam
+        z_near = pts[:, 2] - radius
+        c = np.flatnonzero(z_near > cam.near + COVER_MARGIN_M)
+        idx, straddle, boxes, warps, planes = self._view(pos, rot)
+        use = [j for j in range(len(idx)) if not straddle[j] and warps[j] is not None]
+        if not len(c) or not use:
+            return out
+        x, y, z_near = pts[c, 0], pts[c, 1], z_near[c]
+        z_far, m = z_near + 2 * radius, _CULL_MARGIN_PX
+        # pixel = pinhole point + (1/2, -1/2) (module docstring); x/z is extreme at a corner
+        us = [cam.fx * (x + s * radius) / zz for s in (-1, 1) for zz in (z_near, z_far)]
+        vs = [cam.fy * (y + s * radius) / zz for s in (-1, 1) for zz in (z_near, z_far)]
+        u0 = np.clip(np.floor(np.minimum.reduce(us) + cam.cx + 0.5 - m), 0, cam.width - 1)
+        u1 = np.clip(np.ceil(np.maximum.reduce(us) + cam.cx + 0.5 + m), 0, cam.width - 1)
+        v0 = np.clip(np.floor(np.minimum.reduce(vs) + cam.cy - 0.5 - m), 0, cam.height - 1)
+        v1 = np.clip(np.ceil(np.maximum.reduce(vs) + cam.cy - 0.5 + m), 0, cam.height - 1)
+        box = np.array([boxes[j] for j in use], dtype=np.float64)  # (P', 4): u0, u1, v0, v1
+        d_max = np.array([max(planes[j][2], planes[j][2] + planes[j][0] * (box[k, 1] - box[k, 0]),
+                              planes[j][2] + planes[j][1] * (box[k, 3] - box[k, 2]),
+                              planes[j][2] + planes[j][0] * (box[k, 1] - box[k, 0])
+                              + planes[j][1] * (box[k, 3] - box[k, 2]))
+                          for k, j in enumerate(use)])  # fmt: skip
+        # the depth buffer value of each sphere's nearest point, less the margin
+        d_sphere = self._depth_f - self._depth_g / (z_near - COVER_MARGIN_M)
+        pairs = (
+            (u0[:, None] >= box[:, 0])
+            & (u1[:, None] < box[:, 1])
+            & (v0[:, None] >= box[:, 2])
+            & (v1[:, None] < box[:, 3])
+            & (d_max < d_sphere[:, None])  # the poster's box nearer than the sphere
+        )  # (k', P'): the candidates
+        si, pj = np.nonzero(pairs)
+        if not len(si):
+            return out
+        w = np.stack([warps[j][0] for j in use])[pj]  # box pixel -> texel
+        n_tex = np.array([self._lit[int(idx[j])][0].shape[0] for j in use])[pj]
+        us = np.stack([u0[si], u1[si], u0[si], u1[si]], axis=1) - box[pj, 0, None]
+        vs = np.stack([v0[si], v0[si], v1[si], v1[si]], axis=1) - box[pj, 2, None]
+        den = w[:, 2, 0, None] * us + w[:, 2, 1, None] * vs + w[:, 2, 2, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            col = (w[:, 0, 0, None] * us + w[:, 0, 1, None] * vs + w[:, 0, 2, None]) / den
+            row = (w[:, 1, 0, None] * us + w[:, 1, 1, None] * vs + w[:, 1, 2, None]) / den
+        top = (n_tex - 2)[:, None]
+        ok = (col >= 1) & (col <= top) & (row >= 1) & (row <= top)
+        out[c[si[ok.all(axis=1)]]] = True
+        return out
 
     def _boxes(self, pc: np.ndarray, straddle: np.ndarray) -> list[tuple[int, int, int, int]]:
         """(u0, u1, v0, v1) per poster of corners ``pc`` (k, 4, 3) (optical frame): its image

@@ -32,7 +32,11 @@ the controller sees (the segmentation mask of the spheres, hence every feature) 
   a box meets the ground (the renderer's z-fight there is gone);
 - **frustum culling**: every sphere whose bounding sphere (radius with a margin) lies outside the
   view frustum is hidden (alpha 0) for that frame: it covers no pixel, so nothing changes, but
-  the renderer no longer transforms its mesh.
+  the renderer no longer transforms its mesh. In textured worlds so is every sphere a poster
+  in front hides wholly (:meth:`PosterPainter.covered`: its image box inside the poster's
+  image and texture, the poster nearer by 5 cm; the poster is painted over it anyway): about
+  half of the spheres in view there, 1.2 ms of the renderer's 5.4 ms a frame, for 0.8 ms of
+  numpy that the painting then reuses;
 - **posters painted in numpy** (textured worlds, :mod:`vortexnav.sim.posters`): the poster
   bodies are hidden (alpha 0) and each poster in view is painted after the render, its texture
   warped by the homography of its plane (the renderer's pixel convention and nearest texel),
@@ -823,7 +827,8 @@ class Simulator:
             p.changeVisualShape(bid, -1, rgbaColor=[1.0, 1.0, 1.0, 0.0], physicsClientId=self._cid)
 
     def _cull(self, pos: np.ndarray, rot: np.ndarray) -> None:
-        """Hide the spheres outside the view frustum, show the others (only changes are sent)."""
+        """Hide the spheres outside the view frustum and those a poster hides wholly
+        (:meth:`PosterPainter.covered`), show the others (only changes are sent)."""
         if not len(self._feature_ids):
             return
         d = self.world.features - pos
@@ -840,11 +845,17 @@ class Simulator:
             & (np.abs(x) - self._tan_h * z < r * nh)
             & (np.abs(y) - self._tan_v * z < r * nv)
         )
+        shown = inside
+        if self._posters is not None:  # wholly behind a poster: painted over anyway
+            k = np.flatnonzero(inside)
+            hidden = self._posters.covered(pos, rot, np.column_stack([x[k], y[k], z[k]]), r)
+            shown = inside.copy()
+            shown[k[hidden]] = False
         cid = self._cid
-        for i in np.flatnonzero(inside != self._shown):
-            rgba = self._feature_rgba if inside[i] else self._feature_rgba_hidden
+        for i in np.flatnonzero(shown != self._shown):
+            rgba = self._feature_rgba if shown[i] else self._feature_rgba_hidden
             p.changeVisualShape(int(self._feature_ids[i]), -1, rgbaColor=rgba, physicsClientId=cid)
-        self._shown = inside
+        self._shown = shown
         self._cull_view = (z, y, inside)  # for extract_features' rows (_feature_rows)
 
     def _composite_ground(
