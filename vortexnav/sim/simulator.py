@@ -510,6 +510,7 @@ class Simulator:
         the poster's generated texture. pybullet reads meshes and textures from files, so they
         are written to a temporary folder that is removed once loaded."""
         posters = self.world.posters
+        self._poster_textures: list[np.ndarray] = []
         if not posters:
             return []
         import tempfile
@@ -526,6 +527,7 @@ class Simulator:
             for i, ps in enumerate(posters):
                 png = Path(tmp) / f"poster_{i:04d}.png"
                 rgb = poster_texture(ps.texture_seed, ps.texture_px, ps.shapes)
+                self._poster_textures.append(rgb)  # the painter's too (drawn once)
                 if not cv2.imwrite(str(png), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
                     raise SimulatorError(f"cannot write the poster texture {png}")
                 tex = p.loadTexture(str(png), physicsClientId=cid)
@@ -811,14 +813,12 @@ class Simulator:
     def _init_poster_painter(self) -> None:
         """Hide the posters from the renderer (alpha 0) and paint them in numpy instead
         (:mod:`vortexnav.sim.posters`)."""
-        from vortexnav.world.textures import poster_texture
-
         posters = self.world.posters
         self._posters = PosterPainter(
             centers=[ps.center for ps in posters],
             yaws=[ps.yaw for ps in posters],
             sizes=[ps.size for ps in posters],
-            textures=[poster_texture(ps.texture_seed, ps.texture_px, ps.shapes) for ps in posters],
+            textures=self._poster_textures,
             body_ids=self._poster_ids,
             camera=self.world.camera,
             light_direction=LIGHT_DIRECTION,
