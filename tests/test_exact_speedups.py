@@ -240,3 +240,52 @@ def test_noisy_image_in_place_equals_a_new_array_per_step():
             want = _noisy_image_reference(image, spec, want_rng)
             assert got.dtype == np.uint8 and np.array_equal(got, want), (k, i)
         assert np.array_equal(images[-1], kept)
+
+
+def _refine_reference(spec, a, b, cur_gray, key_gray):
+    """The refinement's forward-backward check with every point tracked back."""
+    import cv2
+
+    w = int(spec.refine_px)
+    p0 = np.ascontiguousarray(b, dtype=np.float32).reshape(-1, 1, 2)
+    p1 = np.ascontiguousarray(a, dtype=np.float32).reshape(-1, 1, 2).copy()
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+    p1, status, _ = cv2.calcOpticalFlowPyrLK(
+        key_gray, cur_gray, p0, p1, winSize=(w, w), maxLevel=1, criteria=crit,
+        flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+    )  # fmt: skip
+    refined = p1.reshape(-1, 2).astype(np.float64)
+    ok = status.ravel().astype(bool) & (np.hypot(*(refined - a).T) <= spec.refine_max_px)
+    back, st2, _ = cv2.calcOpticalFlowPyrLK(
+        cur_gray, key_gray, p1, p0.copy(), winSize=(w, w), maxLevel=1, criteria=crit,
+        flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+    )  # fmt: skip
+    fb = np.hypot(*(back.reshape(-1, 2).astype(np.float64) - b).T)
+    return refined, ok & st2.ravel().astype(bool) & (fb <= spec.fb_max_px)
+
+
+def test_refinement_tracks_back_only_the_points_it_keeps():
+    """The matcher's refinement tracks back only the points the forward step kept: the same
+    refined points and the same kept set as tracking every point back, on seeded textured
+    frames with points that fail either step (far guesses, image edges, occluded patches)."""
+    import cv2
+
+    from vortexnav.vision.match import Matcher, MatchSpec
+
+    matcher = Matcher(MatchSpec())
+    assert matcher.spec.refine_px and matcher.spec.fb_max_px
+    rng = np.random.default_rng(14)
+    for trial in range(12):
+        key = cv2.GaussianBlur(rng.integers(0, 256, (240, 320), dtype=np.uint8), (0, 0), 2.0)
+        shift = rng.uniform(-3, 3, 2)
+        m = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+        cur = cv2.warpAffine(key, m, (320, 240), borderMode=cv2.BORDER_REFLECT)
+        cur[100:140, 150:200] = rng.integers(0, 256, (40, 50), dtype=np.uint8)  # occluded
+        b = rng.uniform(-5, [325, 245], (150, 2))
+        a = b + shift + rng.normal(0, 1.0, b.shape)
+        a[::7] += rng.uniform(-12, 12, (len(a[::7]), 2))  # far first guesses
+        got = matcher._refine(a, b, cur, key)
+        want = _refine_reference(matcher.spec, a, b, cur, key)
+        assert got[0].tobytes() == want[0].tobytes(), trial
+        assert np.array_equal(got[1], want[1]), trial
+        assert 0 < want[1].sum() < len(a), trial  # both outcomes

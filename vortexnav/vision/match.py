@@ -323,11 +323,14 @@ class Matcher:
         )  # fmt: skip
         refined = p1.reshape(-1, 2).astype(np.float64)
         ok = status.ravel().astype(bool) & (np.hypot(*(refined - a).T) <= self.spec.refine_max_px)
-        if self.spec.fb_max_px:
+        k = np.flatnonzero(ok)
+        if self.spec.fb_max_px and len(k):
+            # back from the points kept so far only: Lucas-Kanade tracks each point on its own
+            # (the same result for a point whatever the others), the rest are dropped anyway
             back, st2, _ = cv2.calcOpticalFlowPyrLK(
-                cur_gray, key_gray, p1, p0.copy(), winSize=(w, w), maxLevel=1, criteria=crit,
+                cur_gray, key_gray, p1[k], p0[k], winSize=(w, w), maxLevel=1, criteria=crit,
                 flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
             )  # fmt: skip
-            fb = np.hypot(*(back.reshape(-1, 2).astype(np.float64) - b).T)
-            ok &= st2.ravel().astype(bool) & (fb <= self.spec.fb_max_px)
+            fb = np.hypot(*(back.reshape(-1, 2).astype(np.float64) - b[k]).T)
+            ok[k] = st2.ravel().astype(bool) & (fb <= self.spec.fb_max_px)
         return refined, ok
