@@ -454,16 +454,28 @@ def bench_sweep(work: Path, runs: int, max_time: float, vision: str, repeat: int
 D_SPEC = ROOT / "sweeps" / "paper-d-minimum-1000.toml"
 
 
-def bench_d_study(work: Path, draws: int, repeat: int = 1) -> dict:
-    """The first ``draws`` feature draws of the 1000-draw D study (analytic), from scratch, on
+def _runs_per_draw(spec: Path) -> int:
+    """Replays per feature draw of a D study's sweep file (its methods, seeds, ...)."""
+    from vortexnav.sweep.plan import count_runs
+    from vortexnav.sweep.spec import load_sweep
+
+    sw = load_sweep(spec)
+    return count_runs(sw) // len(sw.feature_seeds)
+
+
+def bench_d_study(work: Path, draws: int, repeat: int = 1, spec: Path = D_SPEC) -> dict:
+    """The first ``draws`` feature draws of the 1000-draw D study (analytic; or of ``spec``:
+    its whole study's time is then that of all its draws), from scratch, on
     1 worker and on 2, ``repeat`` pairs in ABBA order: wall and CPU time per draw, the speed-up
     of each pair and their median, the workers' utilisation (their CPU time / (workers x
     wall): 1 when no worker waits for the parent or a barrier, and no neighbour takes the
     cores) and the whole study's time on 2 workers, extrapolated from the median 2-worker
     wall time. ``workers_1`` and ``workers_2`` are the median pair's."""
 
+    per_draw = _runs_per_draw(spec)
+
     def measure(workers: int) -> dict:
-        r = _sweep_in_fresh_process(D_SPEC, work / f"d-study-{workers}", workers, draws)
+        r = _sweep_in_fresh_process(spec, work / f"d-study-{workers}", workers, draws * per_draw)
         cpu, wall = r["children_cpu_s"], r["wall_s"]
         return {
             "wall_s": wall,
@@ -487,7 +499,7 @@ def bench_d_study(work: Path, draws: int, repeat: int = 1) -> dict:
     c1 = [x["workers_1"]["cpu_s_per_draw"] for x in pairs]
     return {
         "draws": draws,
-        "spec": str(D_SPEC.relative_to(ROOT)),
+        "spec": str(spec.relative_to(ROOT)),
         **_pairs_summary(pairs, repeat),
         "study_1000_min_2_workers": 1000 * statistics.median(t2) / draws / 60,
         "study_1000_min_readings": [1000 * t / draws / 60 for t in t2],
@@ -552,8 +564,8 @@ def _children_maxrss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
 
 
-def run_d_study(dest: Path, draws: int | None, workers: int = 2) -> dict:
-    """The D study itself (``D_SPEC``; its first ``draws`` draws, None: all) on ``workers``
+def run_d_study(dest: Path, draws: int | None, workers: int = 2, spec: Path = D_SPEC) -> dict:
+    """The D study itself (``spec``; its first ``draws`` draws, None: all) on ``workers``
     workers through the normal sweep engine, into ``dest`` (resumed when it holds a part):
     wall time, the workers' CPU time (the pool's finished children), peak memory of a worker,
     and how many runs were replayed in this call (the rest reused from ``dest``)."""
@@ -567,27 +579,30 @@ def run_d_study(dest: Path, draws: int | None, workers: int = 2) -> dict:
     # this; at INFO each of them would log every run's key images, ~27 lines a draw)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(message)s")
     logging.getLogger("vortexnav.progress").setLevel(logging.INFO)
-    total = len(load_sweep(D_SPEC).feature_seeds)
+    total = len(load_sweep(spec).feature_seeds)
     n = total if draws is None else min(draws, total)
+    per_draw = _runs_per_draw(spec)
     c0 = _children_cpu()
     with _Timer() as t:
-        r = run_sweep(D_SPEC, dest, workers=workers, limit=n, progress=ProgressMode("lines", 30.0))
+        r = run_sweep(
+            spec, dest, workers=workers, limit=n * per_draw, progress=ProgressMode("lines", 30.0)
+        )
     cpu = _children_cpu() - c0
     rows = r.rows
     replayed = r.timing["runs_replayed"]
     return {
-        "spec": str(D_SPEC.relative_to(ROOT)),
+        "spec": str(spec.relative_to(ROOT)),
         "out": str(dest),
         "draws": n,
         "study_draws": total,
-        "finished": n == total and sum(x["status"] == "ok" for x in rows) == total,
+        "finished": n == total and sum(x["status"] == "ok" for x in rows) == total * per_draw,
         "workers": workers,
         "wall_s": t.wall,
         "parent_cpu_s": t.cpu,
         "workers_cpu_s": cpu,
         "runs_replayed": replayed,
         "runs_reused": len(rows) - replayed,
-        "cpu_s_per_draw": cpu / replayed if replayed else None,
+        "cpu_s_per_draw": cpu / replayed * per_draw if replayed else None,
         "utilisation": cpu / (workers * t.wall),
         "worker_peak_rss_mb": _children_maxrss_mb(),
         "completed": sum(bool(x.get("completed")) for x in rows),
@@ -873,6 +888,10 @@ def report_markdown(res: dict) -> str:
         import startup
 
         md += "\n" + startup.markdown(res["startup"])
+    if "image_study" in res:
+        import image_study
+
+        md += "\n" + image_study.markdown(res["image_study"])
     return md
 
 
