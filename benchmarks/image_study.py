@@ -186,7 +186,15 @@ def markdown(res: dict) -> str:
             f"T1 / T2 wall: {pairs}); the whole study on 2 workers: "
             f"**{s['study_min_2_workers']:.0f} min** at this sample's 2-worker rate "
             f"({s['study_min_2_workers_cpu']:.0f} min from the CPU time per draw on two free "
-            "cores).",
+            "cores)."
+            + (
+                f" On one worker the runs' processes (the worker and the children it forks) "
+                f"used {s['workers_1']['utilisation']:.2f} cores, the other core being free: "
+                "the 1-worker wall time is shorter than its CPU time, and the speed-up reads "
+                "below the ratio of the CPU times per draw."
+                if s["workers_1"]["utilisation"] > 1.05
+                else ""
+            ),
         ]
     f = res.get("study")
     if f:
