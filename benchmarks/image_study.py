@@ -34,6 +34,7 @@ import tempfile
 from pathlib import Path
 
 import run_all
+from run_all import _readings
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "sweeps" / "image-d-100.toml"
@@ -88,13 +89,6 @@ def from_sweep(folder: Path) -> dict:
         "failed": len(rows) - ok,
         "read_from_sweep": True,
     }
-
-
-def _readings(values: list[float], unit: str = "", digits: int = 2) -> str:
-    text = ", ".join(f"{v:.{digits}f}{unit}" for v in values)
-    if len(values) > 1:
-        text += f"; spread {max(values) - min(values):.{digits}f}"
-    return text
 
 
 def check_rows(res: dict) -> list[dict]:
@@ -225,15 +219,8 @@ def markdown(res: dict) -> str:
 
 def update(out: Path, res: dict) -> str:
     """Replace this benchmark's part of ``out/benchmarks.json`` and write ``benchmarks.md``
-    again from it (``run_all.report_markdown``); the new markdown."""
-    path = out / "benchmarks.json"
-    full = json.loads(path.read_text())
-    full["image_study"] = res
-    full["checks"] = [r for r in full["checks"] if r.get("source") != SOURCE] + check_rows(res)
-    path.write_text(json.dumps(full, indent=2, default=str) + "\n")
-    md = run_all.report_markdown(full)
-    (out / "benchmarks.md").write_text(md)
-    return md
+    again from it (``run_all.update_part``); the new markdown."""
+    return run_all.update_part(out, "image_study", res, SOURCE, check_rows(res))
 
 
 def main() -> None:

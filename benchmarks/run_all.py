@@ -872,6 +872,20 @@ def _md(res: dict) -> str:
     return "\n".join(L)
 
 
+def update_part(out: Path, key: str, part: dict, source: str, rows: list[dict]) -> str:
+    """Replace one benchmark's part of ``out/benchmarks.json`` (its section ``key`` and its
+    Must-show rows, those whose ``source`` is ``source``) and write ``benchmarks.md`` again
+    from it; the new markdown. What a benchmark run on its own (``--update``) calls."""
+    path = out / "benchmarks.json"
+    full = json.loads(path.read_text())
+    full[key] = part
+    full["checks"] = [r for r in full["checks"] if r.get("source") != source] + rows
+    path.write_text(json.dumps(full, indent=2, default=str) + "\n")
+    md = report_markdown(full)
+    (out / "benchmarks.md").write_text(md)
+    return md
+
+
 def report_markdown(res: dict) -> str:
     """``benchmarks.md`` from the results (``benchmarks.json``): the suite's sections, then
     those of the background writer, the image features and the start-up, when measured."""

@@ -318,17 +318,12 @@ def markdown(res: dict) -> str:
 
 def update(out: Path, res: dict) -> str:
     """Replace this benchmark's part of ``out/benchmarks.json`` and write ``benchmarks.md``
-    again from it (``run_all.report_markdown``); the new markdown."""
+    again from it (``run_all.update_part``); the new markdown."""
     import run_all
 
-    path = out / "benchmarks.json"
-    full = json.loads(path.read_text())
-    full["startup"] = {**res, "separate_run": True}
-    full["checks"] = [r for r in full["checks"] if r.get("source") != SOURCE] + check_rows(res)
-    path.write_text(json.dumps(full, indent=2, default=str) + "\n")
-    md = run_all.report_markdown(full)
-    (out / "benchmarks.md").write_text(md)
-    return md
+    return run_all.update_part(
+        out, "startup", {**res, "separate_run": True}, SOURCE, check_rows(res)
+    )
 
 
 def main() -> None:
