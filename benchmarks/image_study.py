@@ -250,6 +250,8 @@ def main() -> None:
         res["study"] = run_all.run_d_study(Path(args.out), None, 2, spec=SPEC)
     elif args.from_sweep:
         res["study"] = from_sweep(Path(args.from_sweep))
+    if "study" in res:  # the report names the folder, not where this machine keeps it
+        res["study"]["out"] = run_all._shown(res["study"]["out"])
     if args.update:
         update(Path(args.update), res)
     print(markdown(res))
