@@ -228,11 +228,13 @@ class PosterPainter:
         v0 = np.clip(np.floor(np.minimum.reduce(vs) + cam.cy - 0.5 - m), 0, cam.height - 1)
         v1 = np.clip(np.ceil(np.maximum.reduce(vs) + cam.cy - 0.5 + m), 0, cam.height - 1)
         box = np.array([boxes[j] for j in use], dtype=np.float64)  # (P', 4): u0, u1, v0, v1
-        d_max = np.array([max(planes[j][2], planes[j][2] + planes[j][0] * (box[k, 1] - box[k, 0]),
-                              planes[j][2] + planes[j][1] * (box[k, 3] - box[k, 2]),
-                              planes[j][2] + planes[j][0] * (box[k, 1] - box[k, 0])
-                              + planes[j][1] * (box[k, 3] - box[k, 2]))
-                          for k, j in enumerate(use)])  # fmt: skip
+        dx, dy, d0 = np.array([planes[j] for j in use], dtype=np.float64).T
+        # the largest depth buffer value in each box: the affine plane's, at a corner
+        d_max = (
+            d0
+            + np.maximum(dx * (box[:, 1] - box[:, 0]), 0)
+            + np.maximum(dy * (box[:, 3] - box[:, 2]), 0)
+        )
         # the depth buffer value of each sphere's nearest point, less the margin
         d_sphere = self._depth_f - self._depth_g / (z_near - COVER_MARGIN_M)
         pairs = (
