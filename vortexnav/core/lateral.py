@@ -46,7 +46,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numpy.linalg import _umath_linalg
 
 from vortexnav.core.activation import activation
 from vortexnav.core.visual import Command, LawParams, secondary_tasks_law, visual_row
@@ -155,13 +154,28 @@ def _lstsq_failed(err, flag):
     raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares")
 
 
+def _lapack_lstsq():
+    """numpy's own least-squares gufunc (numpy >= 2.0; None before, or if it moves)."""
+    try:
+        from numpy.linalg import _umath_linalg
+    except ImportError:  # pragma: no cover
+        return None
+    return getattr(_umath_linalg, "lstsq", None)
+
+
+_LAPACK_LSTSQ = _lapack_lstsq()
+
+
 def _lstsq(J: np.ndarray, b: np.ndarray, rcond: float) -> np.ndarray:
     """``numpy.linalg.lstsq(J, b, rcond)[0]`` for a (m, 3) float64 J and (m,) b: the same
     LAPACK routine on the same arrays (so the same bits), without the wrapper's checks and
-    conversions, which cost more than the solve of a resection's small systems."""
+    conversions, which cost more than the solve of a resection's small systems (the wrapper
+    itself where numpy has no such gufunc)."""
+    if _LAPACK_LSTSQ is None:  # pragma: no cover
+        return np.linalg.lstsq(J, b, rcond=rcond)[0]
     with np.errstate(call=_lstsq_failed, invalid="call", over="ignore", divide="ignore",
                      under="ignore"):  # fmt: skip
-        x = _umath_linalg.lstsq(J, b[:, None], rcond, signature="ddd->ddid")[0]
+        x = _LAPACK_LSTSQ(J, b[:, None], rcond, signature="ddd->ddid")[0]
     return x[:, 0]
 
 
