@@ -9,8 +9,9 @@ Two start methods:
   Linux, with no other Python thread in this process (a fork copies no thread, so a lock held by
   one would stay held in the child) and no pybullet client connected here (a forked child would
   hold a copy of the parent's physics servers). The native pools of numpy's BLAS and OpenCV are
-  fork-aware (OpenCV runs a forked child's work on one thread), as the background MCAP writer,
-  forked from the replaying process, already relies on. A forked worker runs nothing of the
+  fork-aware, as the background MCAP writer, forked from the replaying process, already relies
+  on (a sweep's worker starts OpenCV's pool anew, and runs it on one thread:
+  :func:`vortexnav.sweep.worker.one_opencv_thread`). A forked worker runs nothing of the
   caller's main module and inherits its logging configuration.
 - **spawn** (:class:`SpawnPool`, and :class:`WorkerPool` elsewhere): each worker is a fresh
   interpreter that imports what its tasks need. 'spawn' starts a worker by importing the

@@ -62,10 +62,22 @@ class ControlRows:
         )  # fmt: skip
 
 
+def one_opencv_thread() -> None:
+    """Run OpenCV on this worker's thread alone. The sweep's workers fill the cores, so
+    OpenCV's own thread pool in each only adds its synchronisation: measured on an image D
+    sweep, 14 % more CPU a draw with it, the same results without it."""
+    import cv2
+
+    if cv2.getNumThreads() != 1:
+        cv2.setNumThreads(1)
+
+
 def _prepare_teach(task: TeachTask, world_src: str) -> dict:
     """Worker: teach and build the database for one feature seed (skipped when present)."""
     from vortexnav.database.store import load_database
     from vortexnav.pipeline.teach import teach_database
+
+    one_opencv_thread()
 
     wdir = Path(task.teach_file).parent
     wdir.mkdir(parents=True, exist_ok=True)
@@ -138,6 +150,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
     }
     done = run_dir / "metrics.json"
     mcap = run_dir / "replay.mcap"
+    one_opencv_thread()
     if done.is_file() or mcap.is_file():
         cached, why = cached_metrics(task, done, mcap)
         if cached is not None:
