@@ -182,10 +182,10 @@ def markdown(res: dict) -> str:
             f"({s['study_min_2_workers_cpu']:.0f} min from the CPU time per draw on two free "
             "cores)."
             + (
-                f" On one worker the runs' processes (the worker and the children it forks) "
-                f"used {s['workers_1']['utilisation']:.2f} cores, the other core being free: "
-                "the 1-worker wall time is shorter than its CPU time, and the speed-up reads "
-                "below the ratio of the CPU times per draw."
+                f" On one worker the runs used {s['workers_1']['utilisation']:.2f} cores, the "
+                "other core being free (OpenCV's own thread pool in the worker, before the "
+                "workers ran OpenCV on one thread): the 1-worker wall time is shorter than its "
+                "CPU time, and the speed-up reads below the ratio of the CPU times per draw."
                 if s["workers_1"]["utilisation"] > 1.05
                 else ""
             ),
