@@ -168,16 +168,13 @@ def markdown(res: dict) -> str:
                 f"{x['cpu_s_per_draw']:.2f} | {x['utilisation']:.2f} | {x['completed']} | "
                 f"{x['failed']} |"
             )
-        pairs = "; ".join(
-            f"{p['order']}: {p['workers_1']['wall_s']:.1f} / {p['workers_2']['wall_s']:.1f} s "
-            f"-> {p['speedup_2_workers']:.2f}×"
-            for p in s["pairs"]
-        )
         L += [
             "",
             f"The first {s['draws']} draws ({s['draws'] * 2} replays): 2-worker speed-up "
-            f"**{s['speedup_2_workers']:.2f}×** (median of {s['repeat']} pairs in ABBA order, "
-            f"T1 / T2 wall: {pairs}); the whole study on 2 workers: "
+            f"**{s['speedup_2_workers']:.2f}×**"
+            + run_all._timeline_md(s["workers_1"], s["workers_2"], s["draws"] * 2, uneven=True)
+            + run_all._pairs_md(s)
+            + "; the whole study on 2 workers: "
             f"**{s['study_min_2_workers']:.0f} min** at this sample's 2-worker rate "
             f"({s['study_min_2_workers_cpu']:.0f} min from the CPU time per draw on two free "
             "cores)."
