@@ -8,6 +8,7 @@ import multiprocessing
 import os
 import signal
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from vortexnav.errors import OutputError, OutputExistsError
 from vortexnav.io.background import (
     IMAGE_SLOTS,
     BackgroundRecorder,
+    DeferredFrame,
     background_available,
     open_recorder,
 )
@@ -268,3 +270,76 @@ with BackgroundRecorder({str(tmp_path / "cv.mcap")!r}) as rec:
     assert proc.returncode == 0, proc.stderr.decode()[-2000:]
     with Recording(tmp_path / "cv.mcap") as rec:
         assert sum(1 for _ in rec.messages(["/camera/image"])) == 6
+
+
+def _counting_renderer():
+    """A renderer whose n-th render is frame(100 + n): rendering a key twice would show."""
+    renders = iter(range(100, 10_000))
+    return lambda view: frame(next(renders) + 0 * view)
+
+
+def test_deferred_frames_are_rendered_by_the_child_once_per_key(tmp_path):
+    keys = [0, 0, 0, 1, 1, 2, 2, 2, 2, 3]
+    with BackgroundRecorder(tmp_path / "bg.mcap", renderer=_counting_renderer) as rec:
+        assert rec.renders_frames
+        for k, key in enumerate(keys):
+            rec.image(k, DeferredFrame(key, key))
+            rec.pose(k, 0.1 * k, 0.0, 0.0)
+            rec.flush()
+    with Recorder(tmp_path / "plain.mcap") as rec:
+        for k, key in enumerate(keys):
+            rec.image(k, frame(100 + key))  # the key-th render
+            rec.pose(k, 0.1 * k, 0.0, 0.0)
+    assert (tmp_path / "bg.mcap").read_bytes() == (tmp_path / "plain.mcap").read_bytes()
+
+
+def test_a_deferred_frame_without_a_renderer_is_an_output_error(tmp_path):
+    target = tmp_path / "bg.mcap"
+    with pytest.raises(OutputError, match="without a renderer"):
+        with BackgroundRecorder(target) as rec:
+            assert not rec.renders_frames
+            rec.image(0, DeferredFrame(0, None))
+    assert not target.exists()
+
+
+def test_an_analytic_replay_with_its_images_rendered_by_the_writer_is_byte_identical(
+    database, tmp_path, monkeypatch
+):
+    """The analytic mode's log images rendered in the writer's process from the scene views
+    (a moving obstacle in view, two image periods a second) give the file the replay writes
+    when it renders them itself, and the replay's own simulator then has no camera."""
+    import vortexnav.io.background as bg
+    from vortexnav.nav import platform as plat
+    from vortexnav.pipeline.replay import ReplayOptions, replay
+    from vortexnav.world import Scenario
+    from vortexnav.world.files import Obstacle, load_world
+    from vortexnav.world.motion import Motion
+
+    monkeypatch.setattr(bg, "background_available", lambda: True)  # whatever ran before
+    world = load_world(Path(__file__).resolve().parent.parent / "datasets/worlds/paper.toml")
+    x, y, th = database.keys[0].pose
+    ahead = (
+        x + 4.0 * math.cos(th) - 1.5 * math.sin(th),
+        y + 4.0 * math.sin(th) + 1.5 * math.cos(th),
+    )
+    walker = Obstacle("walker", ahead, (0.5, 0.5, 1.7), motion=Motion(velocity=(0.0, -0.8)))
+    scenario = Scenario("walker", world, (walker,))
+    cameras = []
+    init = plat.SimPlatform.__init__
+
+    def spy(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        cameras.append(self.sim.camera)
+
+    monkeypatch.setattr(plat.SimPlatform, "__init__", spy)
+    opts = ReplayOptions(vision="analytic", max_time_s=3.0)
+    for background in (False, True):
+        replay(
+            database.path, scenario, tmp_path / f"{background}.mcap", options=opts, progress=False,
+            background=background,
+        )  # fmt: skip
+    assert cameras == [True, False]
+    assert (tmp_path / "True.mcap").read_bytes() == (tmp_path / "False.mcap").read_bytes()
+    with Recording(tmp_path / "True.mcap") as rec:
+        jpegs = {bytes(m.data) for _, _, m in rec.messages(["/camera/image"])}
+    assert len(jpegs) == 6  # 3 s at 2 Hz

@@ -418,3 +418,31 @@ def test_depth_image_of_a_box_ahead_and_of_the_ground():
         v = cam.height - 1
         h = 0.8  # camera height of the shipped robot
         assert depth[v, 2] == pytest.approx(h * cam.fy / (v - cam.cy), rel=0.02)
+
+
+def test_a_scene_view_shown_to_another_simulator_gives_the_same_image(world):
+    """What a camera image depends on besides the world (the robot's state, the moving
+    obstacles' places) is the scene view: a fresh simulator shown it renders the same frame
+    and mask, a moving obstacle in view included."""
+    from vortexnav.world.motion import Motion
+
+    x, y, th = world.path.pose_at(0.0)
+    ahead = (x + 5.0 * math.cos(th), y + 5.0 * math.sin(th))
+    walker = Obstacle("walker", ahead, (0.5, 0.5, 1.7), motion=Motion(velocity=(0.0, 0.6)))
+    still = Obstacle("box", (x - 3.0 * math.cos(th), y - 3.0 * math.sin(th)), (1.0, 1.0, 1.0))
+    with Simulator(world, [still, walker]) as a, Simulator(world, [still, walker]) as b:
+        for k in range(20):
+            a.advance(k / 30)
+            a.step(0.8, 0.2, 0.3, 1 / 30)
+        a.advance(20 / 30)
+        before_rgb, _ = b.capture()
+        view = a.scene_view()
+        assert len(view.moving_xy) == 1 and view.moving_xy[0] != ahead
+        b.show(view)
+        assert b.state == a.state
+        (rgb_a, seg_a), (rgb_b, seg_b) = a.capture(), b.capture()
+        assert np.array_equal(rgb_a, rgb_b) and np.array_equal(seg_a, seg_b)
+        assert not np.array_equal(rgb_b, before_rgb)
+        assert (seg_a == a.obstacle_ids[1]).sum() > 100  # the walker is in view
+    with Simulator(world) as c, pytest.raises(ParameterError, match="moving obstacles"):
+        c.show(view)

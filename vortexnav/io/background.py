@@ -29,6 +29,13 @@ the child per batch, which is what the parent pays for the recording. What stays
   write); the child frees a slot once it has encoded the frame. When the child falls behind, the
   parent waits for a free slot or for room in the pipe (which holds about a megabyte).
 
+- **Frames rendered by the child.** Given a ``renderer``, the child also makes camera frames
+  itself: a :class:`DeferredFrame` passed to :meth:`BackgroundRecorder.image` carries what to
+  render (for an analytic replay: the simulator's scene view), and the child renders it, once per
+  ``key``, with its own simulator (:func:`vortexnav.nav.platform.log_image_renderer`). The
+  simulation step then renders no image and needs no camera: the same JPEG bytes, made on the
+  other core.
+
 It needs ``fork`` and a process with one thread (:func:`background_available`); otherwise
 :func:`open_recorder` gives the plain :class:`Recorder`. Pool workers (sweeps) write inline too:
 two workers on two cores have no core to spare.
@@ -46,7 +53,7 @@ import pickle
 import select
 import signal
 import threading
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -59,7 +66,7 @@ from vortexnav.io.lifecycle import RecorderLifecycle, check_writer_options
 if TYPE_CHECKING:
     from vortexnav.io.writer import Recorder
 
-__all__ = ["BackgroundRecorder", "background_available", "open_recorder"]
+__all__ = ["BackgroundRecorder", "DeferredFrame", "background_available", "open_recorder"]
 
 _CLOSE = b"close"
 _PIPE_BYTES = 1 << 20  # asked for the data pipe (Linux F_SETPIPE_SZ); the default is 64 KiB
@@ -83,6 +90,21 @@ class _Shared(NamedTuple):
 
     slot: int
     shape: tuple[int, ...]
+
+
+class DeferredFrame(NamedTuple):
+    """A camera frame for :meth:`BackgroundRecorder.image` that the child renders itself: its
+    renderer maps ``view`` to the frame (an (H, W, 3) uint8 array or encoded bytes). The frames
+    of one ``key`` are one image: rendered once, at the first of them, and logged again as
+    those bytes (an analytic replay's image period)."""
+
+    key: int
+    view: Any
+
+
+Renderer = Callable[[], Callable[[Any], Any]]
+"""A recorder's ``renderer``: called once in the child, it returns the function that renders a
+:class:`DeferredFrame`'s view."""
 
 
 #: the Recorder methods a BackgroundRecorder forwards (all take only picklable arguments)
@@ -146,17 +168,20 @@ def open_recorder(
     *,
     background: bool | None = None,
     sinks: Any = (),
+    renderer: Renderer | None = None,
     **kwargs: Any,
 ) -> Recorder | BackgroundRecorder:
     """A :class:`BackgroundRecorder` when ``background`` (None: when
     :func:`background_available` and there are no ``sinks``), else a :class:`Recorder`.
 
     ``sinks`` (live viewers) need the messages in this process: they force the plain recorder.
-    ``background=True`` where it is not available also gives the plain recorder.
+    ``background=True`` where it is not available also gives the plain recorder. ``renderer``:
+    the background recorder's (see :class:`BackgroundRecorder`); the plain recorder has none,
+    so check :attr:`BackgroundRecorder.renders_frames` before passing a :class:`DeferredFrame`.
     """
     use = background_available() if background is None else bool(background)
     if use and not sinks and background_available():
-        return BackgroundRecorder(path, **kwargs)
+        return BackgroundRecorder(path, renderer=renderer, **kwargs)
     from vortexnav.io.writer import Recorder
 
     return Recorder(path, sinks=sinks, **kwargs)
@@ -166,7 +191,10 @@ class BackgroundRecorder(RecorderLifecycle):
     """A :class:`~vortexnav.io.writer.Recorder` writing from a child process (module docstring).
 
     Args: as :class:`Recorder` (``path``, ``force``, ``chunk_size``, ``compression``,
-    ``inputs``); no ``sinks``. Use as a context manager, or call :meth:`close`.
+    ``inputs``); no ``sinks``. ``renderer``: called in the child when it starts, it returns the
+    function that renders each :class:`DeferredFrame` given to :meth:`image` (module
+    docstring); None: frames are given as arrays or bytes only. Use as a context manager, or
+    call :meth:`close`.
     """
 
     def __init__(
@@ -177,8 +205,11 @@ class BackgroundRecorder(RecorderLifecycle):
         chunk_size: int = 256 * 1024,
         compression: str = "zstd",
         inputs: Iterable[str | os.PathLike[str]] = (),
+        renderer: Renderer | None = None,
     ) -> None:
         check_writer_options(chunk_size, compression)
+        self.renders_frames = renderer is not None
+        """True when the child renders :class:`DeferredFrame` (a ``renderer`` was given)."""
         self.path = check_output_path(path, force, directory=False, inputs=inputs)
         self._output = atomic_output(self.path, force, inputs=inputs)
         self.tmp_path: Path = self._output.__enter__()
@@ -207,6 +238,7 @@ class BackgroundRecorder(RecorderLifecycle):
                     "path": self.tmp_path,
                     "chunk_size": int(chunk_size),
                     "compression": compression,
+                    "renderer": renderer,
                 },
                 name=f"vortexnav-recorder {self.path.name}",
                 daemon=True,
@@ -373,12 +405,35 @@ def _portable(exc: BaseException) -> bytes:
         return pickle.dumps(RuntimeError(f"{type(exc).__name__}: {exc}"))
 
 
-def _apply(rec: Recorder | None, batch: list, ring: mmap.mmap, free) -> None:
-    """Apply one batch of calls to ``rec`` (None: only free the batch's ring slots)."""
+class _Frames:
+    """The child's :class:`DeferredFrame` resolver: the renderer's frame of each key, rendered
+    at its first frame and held for the next ones."""
+
+    def __init__(self, renderer: Renderer | None) -> None:
+        self._render = renderer() if renderer is not None else None
+        self._key: int | None = None
+        self._frame: Any = None
+
+    def __call__(self, frame: DeferredFrame) -> Any:
+        if self._render is None:
+            raise OutputError("a deferred camera frame reached a recorder without a renderer")
+        if frame.key != self._key:
+            self._frame = self._render(frame.view)
+            self._key = frame.key
+        return self._frame
+
+
+def _apply(
+    rec: Recorder | None, batch: list, ring: mmap.mmap, free, frames: _Frames | None = None
+) -> None:
+    """Apply one batch of calls to ``rec`` (None: only free the batch's ring slots), the
+    :class:`DeferredFrame` rendered by ``frames``."""
     for name, args, kwargs in batch:
         shared = args[1] if name == "image" and isinstance(args[1], _Shared) else None
         if shared is None:
             if rec is not None:
+                if name == "image" and isinstance(args[1], DeferredFrame):
+                    args = (args[0], frames(args[1]), *args[2:])
                 getattr(rec, name)(*args, **kwargs)
             continue
         try:
@@ -401,8 +456,10 @@ def _serve(
     path: Path,
     chunk_size: int,
     compression: str,
+    renderer: Renderer | None = None,
 ) -> None:
-    """The child: apply each received batch of calls to a Recorder on ``path``, in order."""
+    """The child: apply each received batch of calls to a Recorder on ``path``, in order (the
+    deferred frames rendered by ``renderer``'s function, made here first)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     for conn in parent_ends:
         conn.close()  # else this process would hold its own pipe open and never see its end
@@ -410,13 +467,14 @@ def _serve(
         from vortexnav.io.writer import Recorder  # here, after the fork: the parent never needs it
 
         rec = Recorder._unmanaged(path, chunk_size=chunk_size, compression=compression)
+        frames = _Frames(renderer)  # its simulator is built while the parent builds its own
         while True:
             buf = data.recv_bytes()
             if buf == _CLOSE:
                 rec.close()
                 replies.send(("closed", None))
                 return
-            _apply(rec, pickle.loads(buf), ring, free)
+            _apply(rec, pickle.loads(buf), ring, free, frames)
     except EOFError:  # the parent closed the pipe (abort) or died: leave the file unfinished
         return
     except BaseException as exc:

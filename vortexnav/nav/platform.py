@@ -93,6 +93,13 @@ class SimPlatform:
             the first step of each image period instead (:attr:`image_slot` counts them), so
             that :meth:`render_slot` renders afterwards exactly the image that step would have
             rendered, for the few steps that need one (a teach's key images).
+        images_elsewhere: analytic mode only: render no image here either; each step's
+            ``image_jpeg`` is a :class:`~vortexnav.io.background.DeferredFrame` of its image
+            period and the scene (:meth:`Simulator.scene_view
+            <vortexnav.sim.simulator.Simulator.scene_view>`) at the period's first step, which
+            a background recorder renders with :func:`log_image_renderer` in its own process:
+            the same JPEG bytes. The simulator then has no camera (no sphere bodies). Only for
+            a run whose images nothing else reads (no image noise, an ideal front-end).
 
     Use as a context manager (or call :meth:`close`).
     """
@@ -110,6 +117,7 @@ class SimPlatform:
         image_rate_hz: float | None = None,
         scan: bool = True,
         defer_images: bool = False,
+        images_elsewhere: bool = False,
     ) -> None:
         from vortexnav.sim import Simulator
 
@@ -125,6 +133,10 @@ class SimPlatform:
         if defer_images and vision != "analytic":
             raise ValueError("defer_images applies to the analytic vision mode only")
         self.defer_images = bool(defer_images)
+        if images_elsewhere and vision != "analytic":
+            raise ValueError("images_elsewhere applies to the analytic vision mode only")
+        self.images_elsewhere = bool(images_elsewhere)
+        self._frame = None  # the DeferredFrame of the current image period (images_elsewhere)
         self._slot_states: list = []
         self.image_rate_hz = rate if vision == "analytic" else None
         self._image_slot = -1
@@ -137,8 +149,9 @@ class SimPlatform:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.clock = clock if clock is not None else StageClock()
         self.camera = intrinsics(world.camera)
-        # analytic mode without images never renders: no visual body for the features
-        self.sim = Simulator(world, obstacles, camera=self.image_rate_hz != 0.0)
+        # analytic mode without images here never renders: no visual body for the features
+        here = self.image_rate_hz != 0.0 and not self.images_elsewhere
+        self.sim = Simulator(world, obstacles, camera=here)
         if pose is not None:
             self.sim.reset(*pose, 0.0)
 
@@ -222,6 +235,13 @@ class SimPlatform:
         if not self.image_rate_hz:
             return None, None
         slot = t_ns * self.image_rate_hz // 1_000_000_000
+        if self.images_elsewhere:
+            if slot != self._image_slot or self._frame is None:
+                from vortexnav.io.background import DeferredFrame
+
+                self._image_slot = slot
+                self._frame = DeferredFrame(int(slot), self.sim.scene_view())
+            return None, self._frame
         if self.defer_images:
             if slot != self._image_slot:
                 self._image_slot = slot
@@ -257,3 +277,22 @@ class SimPlatform:
         a = self.sim.step(command.v, command.omega, command.phi_dot, dt)
         self.clock.lap("physics")
         return Applied(a.v, a.omega, a.phi_dot, a.phi)
+
+
+def log_image_renderer(world, obstacles: Sequence = ()):
+    """The function that renders a :class:`~vortexnav.sim.simulator.SceneView` of a simulator
+    of ``world`` and ``obstacles`` into the JPEG bytes an analytic :class:`SimPlatform` logs
+    (its image at that view): a background recorder's ``renderer``
+    (:class:`vortexnav.io.background.BackgroundRecorder`), called in its child, where it builds
+    a simulator with the camera of its own once."""
+    from vortexnav.io.images import encode_image
+    from vortexnav.sim import Simulator
+
+    sim = Simulator(world, obstacles)
+
+    def render(view) -> bytes:
+        sim.show(view)
+        rgb, _ = sim.capture()
+        return encode_image(rgb)
+
+    return render

@@ -576,14 +576,21 @@ def compose(
         meta = open_loop_metadata(options, recording, platform, db, db_path)
         inputs, background = (db_path, recording), False
     clock = StageClock()
+    renderer = _log_image_renderer(options, scenario) if closed else None
     with ExitStack() as stack:
-        # the recorder first: a background writer's child imports the MCAP writer while this
-        # process builds the simulator
+        # the recorder first: a background writer's child imports the MCAP writer (and builds
+        # the simulator of the log images) while this process builds the simulator
         rec = stack.enter_context(
-            open_recorder(out, background=background, force=force, sinks=sinks, inputs=inputs)
-        )
+            open_recorder(
+                out, background=background, force=force, sinks=sinks, inputs=inputs,
+                renderer=renderer,
+            )
+        )  # fmt: skip
         if closed:
-            platform = stack.enter_context(_sim_platform(scenario, db, options, rng, clock))
+            elsewhere = getattr(rec, "renders_frames", False)
+            platform = stack.enter_context(
+                _sim_platform(scenario, db, options, rng, clock, images_elsewhere=elsewhere)
+            )
         label = f"replay {scenario.name}" if closed else "open loop"
         bar = stack.enter_context(Progress(db.n_keys, label, "keys", progress))
         if closed:
@@ -605,8 +612,11 @@ def compose(
         )
 
 
-def _sim_platform(scn, db, options: ReplayOptions, rng, clock: StageClock) -> SimPlatform:
-    """The simulator of a closed-loop run in ``scn``, from the database's first key pose."""
+def _sim_platform(
+    scn, db, options: ReplayOptions, rng, clock: StageClock, *, images_elsewhere: bool = False
+) -> SimPlatform:
+    """The simulator of a closed-loop run in ``scn``, from the database's first key pose
+    (``images_elsewhere``: see :class:`SimPlatform`)."""
     return SimPlatform(
         scn.world,
         scn.obstacles,
@@ -616,7 +626,24 @@ def _sim_platform(scn, db, options: ReplayOptions, rng, clock: StageClock) -> Si
         clock=clock,
         vision=options.vision,
         image_rate_hz=_image_rate(options),
+        images_elsewhere=images_elsewhere,
     )
+
+
+def _log_image_renderer(options: ReplayOptions, scn):
+    """The background recorder's ``renderer`` of an analytic run's log images
+    (:func:`~vortexnav.nav.platform.log_image_renderer`: rendered in the writer's process, on
+    the other core, the same bytes), or None where this process must render them: in rendered
+    mode, without images, or when the image noise changes them."""
+    if options.vision != "analytic" or not _image_rate(options):
+        return None
+    if options.noise is not None and options.noise.image_active:
+        return None  # the noise draws from the run's generator and changes what is logged
+    from functools import partial
+
+    from vortexnav.nav.platform import log_image_renderer
+
+    return partial(log_image_renderer, scn.world, scn.obstacles)
 
 
 def _check_source(platform, navigator: Navigator, recording, db_path) -> None:

@@ -15,11 +15,21 @@ __all__ = [
     "RobotState",
     "Scan",
     "ScannerSpec",
+    "SceneView",
     "Simulator",
     "StepApplied",
 ]
 
-_LAZY = {"Contact", "FeatureObs", "CameraFrame", "RobotState", "Scan", "Simulator", "StepApplied"}
+_LAZY = {
+    "Contact",
+    "FeatureObs",
+    "CameraFrame",
+    "RobotState",
+    "Scan",
+    "SceneView",
+    "Simulator",
+    "StepApplied",
+}
 
 
 def __getattr__(name: str):

@@ -118,6 +118,16 @@ class RobotState(NamedTuple):
     phi: float
 
 
+class SceneView(NamedTuple):
+    """What a camera image of a simulator depends on besides its world and obstacles: the
+    robot's state and the centre (x, y) [m] of each moving obstacle (in scenario order of the
+    moving ones; static obstacles never move). :meth:`Simulator.scene_view` takes it,
+    :meth:`Simulator.show` puts another simulator of the same world and obstacles in it."""
+
+    robot: RobotState
+    moving_xy: tuple[tuple[float, float], ...]
+
+
 class StepApplied(NamedTuple):
     """The command actually applied by :meth:`Simulator.step` (phi_dot after the pan clip) and
     the resulting pan angle phi [rad]."""
@@ -608,6 +618,26 @@ class Simulator:
         wrapping or clipping): what it senses then is what it sensed in that state."""
         self._x, self._y, self._theta, self._phi = (float(v) for v in state)
         self._apply()
+
+    def scene_view(self) -> SceneView:
+        """The robot's state and where the moving obstacles stand now (:class:`SceneView`)."""
+        centres = self._box_centres
+        xy = tuple((float(centres[i, 0]), float(centres[i, 1])) for i in self._moving)
+        return SceneView(self.state, xy)
+
+    def show(self, view: SceneView) -> None:
+        """Put the robot and the moving obstacles where ``view`` (:meth:`scene_view` of a
+        simulator of the same world and obstacles) has them, verbatim: what the camera sees
+        then is what that simulator's saw. Obstacles start no motion here (no trigger)."""
+        if len(view.moving_xy) != len(self._moving):
+            raise ParameterError(
+                f"show: the view has {len(view.moving_xy)} moving obstacles, this simulator "
+                f"{len(self._moving)}"
+            )
+        cid = self._client()
+        for i, (x, y) in zip(self._moving, view.moving_xy, strict=True):
+            self._move_obstacle(i, x, y, cid)
+        self.restore(view.robot)
 
     def reset_on_path(self, s: float, lateral: float = 0.0, phi: float = 0.0) -> RobotState:
         """Place R on the taught path at arc length s, ``lateral`` metres to its left."""
