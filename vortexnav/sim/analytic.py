@@ -79,6 +79,36 @@ def _cone(P_cam: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     return P_cam / d[:, None], 1.0 - (radius / d) ** 2
 
 
+def _conic(cone: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, ...]:
+    """The conic q^T M q = 0 of the tangent cone, M = c c^T - k I (``cone`` = (c, k) of
+    :func:`_cone`): (a11, a22, a12, a13, a23, a33, detA, cx2, cy2) with A the top-left 2x2
+    block, detA its determinant and cx2, cy2 = c_x^2, c_y^2 (shared by
+    :func:`ellipse_of_sphere` and :func:`ellipse_half_extents`)."""
+    c, k = cone
+    cx, cy, cz = c[:, 0], c[:, 1], c[:, 2]
+    cx2, cy2 = cx * cx, cy * cy
+    a11, a22, a12 = cx2 - k, cy2 - k, cx * cy
+    detA = a11 * a22 - a12 * a12
+    return a11, a22, a12, cx * cz, cy * cz, cz * cz - k, detA, cx2, cy2
+
+
+def _ellipse(
+    k: np.ndarray, conic: tuple[np.ndarray, ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(X0 (n,), Y0 (n,), area (n,)) of :func:`ellipse_of_sphere` from its :func:`_conic`."""
+    a11, a22, a12, a13, a23, a33, detA, cx2, cy2 = conic
+    den = k - cx2 - cy2
+    X0 = a13 / den  # c_x c_z / (k - c_x^2 - c_y^2)
+    Y0 = a23 / den
+    detM = (
+        a11 * (a22 * a33 - a23 * a23)
+        - a12 * (a12 * a33 - a23 * a13)
+        + a13 * (a12 * a23 - a22 * a13)
+    )
+    area = math.pi * (detM / detA) / np.sqrt(detA)  # A is negative definite here
+    return X0, Y0, area
+
+
 def ellipse_of_sphere(
     P_cam: np.ndarray, radius: float, cone: tuple[np.ndarray, np.ndarray] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -90,26 +120,22 @@ def ellipse_of_sphere(
     Requires |P| > radius and the sphere in front of the camera (the conic an ellipse).
     ``cone``: :func:`_cone` of the same arguments, when already computed.
     """
-    c, k = _cone(P_cam, radius) if cone is None else cone
-    cx, cy, cz = c[:, 0], c[:, 1], c[:, 2]
-    den = k - cx**2 - cy**2
-    X0 = cx * cz / den
-    Y0 = cy * cz / den
-    # conic matrix M = c c^T - k I, A its top-left 2x2 block
-    a11 = cx * cx - k
-    a22 = cy * cy - k
-    a12 = cx * cy
-    detA = a11 * a22 - a12 * a12
-    a13, a23, a33 = cx * cz, cy * cz, cz * cz - k
-    detM = (
-        a11 * (a22 * a33 - a23 * a23)
-        - a12 * (a12 * a33 - a23 * a13)
-        + a13 * (a12 * a23 - a22 * a13)
-    )
-    area = math.pi * (detM / detA) / np.sqrt(detA)  # A is negative definite here
+    cone = _cone(P_cam, radius) if cone is None else cone
+    X0, Y0, area = _ellipse(cone[1], _conic(cone))
     centre = np.empty((len(X0), 2))
     centre[:, 0], centre[:, 1] = X0, Y0
     return centre, area
+
+
+def _half_extents(conic: tuple[np.ndarray, ...]) -> np.ndarray:
+    """(n, 2) :func:`ellipse_half_extents` from the :func:`_conic`."""
+    a11, a22, a12, b1, b2, a33, detA = conic[:7]
+    x0 = -(a22 * b1 - a12 * b2) / detA  # q0 = -A^-1 b
+    y0 = -(a11 * b2 - a12 * b1) / detA
+    f = a33 + b1 * x0 + b2 * y0  # F': the conic's value at its centre (> 0)
+    out = np.empty((len(f), 2))
+    out[:, 0], out[:, 1] = -f * a22 / detA, -f * a11 / detA
+    return np.sqrt(out, out=out)
 
 
 def ellipse_half_extents(
@@ -118,17 +144,7 @@ def ellipse_half_extents(
     """(n, 2) half width and half height of the image of each sphere, NORMALIZED coordinates:
     with the conic of :func:`ellipse_of_sphere` written (q - q0)^T A (q - q0) = -F', the half
     extents are sqrt(-F' (A^-1)_11) and sqrt(-F' (A^-1)_22)."""
-    c, k = _cone(P_cam, radius) if cone is None else cone
-    cx, cy, cz = c[:, 0], c[:, 1], c[:, 2]
-    a11, a22, a12 = cx * cx - k, cy * cy - k, cx * cy
-    detA = a11 * a22 - a12 * a12
-    b1, b2, a33 = cx * cz, cy * cz, cz * cz - k
-    x0 = -(a22 * b1 - a12 * b2) / detA  # q0 = -A^-1 b
-    y0 = -(a11 * b2 - a12 * b1) / detA
-    f = a33 + b1 * x0 + b2 * y0  # F': the conic's value at its centre (> 0)
-    out = np.empty((len(f), 2))
-    out[:, 0], out[:, 1] = -f * a22 / detA, -f * a11 / detA
-    return np.sqrt(out, out=out)
+    return _half_extents(_conic(_cone(P_cam, radius) if cone is None else cone))
 
 
 _RING_COS = np.concatenate(
@@ -154,24 +170,40 @@ def _norms(P: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ij,ij->i", P, P))
 
 
+def _disc_xyz(P_t: np.ndarray, radius: float, view_t: np.ndarray) -> np.ndarray:
+    """(3, N_SAMPLES, n) the points of :func:`disc_samples` of the centres P_t (3, n) (view_t
+    (3, n) their unit vectors), coordinate and sample first: x, y, z each (N_SAMPLES, n) and
+    contiguous (the same arithmetic, element by element; the long axis innermost, the cheap
+    one for numpy's loops: every operand here is contiguous along it)."""
+    vx, vy, vz = view_t
+    h = np.sqrt(vx * vx + vz * vz)
+    e = np.empty((2, 3, len(vx)))  # e1 = (0, 1, 0) x view (unit), e2 = view x e1
+    e1x, e1z = np.divide(vz, h, out=e[0, 0]), np.divide(-vx, h, out=e[0, 2])
+    e[0, 1] = 0.0
+    e[1, 0], e[1, 1], e[1, 2] = vy * e1z, vz * e1x - vx * e1z, -vy * e1x
+    # P + r (cos e1 + sin e2), evaluated in place in that order
+    out = e[0, :, None, :] * _RING_COS[:, None]
+    out += e[1, :, None, :] * _RING_SIN[:, None]
+    out *= radius
+    out += P_t[:, None, :]
+    return out
+
+
 def disc_samples(P_cam: np.ndarray, radius: float, view: np.ndarray | None = None) -> np.ndarray:
     """(n, N_SAMPLES, 3) points of each sphere's visible disc: the centre and the ``RINGS``,
     in the plane through the centre perpendicular to the line of sight (e1 horizontal in the
     image, e2 = view x e1). ``view``: the unit vectors P_cam / |P_cam|, when already computed."""
     if view is None:
         view = P_cam / _norms(P_cam)[:, None]
-    vx, vy, vz = view[:, 0], view[:, 1], view[:, 2]
-    h = np.sqrt(vx * vx + vz * vz)
-    n = len(view)
-    e1 = np.zeros((n, 3))  # (0, 1, 0) x view, unit
-    e1[:, 0], e1[:, 2] = vz / h, -vx / h
-    e2 = np.empty((n, 3))  # view x e1
-    e2[:, 0], e2[:, 1], e2[:, 2] = vy * e1[:, 2], vz * e1[:, 0] - vx * e1[:, 2], -vy * e1[:, 0]
-    # P + r (cos e1 + sin e2), evaluated in place in that order
-    out = _RING_COS[None, :, None] * e1[:, None, :]
-    out += _RING_SIN[None, :, None] * e2[:, None, :]
-    out *= radius
-    out += P_cam[:, None, :]
+    xyz = _disc_xyz(np.ascontiguousarray(P_cam.T), radius, np.ascontiguousarray(view.T))
+    return np.ascontiguousarray(xyz.transpose(2, 1, 0))
+
+
+def _sum3(prod: np.ndarray) -> np.ndarray:
+    """prod[0] + prod[1] + prod[2] in the order numpy's ``einsum`` adds three terms on this
+    build ((p0 + p2) + p1: its two-lane loop): the bits of the einsum it replaces."""
+    out = prod[0] + prod[2]
+    out += prod[1]
     return out
 
 
@@ -189,22 +221,38 @@ def overlap_pairs(
     The exact test runs only on the pairs that pass a conservative one, cos(angle) >
     cos(a_i + a_max) (a_max the largest occluder's angular radius, less a 1e-9 margin far above
     the rounding): the same pairs as testing all of them, at a fraction of the cost."""
-    occ = P_cam if occluders is None else occluders
-    if d is None or occluders is not None:
-        d = _norms(P_cam)
-    d_o = d if occluders is None else _norms(occ)
+    if occluders is None:
+        d = _norms(P_cam) if d is None else d
+        return _overlap_pairs(P_cam / d[:, None], d, radius)
+    d, d_o = _norms(P_cam), _norms(occluders)
+    return _overlap_pairs(P_cam / d[:, None], d, radius, occluders / d_o[:, None], d_o)
+
+
+def _overlap_pairs(
+    unit: np.ndarray,
+    d: np.ndarray,
+    radius: float,
+    unit_o: np.ndarray | None = None,
+    d_o: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`overlap_pairs` from the spheres' unit vectors (n, 3) and distances d (n,) (and
+    the occluders' ``unit_o``, ``d_o``; default the spheres themselves)."""
     s = np.minimum(1.0, radius / d)
     c = np.sqrt(1.0 - s * s)
-    s_o, c_o = (s, c) if occluders is None else (np.minimum(1.0, radius / d_o), None)
-    if c_o is None:
+    if unit_o is None:  # a copy: A @ A.T would be BLAS's syrk, not the gemm of two arrays
+        unit_o, d_o, s_o, c_o = unit.copy(), d, s, c
+    else:
+        s_o = np.minimum(1.0, radius / d_o)
         c_o = np.sqrt(1.0 - s_o * s_o)
-    cos_ang = (P_cam / d[:, None]) @ (occ / d_o[:, None]).T
+    cos_ang = unit @ unit_o.T
     if not cos_ang.size:
         return np.nonzero(np.zeros(cos_ang.shape, dtype=bool))
     m = int(np.argmax(s_o))
     bound = c * c_o[m] - s * s_o[m] - 1e-9  # <= cos(a_i + a_j) for every j
-    i, j = np.nonzero(cos_ang > bound[:, None])
-    pair = (cos_ang[i, j] > c[i] * c_o[j] - s[i] * s_o[j]) & (d_o[j] < d[i])
+    flat = np.flatnonzero(cos_ang > bound[:, None])
+    i, j = np.divmod(flat, cos_ang.shape[1])
+    pair = cos_ang.ravel()[flat] > c[i] * c_o[j] - s[i] * s_o[j]
+    pair &= d_o[j] < d[i]
     return i[pair], j[pair]
 
 
@@ -226,41 +274,32 @@ def hidden_by_spheres(
     if len(samples) == 0 or len(occ) == 0:
         return np.zeros(samples.shape[:2], dtype=bool)
     i, j = overlap_pairs(P_cam, radius, occ)
-    return _hidden_by_pairs(samples, i, occ[j], radius)
+    d = _norms(occ[j])
+    q2 = np.einsum("nsk,nsk->ns", samples, samples)
+    xyz = np.ascontiguousarray(samples.transpose(2, 1, 0))
+    unit_t = np.ascontiguousarray((occ[j] / d[:, None]).T)
+    return _hidden_by_pairs(xyz, i, radius, np.ascontiguousarray(q2.T), d, unit_t).T
 
 
 def _hidden_by_pairs(
-    samples: np.ndarray,
-    i: np.ndarray,
-    P_occ: np.ndarray,
-    radius: float,
-    q2: np.ndarray | None = None,
-    d: np.ndarray | None = None,
-    unit: np.ndarray | None = None,
-):
-    """(n, S) bool: sample s of sphere i[p] is hidden by the sphere centred P_occ[p] (p pairs,
-    sorted by i): its direction q lies in that sphere's tangent cone, (q . c)^2 > (1 - r^2 / d^2)
-    |q|^2 with q . c > 0 (c the unit vector to the occluder, d its distance), and the
-    occluder's centre projects on the ray nearer than the sample, (q . c) d < |q|^2.
-    Precomputed, when at hand: ``q2`` (n, S) |q|^2 of the samples, ``d`` (p,) and ``unit``
-    (p, 3) the occluders' distances and unit vectors (:func:`_norms`, P_occ / d)."""
-    n, s, _ = samples.shape
+    xyz: np.ndarray, i: np.ndarray, radius: float, q2: np.ndarray, d: np.ndarray, unit_t: np.ndarray
+) -> np.ndarray:
+    """(S, n) bool: sample s of sphere i[p] (``xyz`` (3, S, n) the samples, coordinate and
+    sample first, and ``q2`` (S, n) their |q|^2) is hidden by occluder p (p pairs, in any
+    order; ``d`` (p,) and ``unit_t`` (3, p) its distance, :func:`_norms`, and unit vector c,
+    each array contiguous): its direction q lies in that sphere's tangent cone,
+    (q . c)^2 > (1 - r^2 / d^2) |q|^2 with q . c > 0, and the occluder's centre projects on
+    the ray nearer than the sample, (q . c) d < |q|^2."""
+    s, n = q2.shape
     if not len(i):
-        return np.zeros((n, s), dtype=bool)
-    if d is None:
-        d = _norms(P_occ)
-    if unit is None:
-        unit = P_occ / d[:, None]
-    smp = samples[i]  # (p, S, 3)
-    q2 = np.einsum("psk,psk->ps", smp, smp) if q2 is None else q2[i]
-    t = np.einsum("psk,pk->ps", smp, unit)  # q . c
-    hit = (t > 0) & (t * t > (1.0 - (radius / d) ** 2)[:, None] * q2) & (t * d[:, None] < q2)
-    starts = np.empty(len(i), dtype=bool)
-    starts[0] = True
-    np.not_equal(i[1:], i[:-1], out=starts[1:])
-    first = np.flatnonzero(starts)
-    out = np.zeros((n, s), dtype=bool)
-    out[i[first]] = np.logical_or.reduceat(hit, first, axis=0)
+        return np.zeros((s, n), dtype=bool)
+    t = _sum3(np.take(xyz, i, axis=2) * unit_t[:, None, :])  # (S, p) q . c
+    q2 = np.take(q2, i, axis=1)
+    hit = t > 0
+    hit &= t * t > (1.0 - (radius / d) ** 2) * q2
+    hit &= t * d < q2
+    out = np.zeros((s, n), dtype=bool)  # set where any pair hits: out[s, i[p]] |= hit[s, p]
+    out.ravel()[(np.arange(0, s * n, n)[:, None] + i)[hit]] = True
     return out
 
 
@@ -292,29 +331,27 @@ def hidden_by_boxes(
     """(m,) bool: the segment from ``origin`` (3,) to each of ``points`` (m, 3) crosses one of
     the boxes (centres (b, 3), rotations frame -> box (b, 3, 3), half extents (b, 3), all in
     the points' frame): the slab test, exact for the boxes the renderer draws, vectorised over
-    the (box, point) pairs. ``which`` (b, m) bool: test point i against box k only where set
-    (default all)."""
-    m = len(points)
-    if which is None:
-        which = np.ones((len(centres), m), dtype=bool)
-    bk, mk = np.nonzero(which)
-    o = np.einsum("bij,bj->bi", to_box, origin - centres)[bk]  # the origin in each box's frame
-    rot = to_box[bk]
-    d = np.einsum("pij,pj->pi", rot, (points - origin)[mk])  # (p, 3) segment directions
-    h = half[bk]
+    the (box, point) pairs (every pair, then kept where ``which`` (b, m) bool is set: test
+    point i against box k only there; default all)."""
+    o = np.einsum("bij,bj->bi", to_box, origin - centres)[:, :, None]  # origin, box frames
+    # (b, 3, m) the segment directions in each box's frame (the rotation's rows . (p - o));
+    # every operand contiguous along m, the inner loop
+    seg = (points - origin).T.copy()
+    d = _sum3(to_box.transpose(2, 0, 1)[:, :, :, None] * seg[:, None, None, :])
+    h = half[:, :, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         t1 = (-h - o) / d
         t2 = (h - o) / d
     zero = d == 0
-    if zero.any():  # parallel to a slab: inside it throughout (-inf, inf), or never (inf, inf)
+    if np.count_nonzero(zero):  # parallel to a slab: inside it throughout (-inf, inf), or never (inf, inf)
         t1 = np.where(zero, np.where(np.abs(o) <= h, -np.inf, np.inf), t1)
         t2 = np.where(zero, np.inf, t2)
     lo = np.minimum(t1, t2).max(axis=1)
     hi = np.maximum(t1, t2).min(axis=1)
     hit = (lo <= hi) & (hi >= 0.0) & (lo <= 1.0)
-    out = np.zeros(m, dtype=bool)
-    out[mk[hit]] = True
-    return out
+    if which is not None:
+        hit &= which
+    return hit.any(axis=0)
 
 
 def at_risk(
@@ -334,19 +371,36 @@ def at_risk(
     plane. Every sample lies inside the tangent cone (its angular offset atan(0.85 r / d) <
     asin(r / d)), hence inside the image's bounding box: the others are wholly visible.
     ``cone`` (:func:`_cone`) and ``d`` (:func:`_norms`): precomputed, when at hand."""
-    cam = camera
-    half = ellipse_half_extents(P_cam, radius, cone) * (cam.fx, cam.fy) + 1.0
+    if overlapped is None:
+        overlapped = overlapped_by_nearer(P_cam, radius)
+    half = ellipse_half_extents(P_cam, radius, cone)
+    d = _norms(P_cam) if d is None and len(rects) else d
+    return _at_risk(P_cam, radius, camera, uv0, half, rects, overlapped, d)
+
+
+def _at_risk(
+    P_cam: np.ndarray,
+    radius: float,
+    cam,
+    uv0: np.ndarray,
+    half_n: np.ndarray,
+    rects: Sequence[tuple[float, float, float, float, float]],
+    overlapped: np.ndarray,
+    d: np.ndarray | None,
+) -> np.ndarray:
+    """:func:`at_risk` from the images' half extents ``half_n`` (n, 2) (NORMALIZED,
+    :func:`ellipse_half_extents`) and the spheres' distances ``d`` (n,) (needed with rects)."""
+    half = half_n * (cam.fx, cam.fy) + 1.0
     lo, hi = uv0 - half, uv0 + half
-    risk = (lo[:, 0] < -0.5) | (hi[:, 0] >= cam.width - 0.5)
-    risk |= (lo[:, 1] < -0.5) | (hi[:, 1] >= cam.height - 0.5)
+    risk = (lo < -0.5).any(axis=1) | (hi >= (cam.width - 0.5, cam.height - 0.5)).any(axis=1)
     risk |= P_cam[:, 2] - radius <= cam.near
     if len(rects):
         r = np.asarray(rects, dtype=float)  # (b, 5)
-        far_side = (_norms(P_cam) if d is None else d) + radius
+        far_side = d + radius
         meets = (hi[:, None, 0] >= r[None, :, 0]) & (lo[:, None, 0] <= r[None, :, 1])
         meets &= (hi[:, None, 1] >= r[None, :, 2]) & (lo[:, None, 1] <= r[None, :, 3])
         risk |= (meets & (far_side[:, None] > r[None, :, 4])).any(axis=1)
-    risk |= overlapped_by_nearer(P_cam, radius) if overlapped is None else overlapped
+    risk |= overlapped
     return risk
 
 
@@ -355,48 +409,49 @@ _WHOLE = float(np.ones(N_SAMPLES) @ WEIGHTS)
 
 
 def _visible_samples(
-    P_cam: np.ndarray,
+    P_t: np.ndarray,
     radius: float,
     camera,
     principal: tuple[float, float],
     idx: np.ndarray,
     d: np.ndarray,
+    unit_t: np.ndarray,
     pairs: tuple[np.ndarray, np.ndarray],
     blocked: Callable[[np.ndarray], np.ndarray],
     rects: Sequence[tuple[float, float, float, float, float]],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The disc samples of the spheres ``idx`` (k,) among P_cam (n, 3) and which of them are
+    """The disc samples of the spheres ``idx`` (k,) among P_t (3, n) and which of them are
     visible: inside the image and in front of the near plane, hidden by no nearer sphere of the
-    ``pairs`` (:func:`overlap_pairs`) and by no obstacle (``blocked``, only for the samples in
-    one of the ``rects``; :func:`analytic_features`). ``principal``: (cx, cy) [px] with the
-    renderer's offset, ``d``: (n,) the norms of P_cam [m].
+    ``pairs`` (:func:`overlap_pairs`, every i among idx) and by no obstacle (``blocked``, only
+    for the samples in one of the ``rects``; :func:`analytic_features`). ``principal``: (cx, cy)
+    [px] with the renderer's offset, ``d`` (n,) and ``unit_t`` (3, n): the centres' distances
+    [m] (:func:`_norms`) and unit vectors (P_t and unit_t contiguous, coordinate first).
 
     Returns:
-        (visible (k, N_SAMPLES) bool, su (k, N_SAMPLES), sv (k, N_SAMPLES)) the samples'
-        visibility and pixel coordinates [px].
+        (visible (N_SAMPLES, k) bool, su (N_SAMPLES, k), sv (N_SAMPLES, k)) the samples'
+        visibility and pixel coordinates [px], sample first (see :func:`_disc_xyz`).
     """
     cam = camera
-    fx, fy = cam.fx, cam.fy
     cx, cy = principal
     pi, pj = pairs
-    local = np.full(len(P_cam), -1)
-    local[idx] = np.arange(len(idx))
-    unit = P_cam / d[:, None]
-    samples = disc_samples(P_cam[idx], radius, unit[idx])
-    q2 = np.einsum("nsk,nsk->ns", samples, samples)
-    z = samples[:, :, 2]
+    xyz = _disc_xyz(P_t.take(idx, axis=1), radius, unit_t.take(idx, axis=1))  # (3, S, k)
+    x, y, z = xyz
+    q2 = _sum3(xyz * xyz)  # |q|^2
     with np.errstate(divide="ignore", invalid="ignore"):
-        su = fx * samples[:, :, 0] / z + cx
-        sv = fy * samples[:, :, 1] / z + cy
-    inside = (z > cam.near) & (su >= -0.5) & (su < cam.width - 0.5)
-    inside &= (sv >= -0.5) & (sv < cam.height - 0.5)
-    visible = inside & ~_hidden_by_pairs(samples, local[pi], P_cam[pj], radius, q2, d[pj], unit[pj])
+        su = cam.fx * x / z + cx
+        sv = cam.fy * y / z + cy
+    visible = (z > cam.near) & (su >= -0.5) & (su < cam.width - 0.5)
+    visible &= (sv >= -0.5) & (sv < cam.height - 0.5)
+    if len(pi):
+        local = np.empty(len(d), dtype=np.intp)
+        local[idx] = np.arange(len(idx))
+        visible &= ~_hidden_by_pairs(xyz, local[pi], radius, q2, d[pj], unit_t.take(pj, axis=1))
     if len(rects):
-        dist = np.sqrt(q2).ravel()
-        which = _in_rects(su.ravel(), sv.ravel(), dist, rects)
-        rays = visible & which.any(axis=0).reshape(len(idx), -1)
+        which = _in_rects(su.ravel(), sv.ravel(), np.sqrt(q2).ravel(), rects)
+        rays = visible & np.logical_or.reduce(which, axis=0).reshape(visible.shape)
         if rays.any():
-            visible[rays] &= ~blocked(samples[rays], which[:, rays.ravel()])
+            pts = np.ascontiguousarray(xyz[:, rays].T)  # (m, 3)
+            visible[rays] &= ~blocked(pts, which[:, rays.ravel()])
     return visible, su, sv
 
 
@@ -424,8 +479,8 @@ def analytic_features(
     Returns:
         (keep (n,) bool, uv (n, 2) [px], n_pixels (n,)) for the candidates.
 
-    Each per-sphere quantity (distance, unit vector, cone) is computed once per frame and
-    shared by the steps below, with the same operations as each step alone (bit-identical
+    Each per-sphere quantity (distance, unit vector, cone, conic) is computed once per frame
+    and shared by the steps below, with the same operations as each step alone (bit-identical
     results, ``tests/test_analytic_digest.py``).
     """
     n = len(P_cam)
@@ -435,30 +490,37 @@ def analytic_features(
     fx, fy = cam.fx, cam.fy
     cx, cy = cam.cx + RENDER_OFFSET_PX[0], cam.cy + RENDER_OFFSET_PX[1]
     cone = _cone(P_cam, radius)
-    centre, area_n = ellipse_of_sphere(P_cam, radius, cone)
-    uv = centre * (fx, fy)  # fx X0 + cx, fy Y0 + cy
+    conic = _conic(cone)
+    uv = np.empty((n, 2))
+    uv[:, 0], uv[:, 1], area_n = _ellipse(cone[1], conic)
+    uv *= (fx, fy)  # fx X0 + cx, fy Y0 + cy
     uv += (cx, cy)
     frac = np.full(n, _WHOLE)  # visible share of each disc
     n_vis = np.full(n, N_SAMPLES)
     d = _norms(P_cam)
-    pi, pj = overlap_pairs(P_cam, radius, d=d)  # one pair test for the whole frame
+    unit = P_cam / d[:, None]
+    pi, pj = _overlap_pairs(unit, d, radius)  # one pair test for the whole frame
     if prune:
-        overlapped = np.bincount(pi, minlength=n) > 0
-        idx = np.flatnonzero(at_risk(P_cam, radius, cam, uv, rects, overlapped, cone, d))
+        overlapped = np.zeros(n, dtype=bool)
+        overlapped[pi] = True
+        idx = np.flatnonzero(
+            _at_risk(P_cam, radius, cam, uv, _half_extents(conic), rects, overlapped, d)
+        )
     else:
         idx = np.arange(n)
     if len(idx):
         visible, su, sv = _visible_samples(
-            P_cam, radius, cam, (cx, cy), idx, d, (pi, pj), blocked, rects
+            P_cam.T.copy(), radius, cam, (cx, cy), idx, d, unit.T.copy(), (pi, pj), blocked, rects
         )
+        nv = visible.sum(axis=0)
+        visible = np.ascontiguousarray(visible.T)  # (k, N_SAMPLES): the sums' own layout
         f = visible.astype(float) @ WEIGHTS
-        nv = visible.sum(axis=1)
         part = (nv < N_SAMPLES) & (nv > 0)
         if part.any():
             w = visible[part] * WEIGHTS[None, :]
             sel = idx[part]
-            uv[sel, 0] = (su[part] * w).sum(axis=1) / f[part]
-            uv[sel, 1] = (sv[part] * w).sum(axis=1) / f[part]
+            uv[sel, 0] = (np.ascontiguousarray(su[:, part].T) * w).sum(axis=1) / f[part]
+            uv[sel, 1] = (np.ascontiguousarray(sv[:, part].T) * w).sum(axis=1) / f[part]
         frac[idx] = f
         n_vis[idx] = nv
     n_pixels = area_n * fx * fy * frac
