@@ -75,7 +75,7 @@ def _cone(P_cam: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """(c (n, 3), k (n,)): the unit vector to each sphere's centre and cos^2 of its angular
     radius, k = 1 - (r / |P|)^2 (shared by :func:`ellipse_of_sphere` and
     :func:`ellipse_half_extents`)."""
-    d = np.linalg.norm(P_cam, axis=1)
+    d = np.sqrt(np.add.reduce(P_cam * P_cam, axis=1))  # np.linalg.norm's own arithmetic
     return P_cam / d[:, None], 1.0 - (radius / d) ** 2
 
 
@@ -247,11 +247,12 @@ def _overlap_pairs(
     cos_ang = unit @ unit_o.T
     if not cos_ang.size:
         return np.nonzero(np.zeros(cos_ang.shape, dtype=bool))
-    m = int(np.argmax(s_o))
+    m = int(s_o.argmax())
     bound = c * c_o[m] - s * s_o[m] - 1e-9  # <= cos(a_i + a_j) for every j
-    flat = np.flatnonzero(cos_ang > bound[:, None])
-    i, j = np.divmod(flat, cos_ang.shape[1])
-    pair = cos_ang.ravel()[flat] > c[i] * c_o[j] - s[i] * s_o[j]
+    flat = (cos_ang > bound[:, None]).ravel().nonzero()[0]
+    i = flat // cos_ang.shape[1]
+    j = flat - i * cos_ang.shape[1]
+    pair = cos_ang.take(flat) > c[i] * c_o[j] - s[i] * s_o[j]
     pair &= d_o[j] < d[i]
     return i[pair], j[pair]
 
@@ -278,13 +279,16 @@ def hidden_by_spheres(
     q2 = np.einsum("nsk,nsk->ns", samples, samples)
     xyz = np.ascontiguousarray(samples.transpose(2, 1, 0))
     unit_t = np.ascontiguousarray((occ[j] / d[:, None]).T)
-    return _hidden_by_pairs(xyz, i, radius, np.ascontiguousarray(q2.T), d, unit_t).T
+    out = np.zeros(xyz.shape[1:], dtype=bool)
+    out.ravel()[_hidden_by_pairs(xyz, i, radius, np.ascontiguousarray(q2.T), d, unit_t)] = True
+    return out.T
 
 
 def _hidden_by_pairs(
     xyz: np.ndarray, i: np.ndarray, radius: float, q2: np.ndarray, d: np.ndarray, unit_t: np.ndarray
 ) -> np.ndarray:
-    """(S, n) bool: sample s of sphere i[p] (``xyz`` (3, S, n) the samples, coordinate and
+    """Flat indices into (S, n) (each at least once) of the hidden samples: sample s of
+    sphere i[p] (``xyz`` (3, S, n) the samples, coordinate and
     sample first, and ``q2`` (S, n) their |q|^2) is hidden by occluder p (p pairs, in any
     order; ``d`` (p,) and ``unit_t`` (3, p) its distance, :func:`_norms`, and unit vector c,
     each array contiguous): its direction q lies in that sphere's tangent cone,
@@ -292,15 +296,13 @@ def _hidden_by_pairs(
     the ray nearer than the sample, (q . c) d < |q|^2."""
     s, n = q2.shape
     if not len(i):
-        return np.zeros((s, n), dtype=bool)
-    t = _sum3(np.take(xyz, i, axis=2) * unit_t[:, None, :])  # (S, p) q . c
-    q2 = np.take(q2, i, axis=1)
+        return np.zeros(0, dtype=np.intp)
+    t = _sum3(xyz.take(i, axis=2) * unit_t[:, None, :])  # (S, p) q . c
+    q2 = q2.take(i, axis=1)
     hit = t > 0
     hit &= t * t > (1.0 - (radius / d) ** 2) * q2
     hit &= t * d < q2
-    out = np.zeros((s, n), dtype=bool)  # set where any pair hits: out[s, i[p]] |= hit[s, p]
-    out.ravel()[(np.arange(0, s * n, n)[:, None] + i)[hit]] = True
-    return out
+    return (np.arange(0, s * n, n)[:, None] + i)[hit]  # flat indices of (s, i[p])
 
 
 def in_rects(uv: np.ndarray, depth: np.ndarray, rects) -> np.ndarray:
@@ -343,15 +345,17 @@ def hidden_by_boxes(
         t1 = (-h - o) / d
         t2 = (h - o) / d
     zero = d == 0
-    if np.count_nonzero(zero):  # parallel to a slab: inside it throughout (-inf, inf), or never (inf, inf)
+    if np.count_nonzero(
+        zero
+    ):  # parallel to a slab: inside it throughout (-inf, inf), or never (inf, inf)
         t1 = np.where(zero, np.where(np.abs(o) <= h, -np.inf, np.inf), t1)
         t2 = np.where(zero, np.inf, t2)
-    lo = np.minimum(t1, t2).max(axis=1)
-    hi = np.maximum(t1, t2).min(axis=1)
-    hit = (lo <= hi) & (hi >= 0.0) & (lo <= 1.0)
+    lo = np.maximum.reduce(np.minimum(t1, t2), axis=1)
+    hi = np.minimum.reduce(np.maximum(t1, t2), axis=1)
+    hit = (lo <= np.minimum(hi, 1.0)) & (hi >= 0.0)  # lo <= hi, lo <= 1, hi >= 0
     if which is not None:
         hit &= which
-    return hit.any(axis=0)
+    return np.logical_or.reduce(hit, axis=0)
 
 
 def at_risk(
@@ -390,16 +394,17 @@ def _at_risk(
 ) -> np.ndarray:
     """:func:`at_risk` from the images' half extents ``half_n`` (n, 2) (NORMALIZED,
     :func:`ellipse_half_extents`) and the spheres' distances ``d`` (n,) (needed with rects)."""
-    half = half_n * (cam.fx, cam.fy) + 1.0
+    half = half_n * np.array([cam.fx, cam.fy]) + 1.0
     lo, hi = uv0 - half, uv0 + half
-    risk = (lo < -0.5).any(axis=1) | (hi >= (cam.width - 0.5, cam.height - 0.5)).any(axis=1)
+    out = (lo < -0.5) | (hi >= np.array([cam.width - 0.5, cam.height - 0.5]))  # (n, 2)
+    risk = out[:, 0] | out[:, 1]
     risk |= P_cam[:, 2] - radius <= cam.near
     if len(rects):
-        r = np.asarray(rects, dtype=float)  # (b, 5)
-        far_side = d + radius
-        meets = (hi[:, None, 0] >= r[None, :, 0]) & (lo[:, None, 0] <= r[None, :, 1])
-        meets &= (hi[:, None, 1] >= r[None, :, 2]) & (lo[:, None, 1] <= r[None, :, 3])
-        risk |= (meets & (far_side[:, None] > r[None, :, 4])).any(axis=1)
+        r = np.asarray(rects, dtype=float).T[:, :, None]  # (5, b, 1)
+        meets = (hi[:, 0] >= r[0]) & (lo[:, 0] <= r[1])  # (b, n)
+        meets &= (hi[:, 1] >= r[2]) & (lo[:, 1] <= r[3])
+        meets &= d + radius > r[4]  # nearer than the sphere's far side
+        risk |= np.logical_or.reduce(meets, axis=0)
     risk |= overlapped
     return risk
 
@@ -419,7 +424,7 @@ def _visible_samples(
     pairs: tuple[np.ndarray, np.ndarray],
     blocked: Callable[[np.ndarray], np.ndarray],
     rects: Sequence[tuple[float, float, float, float, float]],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray]:
     """The disc samples of the spheres ``idx`` (k,) among P_t (3, n) and which of them are
     visible: inside the image and in front of the near plane, hidden by no nearer sphere of the
     ``pairs`` (:func:`overlap_pairs`, every i among idx) and by no obstacle (``blocked``, only
@@ -428,31 +433,31 @@ def _visible_samples(
     [m] (:func:`_norms`) and unit vectors (P_t and unit_t contiguous, coordinate first).
 
     Returns:
-        (visible (N_SAMPLES, k) bool, su (N_SAMPLES, k), sv (N_SAMPLES, k)) the samples'
-        visibility and pixel coordinates [px], sample first (see :func:`_disc_xyz`).
+        (visible (N_SAMPLES, k) bool, suv (2, N_SAMPLES, k)) the samples' visibility and
+        pixel coordinates (u, v) [px], sample first (see :func:`_disc_xyz`).
     """
     cam = camera
     cx, cy = principal
     pi, pj = pairs
     xyz = _disc_xyz(P_t.take(idx, axis=1), radius, unit_t.take(idx, axis=1))  # (3, S, k)
-    x, y, z = xyz
+    z = xyz[2]
     q2 = _sum3(xyz * xyz)  # |q|^2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        su = cam.fx * x / z + cx
-        sv = cam.fy * y / z + cy
-    visible = (z > cam.near) & (su >= -0.5) & (su < cam.width - 0.5)
-    visible &= (sv >= -0.5) & (sv < cam.height - 0.5)
+    with np.errstate(divide="ignore", invalid="ignore"):  # fx x / z + cx, fy y / z + cy
+        suv = xyz[:2] * np.array([[[cam.fx]], [[cam.fy]]]) / z + np.array([[[cx]], [[cy]]])
+    inside = (suv >= -0.5) & (suv < np.array([[[cam.width - 0.5]], [[cam.height - 0.5]]]))
+    visible = (z > cam.near) & inside[0] & inside[1]
     if len(pi):
         local = np.empty(len(d), dtype=np.intp)
         local[idx] = np.arange(len(idx))
-        visible &= ~_hidden_by_pairs(xyz, local[pi], radius, q2, d[pj], unit_t.take(pj, axis=1))
+        hidden = _hidden_by_pairs(xyz, local[pi], radius, q2, d[pj], unit_t.take(pj, axis=1))
+        visible.ravel()[hidden] = False
     if len(rects):
-        which = _in_rects(su.ravel(), sv.ravel(), np.sqrt(q2).ravel(), rects)
+        which = _in_rects(suv[0].ravel(), suv[1].ravel(), np.sqrt(q2).ravel(), rects)
         rays = visible & np.logical_or.reduce(which, axis=0).reshape(visible.shape)
-        if rays.any():
+        if np.count_nonzero(rays):
             pts = np.ascontiguousarray(xyz[:, rays].T)  # (m, 3)
             visible[rays] &= ~blocked(pts, which[:, rays.ravel()])
-    return visible, su, sv
+    return visible, suv
 
 
 def analytic_features(
@@ -495,32 +500,32 @@ def analytic_features(
     uv[:, 0], uv[:, 1], area_n = _ellipse(cone[1], conic)
     uv *= (fx, fy)  # fx X0 + cx, fy Y0 + cy
     uv += (cx, cy)
-    frac = np.full(n, _WHOLE)  # visible share of each disc
-    n_vis = np.full(n, N_SAMPLES)
+    frac = np.empty(n)  # visible share of each disc
+    frac.fill(_WHOLE)
+    n_vis = np.empty(n, dtype=np.intp)
+    n_vis.fill(N_SAMPLES)
     d = _norms(P_cam)
     unit = P_cam / d[:, None]
     pi, pj = _overlap_pairs(unit, d, radius)  # one pair test for the whole frame
     if prune:
         overlapped = np.zeros(n, dtype=bool)
         overlapped[pi] = True
-        idx = np.flatnonzero(
-            _at_risk(P_cam, radius, cam, uv, _half_extents(conic), rects, overlapped, d)
-        )
+        risk = _at_risk(P_cam, radius, cam, uv, _half_extents(conic), rects, overlapped, d)
+        idx = risk.nonzero()[0]
     else:
         idx = np.arange(n)
     if len(idx):
-        visible, su, sv = _visible_samples(
+        visible, suv = _visible_samples(
             P_cam.T.copy(), radius, cam, (cx, cy), idx, d, unit.T.copy(), (pi, pj), blocked, rects
         )
-        nv = visible.sum(axis=0)
+        nv = np.add.reduce(visible, axis=0)  # visible samples per sphere
         visible = np.ascontiguousarray(visible.T)  # (k, N_SAMPLES): the sums' own layout
         f = visible.astype(float) @ WEIGHTS
         part = (nv < N_SAMPLES) & (nv > 0)
-        if part.any():
+        if np.count_nonzero(part):  # weighted mean of the visible samples' (u, v)
             w = visible[part] * WEIGHTS[None, :]
-            sel = idx[part]
-            uv[sel, 0] = (np.ascontiguousarray(su[:, part].T) * w).sum(axis=1) / f[part]
-            uv[sel, 1] = (np.ascontiguousarray(sv[:, part].T) * w).sum(axis=1) / f[part]
+            suv = np.ascontiguousarray(suv[:, :, part].transpose(0, 2, 1))  # (2, parts, S)
+            uv[idx[part]] = (np.add.reduce(suv * w, axis=2) / f[part]).T
         frac[idx] = f
         n_vis[idx] = nv
     n_pixels = area_n * fx * fy * frac

@@ -910,8 +910,10 @@ class Simulator:
         """Optical centre (3,) and the optical axes as columns (3, 3): x right, y down,
         z forward, in the world frame."""
         pos, quat = self._camera_link()
-        rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=self._cid)).reshape(3, 3)
-        return pos, rot[:, [1, 2, 0]] * _OPTICAL_SIGNS  # columns (-y, -z, x) of the link
+        m = p.getMatrixFromQuaternion(quat, physicsClientId=self._cid)  # row-major (3, 3)
+        # columns (-y, -z, x) of the link (the signs of _OPTICAL_SIGNS, exact)
+        basis = [-m[1], -m[2], m[0], -m[4], -m[5], m[3], -m[7], -m[8], m[6]]
+        return pos, np.array(basis).reshape(3, 3)
 
     def _obstacle_rects(self, pos: np.ndarray, basis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(rects, front): rects (b', 5) rows (u0, u1, v0, v1, d), one per obstacle in front of
@@ -928,20 +930,17 @@ class Simulator:
         rel = pos - self._box_centres  # (nb, 3)
         local = np.einsum("bij,bj->bi", self._box_world_to_local, rel)
         gap = local - np.minimum(np.maximum(local, -self._box_half), self._box_half)
-        z = c[:, :, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            u = cam.fx * c[:, :, 0] / z + cam.cx
-            v = cam.fy * c[:, :, 1] / z + cam.cy
-        ahead = z > cam.near
+            uv = c[:, :, :2] * cam.f_xy / c[:, :, 2:] + cam.c_xy  # fx x / z + cx, fy y / z + cy
         rects = np.empty((nb, 5))
-        np.subtract(u.min(axis=1), 1, out=rects[:, 0])
-        np.add(u.max(axis=1), 1, out=rects[:, 1])
-        np.subtract(v.min(axis=1), 1, out=rects[:, 2])
-        np.add(v.max(axis=1), 1, out=rects[:, 3])
+        np.subtract(_least(uv, axis=1), 1, out=rects[:, 0:4:2])  # u0, v0
+        np.add(_most(uv, axis=1), 1, out=rects[:, 1:4:2])  # u1, v1
         np.sqrt(np.add.reduce(gap * gap, axis=1), out=rects[:, 4])
-        n_ahead = ahead.sum(axis=1)
-        rects[(n_ahead > 0) & (n_ahead < 8), :4] = (-np.inf, np.inf, -np.inf, np.inf)  # straddle
-        front = np.flatnonzero(n_ahead)
+        n_ahead = np.add.reduce(c[:, :, 2] > cam.near, axis=1)
+        straddle = (n_ahead > 0) & (n_ahead < 8)
+        if np.count_nonzero(straddle):
+            rects[straddle, :4] = (-np.inf, np.inf, -np.inf, np.inf)
+        front = n_ahead.nonzero()[0]
         return rects[front], front
 
     def _analytic_camera(self):
@@ -986,7 +985,7 @@ class Simulator:
         P_cam = (w.features - pos) @ basis
         cand = analytic.frustum_mask(P_cam, r, cam.tan_h, cam.tan_v, cam.near, cam.far)
         cand &= P_cam[:, 2] > max(cam.near, 1.01 * r)  # wholly in front: an ellipse
-        idx = np.flatnonzero(cand)
+        idx = cand.nonzero()[0]
         rects, front = self._obstacle_rects(pos, basis)
 
         def blocked(pts_cam: np.ndarray, which: np.ndarray | None = None) -> np.ndarray:
@@ -1014,7 +1013,7 @@ class Simulator:
         ids = idx[keep]
         uv = uv[keep]
         # CameraSpec.to_normalized's arithmetic: X = (u - cx) / fx, Y = (v - cy) / fy
-        XY = (uv - (cam.cx, cam.cy)) / (cam.fx, cam.fy)
+        XY = (uv - cam.c_xy) / cam.f_xy
         return FeatureObs(ids=ids, uv=uv, XY=XY, n_pixels=n_px[keep])
 
     def extract_features(self, seg: np.ndarray) -> FeatureObs:
