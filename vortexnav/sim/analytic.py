@@ -345,9 +345,8 @@ def hidden_by_boxes(
         t1 = (-h - o) / d
         t2 = (h - o) / d
     zero = d == 0
-    if np.count_nonzero(
-        zero
-    ):  # parallel to a slab: inside it throughout (-inf, inf), or never (inf, inf)
+    # parallel to a slab: inside it throughout (-inf, inf), or never (inf, inf)
+    if np.count_nonzero(zero):
         t1 = np.where(zero, np.where(np.abs(o) <= h, -np.inf, np.inf), t1)
         t2 = np.where(zero, np.inf, t2)
     lo = np.maximum.reduce(np.minimum(t1, t2), axis=1)
