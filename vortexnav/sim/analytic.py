@@ -237,24 +237,35 @@ def _overlap_pairs(
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`overlap_pairs` from the spheres' unit vectors (n, 3) and distances d (n,) (and
     the occluders' ``unit_o``, ``d_o``; default the spheres themselves)."""
-    s = np.minimum(1.0, radius / d)
-    c = np.sqrt(1.0 - s * s)
+    csd = _angular_radii(d, radius)
     if unit_o is None:  # a copy: A @ A.T would be BLAS's syrk, not the gemm of two arrays
-        unit_o, d_o, s_o, c_o = unit.copy(), d, s, c
+        unit_o, csd_o = unit.copy(), csd
     else:
-        s_o = np.minimum(1.0, radius / d_o)
-        c_o = np.sqrt(1.0 - s_o * s_o)
+        csd_o = _angular_radii(d_o, radius)
     cos_ang = unit @ unit_o.T
     if not cos_ang.size:
         return np.nonzero(np.zeros(cos_ang.shape, dtype=bool))
-    m = int(s_o.argmax())
-    bound = c * c_o[m] - s * s_o[m] - 1e-9  # <= cos(a_i + a_j) for every j
+    m = int(csd_o[1].argmax())
+    cc_ss = csd[:2] * csd_o[:2, m : m + 1]
+    bound = cc_ss[0] - cc_ss[1] - 1e-9  # <= cos(a_i + a_j) for every j
     flat = (cos_ang > bound[:, None]).ravel().nonzero()[0]
     i = flat // cos_ang.shape[1]
     j = flat - i * cos_ang.shape[1]
-    pair = cos_ang.take(flat) > c[i] * c_o[j] - s[i] * s_o[j]
-    pair &= d_o[j] < d[i]
+    g, g_o = csd.take(i, axis=1), csd_o.take(j, axis=1)
+    cc_ss = g[:2] * g_o[:2]
+    pair = cos_ang.take(flat) > cc_ss[0] - cc_ss[1]  # cos(angle) > cos(a_i + a_j)
+    pair &= g_o[2] < g[2]  # the occluder nearer
     return i[pair], j[pair]
+
+
+def _angular_radii(d: np.ndarray, radius: float) -> np.ndarray:
+    """(3, n) rows cos a, sin a and d of the spheres at distances d (n,): a = asin(r / d) their
+    angular radius (sin a clipped to 1)."""
+    csd = np.empty((3, len(d)))
+    s = np.minimum(1.0, radius / d, out=csd[1])
+    np.sqrt(1.0 - s * s, out=csd[0])
+    csd[2] = d
+    return csd
 
 
 def overlapped_by_nearer(P_cam: np.ndarray, radius: float) -> np.ndarray:
@@ -302,7 +313,8 @@ def _hidden_by_pairs(
     hit = t > 0
     hit &= t * t > (1.0 - (radius / d) ** 2) * q2
     hit &= t * d < q2
-    return (np.arange(0, s * n, n)[:, None] + i)[hit]  # flat indices of (s, i[p])
+    flat = np.arange(0, s * n, n)[:, None] + i  # (S, p) the flat index of (s, i[p])
+    return flat.ravel().compress(hit.ravel())
 
 
 def in_rects(uv: np.ndarray, depth: np.ndarray, rects) -> np.ndarray:
@@ -454,8 +466,7 @@ def _visible_samples(
         which = _in_rects(suv[0].ravel(), suv[1].ravel(), np.sqrt(q2).ravel(), rects)
         rays = visible & np.logical_or.reduce(which, axis=0).reshape(visible.shape)
         if np.count_nonzero(rays):
-            pts = np.ascontiguousarray(xyz[:, rays].T)  # (m, 3)
-            visible[rays] &= ~blocked(pts, which[:, rays.ravel()])
+            visible[rays] &= ~blocked(xyz[:, rays].T, which[:, rays.ravel()])  # (m, 3) points
     return visible, suv
 
 

@@ -998,7 +998,7 @@ class Simulator:
                     self._box_half[front],
                     which,
                 )
-            ends = pos + pts_cam @ basis.T
+            ends = pos + np.ascontiguousarray(pts_cam) @ basis.T
             starts = np.broadcast_to(pos, ends.shape)
             res = p.rayTestBatch(
                 starts.tolist(),
