@@ -464,9 +464,10 @@ def _visible_samples(
         visible.ravel()[hidden] = False
     if len(rects):
         which = _in_rects(suv[0].ravel(), suv[1].ravel(), np.sqrt(q2).ravel(), rects)
-        rays = visible & np.logical_or.reduce(which, axis=0).reshape(visible.shape)
-        if np.count_nonzero(rays):
-            visible[rays] &= ~blocked(xyz[:, rays].T, which[:, rays.ravel()])  # (m, 3) points
+        rays = (visible.ravel() & np.logical_or.reduce(which, axis=0)).nonzero()[0]
+        if len(rays):  # the visible samples in a rectangle: (m, 3) points, (b, m) which
+            hit = blocked(xyz.reshape(3, -1).take(rays, axis=1).T, which.take(rays, axis=1))
+            visible.ravel()[rays.compress(hit)] = False
     return visible, suv
 
 
