@@ -170,3 +170,23 @@ def test_analytic_agrees_with_rendered_frame_by_frame(name):
     assert np.percentile(np.linalg.norm(e, axis=1), 95) < 1.5
     assert n_found >= 0.92 * n_rendered, (n_found, n_rendered)
     assert n_extra <= 0.02 * n_rendered, (n_extra, n_rendered)
+
+
+def test_explicit_sums_keep_einsums_bits():
+    """The three-term sums written out (``analytic._sum3``, in the order numpy's einsum adds
+    three terms on this build) give the einsum's bits, for each einsum they replace: |q|^2 of
+    the samples, q . c of the sample-occluder pairs and the box-frame directions."""
+    rng = np.random.default_rng(11)
+    q = rng.normal(size=(500, 19, 3)) * rng.choice([1e-3, 1.0, 1e3], size=(500, 19, 3))
+    c = rng.normal(size=(500, 3))
+    rot = rng.normal(size=(500, 3, 3))
+    q_t = np.ascontiguousarray(q.transpose(2, 1, 0))  # (3, S, n) as the samples are built
+    assert np.array_equal(analytic._sum3(q_t * q_t).T, np.einsum("nsk,nsk->ns", q, q))
+    dot = analytic._sum3(q_t * np.ascontiguousarray(c.T)[:, None, :]).T
+    assert np.array_equal(dot, np.einsum("psk,pk->ps", q, c))
+    seg = np.ascontiguousarray(c.T)  # (3, m) segment directions
+    box = analytic._sum3(rot[:3].transpose(2, 0, 1)[:, :, :, None] * seg[:, None, None, :])
+    ref = np.einsum(
+        "pij,pj->pi", rot[:3][:, None].repeat(500, 1).reshape(-1, 3, 3), np.tile(c, (3, 1))
+    )
+    assert np.array_equal(box.transpose(0, 2, 1).reshape(-1, 3), ref)
