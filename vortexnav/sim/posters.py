@@ -33,7 +33,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import cv2
 import numpy as np
 
 AMBIENT = 0.6
@@ -145,6 +144,8 @@ class PosterPainter:
         idx, straddle, boxes, warps, planes = self._view(pos, rot)
         if not len(idx):
             return []
+        import cv2  # here: a simulator that never paints (analytic mode) does not load it
+
         shown = []
         rgba32 = None if rgba is None else rgba.view(np.uint32)[:, :, 0]
         xs, ys, lit, ids = self._xs, self._ys, self._lit, self._ids

@@ -70,7 +70,6 @@ from operator import itemgetter
 from pathlib import Path
 from typing import NamedTuple
 
-import cv2
 import numpy as np
 
 from vortexnav.errors import ParameterError, VortexnavError
@@ -771,6 +770,8 @@ class Simulator:
             self._posters.paint(pos, rot, depth, rgba, seg)
         if self._ground_rgb is not None:
             self._composite_ground(rgba, seg, pos, rot)
+        import cv2  # here: a simulator that never captures (analytic mode) does not load it
+
         rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
         seg = seg.reshape(-1)  # int32 as rendered (an int64 copy costs 0.05 ms)
         # which spheres this mask can show (the mask itself is not kept alive for it)
@@ -1082,6 +1083,8 @@ class Simulator:
         """(counts, column sums, row sums) (n_features,) of each feature's pixels in rows
         ``row0`` ... of an int32 mask, ``seg`` (h, W), whose feature ids span
         ``_feature_span``."""
+        import cv2
+
         lo, hi = self._feature_span
         n = len(self._feature_ids)
         pts = cv2.findNonZero(cv2.inRange(seg, lo, hi)) if seg.size else None
