@@ -187,3 +187,36 @@ def test_precision_check_of_a_lateral_replay_matches_its_neighbour_keys(
     assert df["key_index"].nunique() >= 3 and df["tracked"].mean() >= 0.5
     prec = match_precision(tmp_path / "l.mcap", orb_db.path, every=2, tracking=TrackSpec())
     assert prec.e_mismatch == 0 and prec.steps == (len(df) + 1) // 2
+
+
+def test_one_prediction_call_for_several_trackers_gives_each_its_own() -> None:
+    """Lucas-Kanade tracks each point on its own: the points of several trackers predicted in
+    one call (the image front-end's frame) are, bit for bit, each tracker's call alone, and a
+    tracker given them tracks as it does by itself."""
+    from vortexnav.vision.tracking import predict
+
+    prev, cur = _scene(3), _shifted(_scene(3), 2.5, -1.25)
+    rng = np.random.default_rng(4)
+    sets = [rng.uniform((5, 50), (315, 170), size=(n, 2)) for n in (40, 0, 7, 120)]
+    spec = TrackSpec()
+    together = predict(prev, cur, sets, spec)
+    assert [len(p) for p, _ in together] == [40, 0, 7, 120]
+    for pts, (pred, alive) in zip(sets, together, strict=True):
+        ((alone_pred, alone_alive),) = predict(prev, cur, [pts], spec)
+        assert np.array_equal(pred, alone_pred) and np.array_equal(alive, alone_alive)
+    assert sum(int(a.sum()) for _, a in together) > 100  # most points were tracked
+
+    key_gray, first = _scene(5), _shifted(_scene(5), 1.0, 0.5)
+    nxt = _shifted(_scene(5), 2.0, 1.0)
+    results = []
+    for shared in (False, True):
+        _, key, _, tracker = _start(key_gray, first)
+        other = rng.uniform((5, 50), (315, 170), size=(30, 2))
+        given = predict(first, nxt, [other, tracker.points], spec)[1] if shared else None
+        results.append(tracker.track(first, nxt, key, key_gray, given))
+    a, b = results
+    assert a is not None and len(a.uv_px) >= 10
+    assert np.array_equal(a.uv_px, b.uv_px) and np.array_equal(a.key_index, b.key_index)
+    _, key, _, tracker = _start(key_gray, first)
+    lost = (np.zeros((len(tracker.points), 2)), np.zeros(len(tracker.points), dtype=bool))
+    assert tracker.track(first, nxt, key, key_gray, lost) is None  # the prediction is used

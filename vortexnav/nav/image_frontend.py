@@ -55,6 +55,7 @@ class ImageFrontEnd:
         use = tracking is not None and tracking.enabled and self._matcher.matcher.spec.refine_px
         self.tracking = tracking if use else None
         self._trackers: dict[int, tuple[PairTracker, int]] = {}  # key -> (tracker, frame)
+        self._predicted: tuple[int, dict] = (-1, {})  # (frame, key -> tracker's prediction)
         self._frame = -1
         self._done: dict[int, tuple] = {}  # key -> (frame, pairs, tracked) of this frame
         tracks = getattr(db, "tracks", None)  # version 3: the track of each key keypoint
@@ -114,10 +115,30 @@ class ImageFrontEnd:
         entry = self._trackers.get(key_index)
         if entry is None or entry[1] != self._frame - 1 or self._previous_gray is None:
             return None
-        pairs = entry[0].track(self._previous_gray, gray, self._keys[key_index], key_gray)
+        predicted = self._predictions(gray).get(key_index)
+        pairs = entry[0].track(
+            self._previous_gray, gray, self._keys[key_index], key_gray, predicted
+        )
         if pairs is not None:
             self._trackers[key_index] = (entry[0], self._frame)
         return pairs
+
+    def _predictions(self, gray) -> dict:
+        """key -> the prediction into this frame of the points of its tracker, for every
+        tracker of the previous frame, made at the frame's first call in one Lucas-Kanade call
+        (:func:`vortexnav.vision.tracking.predict`: the same as one call per tracker)."""
+        if self._predicted[0] == self._frame:
+            return self._predicted[1]
+        from vortexnav.vision.tracking import predict
+
+        live = {
+            k: e[0].points
+            for k, e in self._trackers.items()
+            if e[1] == self._frame - 1 and e[0].points is not None
+        }
+        got = predict(self._previous_gray, gray, list(live.values()), self.tracking)
+        self._predicted = (self._frame, dict(zip(live, got, strict=True)))
+        return self._predicted[1]
 
     def _pairs(self, obs: Observation, key_index: int):
         """(checked pairs, cost [ms], tracked?) of the observation with a key image; the same

@@ -308,6 +308,8 @@ class Matcher:
         (refined points (n, 2), kept (n,) bool)."""
         import cv2
 
+        if not len(a):  # OpenCV refuses an empty initial flow (a tracker whose points all died)
+            return np.zeros((0, 2)), np.zeros(0, dtype=bool)
         w = int(self.spec.refine_px)
         if self.spec.refine_photometric:
             c = cur_gray.astype(np.float32)

@@ -14,6 +14,10 @@ candidates (every pair of the first geometric check) are carried over to the nex
    pass are the frame's pairs, as in a full match; their refined points (measured against the
    key image, so without drift over frames) are carried on, the others' predictions.
 
+The prediction of several trackers of one frame (the key images a step matches) is one
+Lucas-Kanade call over all their points (:func:`predict`): each point is tracked on its own, so
+the same predictions as a call per tracker, with the two frames' pyramids built once.
+
 :meth:`PairTracker.track` gives up (None: match in full again) after ``max_frames`` frames,
 when fewer pairs pass than ``min_fraction`` of those of the last full match, or fewer than
 ``min_pairs``; a new key image always starts with a full match. The
@@ -68,6 +72,30 @@ class TrackSpec:
         }
 
 
+def predict(
+    prev_gray: np.ndarray, gray: np.ndarray, points: list[np.ndarray], spec: TrackSpec
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each array of ``points`` (k_i, 2) [px] of the frame ``prev_gray`` tracked into ``gray``
+    (both (H, W) uint8) by pyramidal Lucas-Kanade (``spec.win_px``, ``spec.levels``), in one
+    call: per array, (predicted (k_i, 2) float64 [px], alive (k_i,) bool: tracked, finite)."""
+    import cv2
+
+    sizes = [len(pts) for pts in points]
+    if not sum(sizes):
+        return [(np.zeros((0, 2)), np.zeros(0, dtype=bool)) for _ in points]
+    w = int(spec.win_px)
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03)
+    start = np.concatenate([np.asarray(p, np.float32).reshape(-1, 2) for p in points])
+    pred, status, _ = cv2.calcOpticalFlowPyrLK(
+        prev_gray, gray, np.ascontiguousarray(start).reshape(-1, 1, 2),
+        None, winSize=(w, w), maxLevel=int(spec.levels), criteria=crit,
+    )  # fmt: skip
+    pred = pred.reshape(-1, 2).astype(np.float64)
+    alive = status.ravel().astype(bool) & np.isfinite(pred).all(1)
+    cuts = np.cumsum(sizes)[:-1]
+    return list(zip(np.split(pred, cuts), np.split(alive, cuts), strict=True))
+
+
 class PairTracker:
     """Carries one key image's candidate pairs from frame to frame (see the module docstring).
 
@@ -92,24 +120,28 @@ class PairTracker:
         self._n_full = int(n_pairs)
         self._age = 0
 
-    def track(self, prev_gray, gray, key, key_gray) -> PairMatches | None:
+    @property
+    def points(self) -> np.ndarray | None:
+        """(k, 2) [px] the candidates' points in the last frame, which :meth:`track` predicts
+        into the next one; None when a full match is due instead."""
+        c = self._cand
+        if c is None or self._age >= self.spec.max_frames or not len(c.raw_px):
+            return None
+        return c.raw_px
+
+    def track(self, prev_gray, gray, key, key_gray, predicted=None) -> PairMatches | None:
         """The candidates of the last frame (``prev_gray``) in ``gray`` (both (H, W) uint8),
         refined and checked against the key image (``key`` its Keypoints, ``key_gray`` its
-        image); None when a full match is due (the tracker is then reset)."""
-        import cv2
-
+        image); None when a full match is due (the tracker is then reset). ``predicted``: the
+        :func:`predict` of :attr:`points` for these frames, when made with other trackers'
+        (None: predicted here)."""
         c, spec = self._cand, self.spec
-        if c is None or self._age >= spec.max_frames or not len(c.raw_px):
+        if self.points is None:
             self._cand = None
             return None
-        w = int(spec.win_px)
-        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03)
-        pred, status, _ = cv2.calcOpticalFlowPyrLK(
-            prev_gray, gray, np.ascontiguousarray(c.raw_px, np.float32).reshape(-1, 1, 2),
-            None, winSize=(w, w), maxLevel=int(spec.levels), criteria=crit,
-        )  # fmt: skip
-        pred = pred.reshape(-1, 2).astype(np.float64)
-        alive = status.ravel().astype(bool) & np.isfinite(pred).all(1)
+        if predicted is None:
+            (predicted,) = predict(prev_gray, gray, [c.raw_px], spec)
+        pred, alive = predicted
         pred, ik, ic = pred[alive], c.key_index[alive], c.cur_index[alive]
         a, raw, ok = self.matcher.refine_mask(pred, key, ik, gray, key_gray)
         if ok.sum() < max(spec.min_pairs, spec.min_fraction * self._n_full):
