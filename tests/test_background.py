@@ -343,3 +343,24 @@ def test_an_analytic_replay_with_its_images_rendered_by_the_writer_is_byte_ident
     with Recording(tmp_path / "True.mcap") as rec:
         jpegs = {bytes(m.data) for _, _, m in rec.messages(["/camera/image"])}
     assert len(jpegs) == 6  # 3 s at 2 Hz
+
+
+def test_the_writer_renders_the_log_images_only_of_analytic_runs_without_image_noise():
+    """Image noise draws from the run's generator and changes what is logged, rendered mode
+    needs its frames in the loop, and a run without images has none: the loop renders (or
+    not) as before in each of those."""
+    from vortexnav.nav.noise import NoiseSpec
+    from vortexnav.pipeline.replay import ReplayOptions, _log_image_renderer
+    from vortexnav.world import load_scenario
+
+    scn = load_scenario(Path(__file__).resolve().parent.parent / "datasets/scenarios/A.toml")
+    assert callable(_log_image_renderer(ReplayOptions(vision="analytic"), scn))
+    scan_noise = NoiseSpec(scan_sigma_m=0.02)  # noise, but none on the image
+    assert callable(_log_image_renderer(ReplayOptions(vision="analytic", noise=scan_noise), scn))
+    for opts in (
+        ReplayOptions(),
+        ReplayOptions(vision="analytic", image_rate_hz=0.0),
+        ReplayOptions(vision="analytic", noise=NoiseSpec(image_sigma=2.0)),
+        ReplayOptions(vision="analytic", noise=NoiseSpec(blur_px=1.0)),
+    ):
+        assert _log_image_renderer(opts, scn) is None
