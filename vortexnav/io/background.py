@@ -177,7 +177,7 @@ def open_recorder(
     ``sinks`` (live viewers) need the messages in this process: they force the plain recorder.
     ``background=True`` where it is not available also gives the plain recorder. ``renderer``:
     the background recorder's (see :class:`BackgroundRecorder`); the plain recorder has none,
-    so check :attr:`BackgroundRecorder.renders_frames` before passing a :class:`DeferredFrame`.
+    so check the recorder's ``renders_frames`` before passing a :class:`DeferredFrame`.
     """
     use = background_available() if background is None else bool(background)
     if use and not sinks and background_available():
@@ -209,7 +209,6 @@ class BackgroundRecorder(RecorderLifecycle):
     ) -> None:
         check_writer_options(chunk_size, compression)
         self.renders_frames = renderer is not None
-        """True when the child renders :class:`DeferredFrame` (a ``renderer`` was given)."""
         self.path = check_output_path(path, force, directory=False, inputs=inputs)
         self._output = atomic_output(self.path, force, inputs=inputs)
         self.tmp_path: Path = self._output.__enter__()

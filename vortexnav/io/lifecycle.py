@@ -37,6 +37,9 @@ class RecorderLifecycle:
 
     _closed: bool
     _failure: BaseException | None = None  # what the atomic output made of the error
+    renders_frames: bool = False
+    """True when the recorder renders the frames given to it as
+    :class:`~vortexnav.io.background.DeferredFrame` (a background recorder with a renderer)."""
 
     def _discard(self, exc: BaseException) -> None:
         """Close the atomic output ``output`` after ``exc``: the temporary file is removed, and

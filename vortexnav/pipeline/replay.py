@@ -587,9 +587,10 @@ def compose(
             )
         )  # fmt: skip
         if closed:
-            elsewhere = getattr(rec, "renders_frames", False)
             platform = stack.enter_context(
-                _sim_platform(scenario, db, options, rng, clock, images_elsewhere=elsewhere)
+                _sim_platform(
+                    scenario, db, options, rng, clock, images_elsewhere=rec.renders_frames
+                )
             )
         label = f"replay {scenario.name}" if closed else "open loop"
         bar = stack.enter_context(Progress(db.n_keys, label, "keys", progress))
