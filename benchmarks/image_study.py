@@ -153,6 +153,10 @@ def markdown(res: dict) -> str:
         "run of its own (`benchmarks/image_study.py --update`), not with the rest of this "
         "report."
     )
+    if "machine" in res:  # reports written before the stamp have none
+        import machine_ceiling
+
+        L += ["", machine_ceiling.stamp_markdown(res["machine"])]
     s = res.get("sample")
     if s:
         L += [
@@ -236,7 +240,9 @@ def main() -> None:
     args = parser.parse_args()
     work = Path(args.work or tempfile.mkdtemp(prefix="vortexnav-image-study-"))
     work.mkdir(parents=True, exist_ok=True)
-    res: dict = {}
+    import machine_ceiling  # benchmarks/machine_ceiling.py: which machine, how fast today
+
+    res: dict = {"machine": machine_ceiling.stamp()}
     try:
         if args.draws > 0:
             res["sample"] = sample(work, args.draws, max(1, args.repeat))

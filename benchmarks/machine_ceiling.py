@@ -20,8 +20,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import statistics
 import time
+from pathlib import Path
 
 ITERATIONS = 6_000_000  # ~0.9 s of CPU on the development machine
 
@@ -85,6 +87,44 @@ def measure(pairs: int = 3, iterations: int = ITERATIONS) -> dict:
         "speedup_2_median": statistics.median(r["speedup_2"] for r in readings),
         "cpu_ratio_median": statistics.median(r["cpu_ratio"] for r in readings),
     }
+
+
+def _cpu_model() -> str:
+    """The processor's name as Linux reports it (``/proc/cpuinfo``), else ``platform``'s."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def stamp(iterations: int = ITERATIONS) -> dict:
+    """Which machine a benchmark ran on, and how fast it was then: the date, the CPUs, the
+    platform and ``spin(iterations)``'s CPU time in a forked child alone (one reading; lower
+    is a faster machine). Benchmarks run on their own (``startup.py``, ``image_study.py``)
+    record it beside their readings, so that readings of different days can be compared."""
+    _, cpu = _children(1, iterations)
+    return {
+        "date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "cpus": os.cpu_count(),
+        "cpu_model": _cpu_model(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "spin_iterations": iterations,
+        "spin_cpu_s": cpu[0],
+    }
+
+
+def stamp_markdown(m: dict) -> str:
+    """One sentence of a report: where and when its readings were taken."""
+    return (
+        f"Measured {m['date_utc']} on {m['cpus']} cores of {m['cpu_model']} ({m['platform']}, "
+        f"Python {m['python']}); the machine's speed then: {m['spin_cpu_s']:.2f} s of CPU for "
+        f"the fixed loop of `benchmarks/machine_ceiling.py` ({m['spin_iterations']:,} steps; "
+        "lower is faster)."
+    )
 
 
 def markdown(res: dict) -> str:

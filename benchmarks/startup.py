@@ -285,6 +285,10 @@ def markdown(res: dict) -> str:
             else ""
         )
     )
+    if "machine" in res:  # reports written before the stamp have none
+        import machine_ceiling
+
+        L += ["", machine_ceiling.stamp_markdown(res["machine"])]
     L += ["", "| process | wall [s] | CPU [s] | readings (wall) |", "| --- | ---: | ---: | --- |"]
     for name in ("python -c pass", "vortexnav --help", "vortexnav replay --help"):
         x = p[name]
@@ -336,8 +340,11 @@ def main() -> None:
     args = parser.parse_args()
     work = Path(args.work or tempfile.mkdtemp(prefix="vortexnav-startup-"))
     work.mkdir(parents=True, exist_ok=True)
+    import machine_ceiling  # benchmarks/machine_ceiling.py: which machine, how fast today
+
+    stamp = machine_ceiling.stamp()
     try:
-        res = bench(work, max(1, args.repeat))
+        res = {**bench(work, max(1, args.repeat)), "machine": stamp}
     finally:
         if args.work is None:
             shutil.rmtree(work, ignore_errors=True)
