@@ -631,11 +631,29 @@ def _pairs_md(sw: dict) -> str:
 
 
 def _shown(folder: str) -> str:
-    """``folder`` relative to the repository root, or its name when it is outside the root."""
+    """``folder`` relative to the repository root, or its name when it is outside the root
+    (a relative name, as a report already gives it, stays as it is)."""
+    if not Path(folder).is_absolute():
+        return folder
     try:
         return Path(folder).resolve().relative_to(ROOT.resolve()).as_posix()
     except ValueError:
         return Path(folder).name
+
+
+def _without_machine_paths(x):
+    """``x`` (a report's JSON) with every ``recording`` and ``out`` named as ``_shown`` names
+    it: a report says what was measured, not where one machine kept its scratch files."""
+    if isinstance(x, dict):
+        return {
+            k: _shown(v)
+            if k in ("recording", "out") and isinstance(v, str)
+            else _without_machine_paths(v)
+            for k, v in x.items()
+        }
+    if isinstance(x, list):
+        return [_without_machine_paths(v) for v in x]
+    return x
 
 
 def _how(n: int) -> str:
@@ -880,6 +898,7 @@ def update_part(out: Path, key: str, part: dict, source: str, rows: list[dict]) 
     full = json.loads(path.read_text())
     full[key] = part
     full["checks"] = [r for r in full["checks"] if r.get("source") != source] + rows
+    full = _without_machine_paths(full)
     path.write_text(json.dumps(full, indent=2, default=str) + "\n")
     md = report_markdown(full)
     (out / "benchmarks.md").write_text(md)
@@ -1143,6 +1162,7 @@ def main() -> None:
     res["load_after"] = _load()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    res = _without_machine_paths(res)
     (out / "benchmarks.json").write_text(json.dumps(res, indent=2, default=str) + "\n")
     md = report_markdown(res)
     (out / "benchmarks.md").write_text(md)
