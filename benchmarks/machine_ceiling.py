@@ -100,11 +100,40 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def render_ms(frames: int = 30) -> float:
+    """The median wall time [ms] of pybullet's tiny renderer drawing an empty 320 x 240 frame
+    (``frames`` readings): work that scales with the pixels and the memory behind them, which
+    a busy host slows far more than it slows ``spin``."""
+    import pybullet as p
+
+    cid = p.connect(p.DIRECT)
+    try:
+        view = p.computeViewMatrix([0, 0, 1], [1, 0, 1], [0, 0, 1], physicsClientId=cid)
+        proj = p.computeProjectionMatrixFOV(60, 4 / 3, 0.1, 20, physicsClientId=cid)
+        times = []
+        for _ in range(frames):
+            t0 = time.perf_counter()
+            p.getCameraImage(
+                320,
+                240,
+                viewMatrix=view,
+                projectionMatrix=proj,
+                renderer=p.ER_TINY_RENDERER,
+                physicsClientId=cid,
+            )
+            times.append(1000 * (time.perf_counter() - t0))
+    finally:
+        p.disconnect(physicsClientId=cid)
+    return statistics.median(times)
+
+
 def stamp(iterations: int = ITERATIONS) -> dict:
     """Which machine a benchmark ran on, and how fast it was then: the date, the CPUs, the
-    platform and ``spin(iterations)``'s CPU time in a forked child alone (one reading; lower
-    is a faster machine). Benchmarks run on their own (``startup.py``, ``image_study.py``)
-    record it beside their readings, so that readings of different days can be compared."""
+    platform, ``spin(iterations)``'s CPU time in a forked child alone (one reading) and an
+    empty frame of the renderer (:func:`render_ms`); lower is a faster machine for both.
+    Benchmarks run on their own (``startup.py``, ``image_study.py``) record it beside their
+    readings, so that readings of different days (or hours, on a shared host) can be
+    compared."""
     _, cpu = _children(1, iterations)
     return {
         "date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
@@ -114,6 +143,7 @@ def stamp(iterations: int = ITERATIONS) -> dict:
         "python": platform.python_version(),
         "spin_iterations": iterations,
         "spin_cpu_s": cpu[0],
+        "render_ms": render_ms(),
     }
 
 
@@ -122,8 +152,13 @@ def stamp_markdown(m: dict) -> str:
     return (
         f"Measured {m['date_utc']} on {m['cpus']} cores of {m['cpu_model']} ({m['platform']}, "
         f"Python {m['python']}); the machine's speed then: {m['spin_cpu_s']:.2f} s of CPU for "
-        f"the fixed loop of `benchmarks/machine_ceiling.py` ({m['spin_iterations']:,} steps; "
-        "lower is faster)."
+        f"the fixed loop of `benchmarks/machine_ceiling.py` ({m['spin_iterations']:,} steps)"
+        + (
+            f", {m['render_ms']:.2f} ms for an empty 320 x 240 frame of the tiny renderer"
+            if "render_ms" in m
+            else ""
+        )
+        + " (lower is faster; the host is shared, and both move from hour to hour)."
     )
 
 
