@@ -286,13 +286,15 @@ def test_report_imports_wait_for_a_free_core(database, tmp_path, monkeypatch, wo
 def test_a_resumed_sweep_says_which_reused_runs_other_code_made(database, tmp_path, caplog):
     import json
 
-    from vortexnav.provenance import code_sha256
+    from vortexnav.provenance import code_sha256, platform_fingerprint
 
     spec, out = _spec(tmp_path, database.path), tmp_path / "out"
     first = run_sweep(spec, out, engine="local", workers=1, progress=False)
     stored = sorted(out.glob("runs/*/metrics.json"))
     assert len(stored) == 2 and first.timing["runs_reused_by_other_code"] == 0
     assert all(json.loads(m.read_text())["code_sha256"] == code_sha256() for m in stored)
+    # and what picked its floating-point kernels: image runs differ by it across machines
+    assert all(json.loads(m.read_text())["platform"] == platform_fingerprint() for m in stored)
     assert len(code_sha256()) == 64 and code_sha256() == code_sha256.__wrapped__()
     # another version of the code made one of them (written by hand here)
     content = json.loads(stored[0].read_text())

@@ -220,3 +220,68 @@ def test_one_prediction_call_for_several_trackers_gives_each_its_own() -> None:
     _, key, _, tracker = _start(key_gray, first)
     lost = (np.zeros((len(tracker.points), 2)), np.zeros(len(tracker.points), dtype=bool))
     assert tracker.track(first, nxt, key, key_gray, lost) is None  # the prediction is used
+
+
+def test_opencv_threads_sets_the_count_for_the_block_and_puts_it_back() -> None:
+    from vortexnav.vision.threads import opencv_threads
+
+    before = cv2.getNumThreads()
+    with opencv_threads(1):
+        assert cv2.getNumThreads() == 1
+    assert cv2.getNumThreads() == before
+    with pytest.raises(RuntimeError), opencv_threads(1):
+        raise RuntimeError("the block fails")
+    assert cv2.getNumThreads() == before
+
+
+class _ThreadCounts:
+    """A recorder sink that notes OpenCV's thread count whenever ``/control`` is written."""
+
+    def __init__(self) -> None:
+        self.counts: list[int] = []
+        self.control: list[dict] = []
+
+    def add_channel(self, topic: str, *schema) -> None:
+        return None
+
+    def log(self, topic: str, t_ns: int, data: bytes) -> None:
+        if topic == "/control":
+            self.counts.append(cv2.getNumThreads())
+            row = json.loads(data)
+            self.control.append({k: v for k, v in row.items() if not k.endswith("_ms")})
+
+
+def test_an_image_replay_runs_opencv_on_one_thread_with_the_same_results(
+    orb_db, small_teach, tmp_path, monkeypatch
+) -> None:
+    """The loop of a rendered ORB replay runs OpenCV on its own thread and puts the caller's
+    count back; the same replay with OpenCV's pool of four threads logs the same ``/control``
+    (the timings aside)."""
+    import contextlib
+
+    import vortexnav.vision.threads as threads
+    from vortexnav.pipeline.replay import ReplayOptions, replay
+
+    scn = tmp_path / "small.toml"
+    world = (small_teach.parent / "small.toml").as_posix()
+    scn.write_text(f'name = "small"\ndescription = "no obstacle"\nworld = "{world}"\n')
+    opts = ReplayOptions(max_time_s=3.0, switch_rule="robust")
+    before = cv2.getNumThreads()
+    one = _ThreadCounts()
+    replay(orb_db.path, scn, tmp_path / "1.mcap", options=opts, progress=False, sinks=(one,))
+    assert one.counts and set(one.counts) == {1}
+    assert cv2.getNumThreads() == before
+
+    @contextlib.contextmanager
+    def four_threads(n: int = 1):
+        cv2.setNumThreads(4)
+        try:
+            yield
+        finally:
+            cv2.setNumThreads(before)
+
+    monkeypatch.setattr(threads, "opencv_threads", four_threads)
+    pool = _ThreadCounts()
+    replay(orb_db.path, scn, tmp_path / "4.mcap", options=opts, progress=False, sinks=(pool,))
+    assert set(pool.counts) == {4}
+    assert pool.control == one.control and len(one.control) > 60

@@ -21,7 +21,7 @@ import json
 import logging
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from contextlib import ExitStack, contextmanager
+from contextlib import ExitStack, contextmanager, nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -470,7 +470,8 @@ def wrap_platform(
 class RunParts:
     """The parts of one run, composed from its options by :func:`compose`: the platform the
     navigator drives (wrapped), the navigator, the logger, the stop rule (None open loop), the
-    step times, and the metadata record before the run's outcome is added."""
+    step times, the metadata record before the run's outcome is added, and whether the loop
+    handles images (``images``: not in the analytic mode)."""
 
     platform: Platform
     navigator: Navigator
@@ -482,18 +483,31 @@ class RunParts:
     out: Path
     clock: StageClock
     on_switch: Callable[[], None]
+    images: bool = True
 
     @property
     def closed_loop(self) -> bool:
         return self.stop is not None
 
     def drive(self) -> RunStats:
-        """Run the navigation loop (:func:`drive`) over the parts."""
+        """Run the navigation loop (:func:`drive`) over the parts; with images, OpenCV on this
+        thread alone (:func:`vortexnav.vision.threads.opencv_threads`: the same results, and
+        a 320 x 240 frame's calls are too small for its pool)."""
         p = self.navigator.params
-        return drive(
-            self.platform, self.navigator, self.logger, self.times_ns, p.dt, self.stop,
-            clock=self.clock, on_switch=self.on_switch,
-        )  # fmt: skip
+        with self._opencv_threads():
+            return drive(
+                self.platform, self.navigator, self.logger, self.times_ns, p.dt, self.stop,
+                clock=self.clock, on_switch=self.on_switch,
+            )  # fmt: skip
+
+    def _opencv_threads(self):
+        """One OpenCV thread for a loop that handles images; nothing (OpenCV not loaded) for
+        one that does not: the analytic mode, whose log images the writer's process renders."""
+        if not self.images:
+            return nullcontext()
+        from vortexnav.vision.threads import opencv_threads
+
+        return opencv_threads(1)
 
     def finish(self, stats: RunStats) -> ReplayResult:
         """Log the metadata record with the run's outcome; the run's result. Open loop, the
@@ -609,8 +623,9 @@ def compose(
             level=options.log,
         )
         yield RunParts(
-            platform, navigator, logger, stop, times, meta, db, Path(out), clock, bar.update
-        )
+            platform, navigator, logger, stop, times, meta, db, Path(out), clock, bar.update,
+            images=options.vision != "analytic",
+        )  # fmt: skip
 
 
 def _sim_platform(

@@ -13,7 +13,7 @@ from typing import Any
 from vortexnav.errors import VortexnavError
 from vortexnav.io.atomic import atomic_write_text
 from vortexnav.io.reader import file_sha256
-from vortexnav.provenance import code_sha256
+from vortexnav.provenance import code_sha256, platform_fingerprint
 from vortexnav.sweep.cache import cached_metrics
 from vortexnav.sweep.plan import RunTask, TeachTask, world_text_with_seed
 
@@ -65,7 +65,9 @@ class ControlRows:
 def one_opencv_thread() -> None:
     """Run OpenCV on this worker's thread alone. The sweep's workers fill the cores, so
     OpenCV's own thread pool in each only adds its synchronisation: measured on an image D
-    sweep, 14 % more CPU a draw with it, the same results without it."""
+    sweep, 14 % more CPU a draw with it, the same results without it. For the whole worker
+    process, where a replay alone sets it for its loop
+    (:func:`vortexnav.vision.threads.opencv_threads`): the teach and the database too."""
     import cv2
 
     if cv2.getNumThreads() != 1:
@@ -194,6 +196,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
                     "metrics": metrics,
                     "task": asdict(task),
                     "code_sha256": code_sha256(),
+                    "platform": platform_fingerprint(),
                 },
                 sort_keys=True,
                 indent=1,

@@ -11,6 +11,7 @@ from vortexnav.vision.features import (
 )
 from vortexnav.vision.frontend import ImageMatch, ImageMatcher, Intrinsics
 from vortexnav.vision.match import Candidates, Matcher, MatchSpec, PairMatches
+from vortexnav.vision.threads import opencv_threads
 from vortexnav.vision.tracking import PairTracker, TrackSpec
 
 __all__ = [
@@ -28,4 +29,5 @@ __all__ = [
     "PairMatches",
     "PairTracker",
     "TrackSpec",
+    "opencv_threads",
 ]

@@ -1,0 +1,33 @@
+"""OpenCV's thread pool, set for a block of work.
+
+OpenCV runs many of its functions on a pool of threads, one per core by default. On the small
+images of a closed loop (320 x 240) each call is a fraction of a millisecond, so waking and
+joining the pool costs more than the parallel work saves, and the pool competes for the cores
+with the background writer and, in a sweep, with the other workers. The replay's loop and a
+sweep's workers therefore run OpenCV on their own thread. The results are the same: OpenCV's
+parallel loops split rows or points, and each output element is computed as on one thread
+(tested on recordings: the same ``/control``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+__all__ = ["opencv_threads"]
+
+
+@contextmanager
+def opencv_threads(n: int = 1) -> Iterator[None]:
+    """Run OpenCV on ``n`` threads inside the block (``cv2.setNumThreads``), and put back the
+    count it had before at its end. Imports OpenCV."""
+    import cv2
+
+    before = cv2.getNumThreads()
+    if before != n:
+        cv2.setNumThreads(n)
+    try:
+        yield
+    finally:
+        if cv2.getNumThreads() != before:
+            cv2.setNumThreads(before)
