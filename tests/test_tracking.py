@@ -223,12 +223,16 @@ def test_one_prediction_call_for_several_trackers_gives_each_its_own() -> None:
 
 
 def test_opencv_threads_sets_the_count_for_the_block_and_puts_it_back() -> None:
-    from vortexnav.vision.threads import opencv_threads
+    from vortexnav.vision.threads import loop_threads, opencv_threads
 
     before = cv2.getNumThreads()
     with opencv_threads(1):
         assert cv2.getNumThreads() == 1
     assert cv2.getNumThreads() == before
+    with loop_threads(images=True):
+        assert cv2.getNumThreads() == 1
+    with loop_threads(images=False):  # a loop without images leaves OpenCV as it is
+        assert cv2.getNumThreads() == before
     with pytest.raises(RuntimeError), opencv_threads(1):
         raise RuntimeError("the block fails")
     assert cv2.getNumThreads() == before

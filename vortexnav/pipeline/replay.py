@@ -21,7 +21,7 @@ import json
 import logging
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from contextlib import ExitStack, contextmanager, nullcontext
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -493,21 +493,14 @@ class RunParts:
         """Run the navigation loop (:func:`drive`) over the parts; with images, OpenCV on this
         thread alone (:func:`vortexnav.vision.threads.opencv_threads`: the same results, and
         a 320 x 240 frame's calls are too small for its pool)."""
+        from vortexnav.vision.threads import loop_threads
+
         p = self.navigator.params
-        with self._opencv_threads():
+        with loop_threads(self.images):
             return drive(
                 self.platform, self.navigator, self.logger, self.times_ns, p.dt, self.stop,
                 clock=self.clock, on_switch=self.on_switch,
             )  # fmt: skip
-
-    def _opencv_threads(self):
-        """One OpenCV thread for a loop that handles images; nothing (OpenCV not loaded) for
-        one that does not: the analytic mode, whose log images the writer's process renders."""
-        if not self.images:
-            return nullcontext()
-        from vortexnav.vision.threads import opencv_threads
-
-        return opencv_threads(1)
 
     def finish(self, stats: RunStats) -> ReplayResult:
         """Log the metadata record with the run's outcome; the run's result. Open loop, the

@@ -7,7 +7,6 @@ features, the scan, the TF tree, the robot pose and the camera calibration.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import logging
@@ -125,6 +124,7 @@ def teach(
     from vortexnav.io.writer import Recorder
     from vortexnav.nav.logger import RunLogger
     from vortexnav.nav.platform import SimPlatform
+    from vortexnav.vision.threads import loop_threads
     from vortexnav.world.files import load_world
 
     _check_teach_options(v_hat, lookahead_m, dt, vision, log_level, frames, key_frames)
@@ -146,7 +146,8 @@ def teach(
         Progress(math.ceil(path.length / (v_hat * dt)) + 1, "teach", "steps", progress) as bar,
     ):
         logger = RunLogger([rec], dt=dt, feature_decimals=TEACH_FEATURE_DECIMALS, level=log_level)
-        with _opencv_threads(vision):
+        # OpenCV on this thread alone while a rendered drive captures its frames: the same bytes
+        with loop_threads(vision != "analytic"):
             steps = _follow_path(
                 platform, logger, bar, path, (v_hat, lookahead_m, dt), frames,
                 slots if defer else None, odometry,
@@ -158,17 +159,6 @@ def teach(
     log.info("teach: %d steps, %.1f m, written to %s", steps, path.length, out)
     camera = _camera_dict(world.camera)
     return TeachResult(Path(out), steps, path.length, steps * dt, dict(meta), camera)
-
-
-def _opencv_threads(vision: str):
-    """OpenCV on this thread alone while a rendered drive captures and encodes its frames
-    (:func:`vortexnav.vision.threads.opencv_threads`: the same bytes); nothing in the analytic
-    mode, whose few images do not need it loaded yet."""
-    if vision == "analytic":
-        return contextlib.nullcontext()
-    from vortexnav.vision.threads import opencv_threads
-
-    return opencv_threads(1)
 
 
 def _odometry(odom_drift, seed: int, meta: dict):

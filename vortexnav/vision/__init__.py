@@ -11,7 +11,7 @@ from vortexnav.vision.features import (
 )
 from vortexnav.vision.frontend import ImageMatch, ImageMatcher, Intrinsics
 from vortexnav.vision.match import Candidates, Matcher, MatchSpec, PairMatches
-from vortexnav.vision.threads import opencv_threads
+from vortexnav.vision.threads import loop_threads, opencv_threads
 from vortexnav.vision.tracking import PairTracker, TrackSpec
 
 __all__ = [
@@ -29,5 +29,6 @@ __all__ = [
     "PairMatches",
     "PairTracker",
     "TrackSpec",
+    "loop_threads",
     "opencv_threads",
 ]

@@ -12,9 +12,9 @@ parallel loops split rows or points, and each output element is computed as on o
 from __future__ import annotations
 
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 
-__all__ = ["opencv_threads"]
+__all__ = ["loop_threads", "opencv_threads"]
 
 
 @contextmanager
@@ -31,3 +31,9 @@ def opencv_threads(n: int = 1) -> Iterator[None]:
     finally:
         if cv2.getNumThreads() != before:
             cv2.setNumThreads(before)
+
+
+def loop_threads(images: bool) -> AbstractContextManager[None]:
+    """For a closed loop: :func:`opencv_threads` (1) when it handles images; a null context
+    when it does not (the analytic mode), which leaves OpenCV unloaded."""
+    return opencv_threads(1) if images else nullcontext()
