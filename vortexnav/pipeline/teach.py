@@ -146,8 +146,7 @@ def teach(
         Progress(math.ceil(path.length / (v_hat * dt)) + 1, "teach", "steps", progress) as bar,
     ):
         logger = RunLogger([rec], dt=dt, feature_decimals=TEACH_FEATURE_DECIMALS, level=log_level)
-        # OpenCV on this thread alone while a rendered drive captures its frames: the same bytes
-        with loop_threads(vision != "analytic"):
+        with loop_threads(vision != "analytic"):  # OpenCV on this thread: the same bytes
             steps = _follow_path(
                 platform, logger, bar, path, (v_hat, lookahead_m, dt), frames,
                 slots if defer else None, odometry,
