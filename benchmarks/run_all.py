@@ -905,6 +905,20 @@ def update_part(out: Path, key: str, part: dict, source: str, rows: list[dict]) 
     return md
 
 
+def _keep_image_study(previous: Path, res: dict) -> None:
+    """Carry the image study's part of the report at ``previous`` (its section and its
+    Must-show rows) into ``res``: this suite never measures it (``image_study.py --update``
+    does, in a run of its own), so writing the report again must not drop it."""
+    if not previous.is_file():
+        return
+    old = json.loads(previous.read_text())
+    if "image_study" in old and "image_study" not in res:
+        import image_study
+
+        res["image_study"] = old["image_study"]
+        res["checks"] += [r for r in old.get("checks", []) if r.get("source") == image_study.SOURCE]
+
+
 def report_markdown(res: dict) -> str:
     """``benchmarks.md`` from the results (``benchmarks.json``): the suite's sections, then
     those of the background writer, the image features and the start-up, when measured."""
@@ -1162,6 +1176,7 @@ def main() -> None:
     res["load_after"] = _load()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    _keep_image_study(out / "benchmarks.json", res)
     res = _without_machine_paths(res)
     (out / "benchmarks.json").write_text(json.dumps(res, indent=2, default=str) + "\n")
     md = report_markdown(res)
