@@ -238,21 +238,26 @@ def test_opencv_threads_sets_the_count_for_the_block_and_puts_it_back() -> None:
     assert cv2.getNumThreads() == before
 
 
-class _ThreadCounts:
-    """A recorder sink that notes OpenCV's thread count whenever ``/control`` is written."""
+def _thread_counts():
+    """A sweep's ``/control`` sink that also notes OpenCV's thread count at every row."""
+    from vortexnav.sweep.worker import ControlRows
 
-    def __init__(self) -> None:
-        self.counts: list[int] = []
-        self.control: list[dict] = []
+    class ThreadCounts(ControlRows):
+        def __init__(self) -> None:
+            super().__init__()
+            self.counts: list[int] = []
 
-    def add_channel(self, topic: str, *schema) -> None:
-        return None
+        def log(self, topic: str, t_ns: int, data: bytes) -> None:
+            if topic == "/control":
+                self.counts.append(cv2.getNumThreads())
+            super().log(topic, t_ns, data)
 
-    def log(self, topic: str, t_ns: int, data: bytes) -> None:
-        if topic == "/control":
-            self.counts.append(cv2.getNumThreads())
-            row = json.loads(data)
-            self.control.append({k: v for k, v in row.items() if not k.endswith("_ms")})
+        @property
+        def control(self) -> list[dict]:
+            """The rows without their timings (``*_ms``)."""
+            return [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in self.rows]
+
+    return ThreadCounts()
 
 
 def test_an_image_replay_runs_opencv_on_one_thread_with_the_same_results(
@@ -271,7 +276,7 @@ def test_an_image_replay_runs_opencv_on_one_thread_with_the_same_results(
     scn.write_text(f'name = "small"\ndescription = "no obstacle"\nworld = "{world}"\n')
     opts = ReplayOptions(max_time_s=3.0, switch_rule="robust")
     before = cv2.getNumThreads()
-    one = _ThreadCounts()
+    one = _thread_counts()
     replay(orb_db.path, scn, tmp_path / "1.mcap", options=opts, progress=False, sinks=(one,))
     assert one.counts and set(one.counts) == {1}
     assert cv2.getNumThreads() == before
@@ -285,7 +290,7 @@ def test_an_image_replay_runs_opencv_on_one_thread_with_the_same_results(
             cv2.setNumThreads(before)
 
     monkeypatch.setattr(threads, "opencv_threads", four_threads)
-    pool = _ThreadCounts()
+    pool = _thread_counts()
     replay(orb_db.path, scn, tmp_path / "4.mcap", options=opts, progress=False, sinks=(pool,))
     assert set(pool.counts) == {4}
     assert pool.control == one.control and len(one.control) > 60

@@ -65,9 +65,9 @@ class ControlRows:
 def one_opencv_thread() -> None:
     """Run OpenCV on this worker's thread alone. The sweep's workers fill the cores, so
     OpenCV's own thread pool in each only adds its synchronisation: measured on an image D
-    sweep, 14 % more CPU a draw with it, the same results without it. For the whole worker
-    process, where a replay alone sets it for its loop
-    (:func:`vortexnav.vision.threads.opencv_threads`): the teach and the database too."""
+    sweep, 14 % more CPU a draw with it, the same results without it. Set for the whole
+    worker process, so that building the databases runs on one thread too (a replay's and a
+    teach drive's loops set it themselves: :func:`vortexnav.vision.threads.loop_threads`)."""
     import cv2
 
     if cv2.getNumThreads() != 1:

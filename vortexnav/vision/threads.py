@@ -3,10 +3,10 @@
 OpenCV runs many of its functions on a pool of threads, one per core by default. On the small
 images of a closed loop (320 x 240) each call is a fraction of a millisecond, so waking and
 joining the pool costs more than the parallel work saves, and the pool competes for the cores
-with the background writer and, in a sweep, with the other workers. The replay's loop and a
-sweep's workers therefore run OpenCV on their own thread. The results are the same: OpenCV's
-parallel loops split rows or points, and each output element is computed as on one thread
-(tested on recordings: the same ``/control``).
+with the background writer and, in a sweep, with the other workers. The replay's and the
+teach drive's loops and a sweep's workers therefore run OpenCV on their own thread. The
+results are the same: OpenCV's parallel loops split rows or points, and each output element
+is computed as on one thread (tested on recordings: the same ``/control``).
 """
 
 from __future__ import annotations
