@@ -113,6 +113,22 @@ def test_a_background_replay_leaves_the_writer_to_its_child(database, tmp_path):
         assert len(rec.control_frame()) > 0
 
 
+def test_an_image_replay_loads_no_pandas_or_matplotlib(orb_db, small_teach, tmp_path):
+    """A short rendered replay with an ORB database (the image front-end, which decodes the key
+    images): the parent never imports pandas or matplotlib, nor the recording reader that
+    would bring pandas in."""
+    scn = tmp_path / "small.toml"
+    world = (small_teach.parent / "small.toml").as_posix()
+    scn.write_text(f'name = "small"\ndescription = "no obstacle"\nworld = "{world}"\n')
+    code = _cli(
+        "replay", "--db", str(orb_db.path), "--scenario", str(scn), "--switch-rule", "robust",
+        "--max-time", "1", "--out", str(tmp_path / "i.mcap"),
+    )  # fmt: skip
+    loaded = _loaded_after(code, ("pandas", "matplotlib", "vortexnav.io.reader", "cv2"))
+    assert loaded and set(loaded) <= {"cv2"} | {m for m in loaded if m.startswith("cv2.")}
+    assert (tmp_path / "i.mcap").is_file()
+
+
 def test_the_choices_are_the_registries_names_in_order():
     from vortexnav.nav.choices import PRIMARY_TASK_SUMMARIES, SWITCH_RULE_SUMMARIES
     from vortexnav.nav.primary import PRIMARY_TASKS

@@ -21,7 +21,8 @@ _WHERE = {
         "decode_grid",
         "grid_cell_to_base_link",
     ),
-    "reader": ("Recording", "decode_jpeg", "file_sha256"),
+    "images": ("decode_jpeg",),
+    "reader": ("Recording", "file_sha256"),
     "writer": ("Recorder",),
 }
 __all__, __getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())

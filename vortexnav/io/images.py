@@ -1,8 +1,9 @@
-"""Camera frames as JPEG or PNG bytes: the one encoder of every recorded image.
+"""Camera frames as JPEG or PNG bytes: the one encoder of every recorded image and its decoder.
 
-OpenCV and numpy only (no MCAP, no protobuf): a replay's simulator side encodes its held frames
-here, and :func:`vortexnav.io.messages.compressed_image` wraps the same bytes in a
-``foxglove.CompressedImage``.
+OpenCV and numpy only (no MCAP, no protobuf, no pandas): a replay's simulator side encodes its
+held frames here, and :func:`vortexnav.io.messages.compressed_image` wraps the same bytes in a
+``foxglove.CompressedImage``; an image front-end decodes its database's key images here, so
+that an image replay does not load the recording reader.
 """
 
 from __future__ import annotations
@@ -10,7 +11,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["encode_image"]
+from vortexnav.errors import RecordingError
+
+__all__ = ["decode_jpeg", "encode_image"]
 
 
 def encode_image(rgb: np.ndarray, *, format: str = "jpeg", jpeg_quality: int = 90) -> bytes:
@@ -39,3 +42,12 @@ def encode_image(rgb: np.ndarray, *, format: str = "jpeg", jpeg_quality: int = 9
     if not ok:  # pragma: no cover - cv2 fails only on invalid input, checked above
         raise ValueError(f"could not encode a {img.shape} image as {format}")
     return buf.tobytes()
+
+
+def decode_jpeg(data: bytes, *, source: str = "image") -> np.ndarray:
+    """Decode JPEG (or PNG) bytes to an (H, W, 3) uint8 RGB array; RecordingError if invalid."""
+    buf = np.frombuffer(bytes(data), dtype=np.uint8)
+    bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    if bgr is None:
+        raise RecordingError(f"{source}: {buf.size} bytes are not a decodable image")
+    return np.ascontiguousarray(bgr[:, :, ::-1])

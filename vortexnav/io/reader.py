@@ -21,7 +21,6 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import pandas as pd
 from mcap.decoder import DecoderFactory as McapDecoderFactory
@@ -31,6 +30,7 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from vortexnav.errors import RecordingError
+from vortexnav.io.images import decode_jpeg
 
 log = logging.getLogger(__name__)
 
@@ -369,15 +369,6 @@ def _chunk_scan() -> Any:
         log.debug("the chunk scan is not available (%s): mcap's reader reads", err)
         return None
     return iter_channel_messages
-
-
-def decode_jpeg(data: bytes, *, source: str = "image") -> np.ndarray:
-    """Decode JPEG (or PNG) bytes to an (H, W, 3) uint8 RGB array; RecordingError if invalid."""
-    buf = np.frombuffer(bytes(data), dtype=np.uint8)
-    bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
-    if bgr is None:
-        raise RecordingError(f"{source}: {buf.size} bytes are not a decodable image")
-    return np.ascontiguousarray(bgr[:, :, ::-1])
 
 
 def file_sha256(path: str | os.PathLike[str], *, chunk_size: int = 1 << 20) -> str:

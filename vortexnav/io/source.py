@@ -246,7 +246,7 @@ def decode_image(
     size its calibration says); RecordingError naming ``source`` otherwise, and for an
     encoding not supported."""
     if encoding in ("jpeg", "png"):
-        from vortexnav.io.reader import decode_jpeg
+        from vortexnav.io.images import decode_jpeg
 
         rgb = decode_jpeg(data, source=source)
         if width > 0 and height > 0 and rgb.shape[:2] != (height, width):

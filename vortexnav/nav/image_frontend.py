@@ -71,7 +71,7 @@ class ImageFrontEnd:
     def _key_image(self, index: int) -> np.ndarray:
         """The key image (grayscale, decoded from the database's JPEG, as build-db saw it)."""
         if index not in self._key_gray:
-            from vortexnav.io.reader import decode_jpeg
+            from vortexnav.io.images import decode_jpeg
             from vortexnav.vision.features import to_gray
 
             name = self._db.path / self._db.keys[index].image_file

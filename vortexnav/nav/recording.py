@@ -174,7 +174,7 @@ class RecordingPlatform:
         angles = np.linspace(s.start_angle, s.end_angle, n) if n > 1 else np.full(n, s.start_angle)
         rgb = None
         if self.decode_images:
-            from vortexnav.io.reader import decode_jpeg
+            from vortexnav.io.images import decode_jpeg
 
             rgb = decode_jpeg(image.data, source=f"{self.path} at {t_ns} ns")
         self._now = Observation(
