@@ -125,7 +125,8 @@ def test_an_image_replay_loads_no_pandas_or_matplotlib(orb_db, small_teach, tmp_
         "--max-time", "1", "--out", str(tmp_path / "i.mcap"),
     )  # fmt: skip
     loaded = _loaded_after(code, ("pandas", "matplotlib", "vortexnav.io.reader", "cv2"))
-    assert loaded and set(loaded) <= {"cv2"} | {m for m in loaded if m.startswith("cv2.")}
+    assert "cv2" in loaded  # the image front-end ran
+    assert [m for m in loaded if m.split(".")[0] != "cv2"] == []
     assert (tmp_path / "i.mcap").is_file()
 
 

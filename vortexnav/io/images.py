@@ -1,4 +1,4 @@
-"""Camera frames as JPEG or PNG bytes: the one encoder of every recorded image and its decoder.
+"""Camera frames as JPEG or PNG bytes: the one encoder of every recorded image, and its decoder.
 
 OpenCV and numpy only (no MCAP, no protobuf, no pandas): a replay's simulator side encodes its
 held frames here, and :func:`vortexnav.io.messages.compressed_image` wraps the same bytes in a
