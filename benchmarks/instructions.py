@@ -12,8 +12,9 @@ compared in any hour, one after the other, to that resolution.
 
 For each source tree (``--tree``, default this checkout; another version: ``git worktree add
 DIR REV``), the replay of ``--what`` (``textured``: textured A with the textured world's ORB
-database and ``--switch-rule robust``, the image front-end; ``rendered``: A with the ideal
-features; ``analytic``: A with ``--vision analytic``) runs as a whole CLI call twice, with
+database and ``--switch-rule robust``, the image front-end; ``textured-numpy``: the same with
+the textured world drawn by the numpy renderer; ``rendered``: A with the ideal features;
+``analytic``: A with ``--vision analytic``) runs as a whole CLI call twice, with
 ``--max-time`` ``--short`` and ``--long`` seconds of simulated time. The difference of the
 two calls gives the instructions of a step; the rest of the short call is the fixed cost
 (start-up, the scene, the database, the recorder's opening and closing, the interpreter's
@@ -22,7 +23,8 @@ the interpreter, libc, ...), for the main process and the background writer apar
 
 Needs ``valgrind`` on the PATH (Debian's package). About 2.5 minutes per tree on the default
 durations. With ``--out DIR`` the results go to ``DIR/instructions.json`` and
-``DIR/instructions.md``; otherwise the markdown is printed.
+``DIR/instructions.md`` (``instructions-WHAT.*`` for another ``--what``); otherwise the markdown
+is printed.
 """
 
 from __future__ import annotations
@@ -94,10 +96,31 @@ def grouped(cost: collections.Counter) -> dict[str, int]:
     return out
 
 
+def ensure_textured_numpy(work: Path) -> tuple[Path, Path]:
+    """The textured world drawn by the numpy renderer (``renderer = "numpy"`` added to its
+    ``[camera]`` table), its scenario A and the ORB database of its teach drive, under
+    ``work`` (made when missing): (database, scenario)."""
+    names = ("textured-numpy.toml", "textured-numpy-A.toml", "db-textured-numpy-orb")
+    world, scn, db = (work / n for n in names)
+    if not (db / "database.json").is_file():
+        from vortexnav.pipeline.build_db import build_database
+        from vortexnav.pipeline.teach import teach
+
+        text = startup.TEXTURED.read_text()
+        world.write_text(text.replace("[camera]\n", '[camera]\nrenderer = "numpy"\n', 1))
+        a = startup.SCEN_TEXTURED_A.read_text()
+        scn.write_text(re.sub(r'^world = ".*"$', f'world = "{world.name}"', a, flags=re.M))
+        teach(world, work / "teach-textured-numpy.mcap", force=True)
+        build_database(work / "teach-textured-numpy.mcap", db, features="orb", force=True)
+    return db, scn
+
+
 def _command(what: str, work: Path, out: Path, seconds: float) -> list[str]:
     if what == "textured":
         db, scn = startup.ensure_textured_db(work), startup.SCEN_TEXTURED_A
         extra = ["--switch-rule", "robust"]
+    elif what == "textured-numpy":
+        (db, scn), extra = ensure_textured_numpy(work), ["--switch-rule", "robust"]
     else:
         db, scn = startup.ensure_db(work), startup.SCEN_A
         extra = ["--vision", "analytic"] if what == "analytic" else []
@@ -218,6 +241,8 @@ def markdown(res: dict) -> str:
 DESCRIPTIONS = {
     "textured": "rendered replay of textured A, the textured world's ORB database, "
     "`--switch-rule robust` (the image front-end with frame-to-frame tracking)",
+    "textured-numpy": "the same, the textured world drawn by the numpy renderer "
+    '(`renderer = "numpy"` in its `[camera]` table; its own teach drive and ORB database)',
     "rendered": "rendered replay of A, ideal features",
     "analytic": "replay of A with `--vision analytic` and its defaults",
 }
@@ -256,8 +281,9 @@ def main() -> None:
     }
     md = markdown(res)
     if args.out:
-        (args.out / "instructions.json").write_text(json.dumps(res, indent=2) + "\n")
-        (args.out / "instructions.md").write_text(md)
+        stem = "instructions" if args.what == "textured" else f"instructions-{args.what}"
+        (args.out / f"{stem}.json").write_text(json.dumps(res, indent=2) + "\n")
+        (args.out / f"{stem}.md").write_text(md)
     print(md)
 
 

@@ -271,7 +271,7 @@ class PosterPainter:
         u_lo, u_hi, v_lo, v_hi = (np.empty(len(pc)) for _ in range(4))
         ahead = ~straddle
         for j in np.flatnonzero(straddle):  # straddles the near plane: clip the polygon
-            poly = _clip_near(pc[j], near)
+            poly = clip_near(pc[j], near)
             u = cam.fx * poly[:, 0] / poly[:, 2]
             v = cam.fy * poly[:, 1] / poly[:, 2]
             u_lo[j], u_hi[j], v_lo[j], v_hi[j] = u.min(), u.max(), v.min(), v.max()
@@ -323,7 +323,7 @@ class PosterPainter:
         return warps, planes
 
 
-def _clip_near(pts: np.ndarray, near: float) -> np.ndarray:
+def clip_near(pts: np.ndarray, near: float) -> np.ndarray:
     """The polygon ``pts`` (n, 3) (optical frame) clipped to z >= near: (m, 3), m >= 0."""
     out = []
     n = len(pts)

@@ -54,6 +54,11 @@ the controller sees (the segmentation mask of the spheres, hence every feature) 
   posters in view on average). ORB on the painted images: 96.0 % of 2479 inliers within 2 px
   of their reprojection (40 key views, current views 0.3-1 m aside).
 
+With ``camera.renderer = "numpy"`` (a world's ``[camera]`` table) the spheres and boxes are
+not drawn by the tiny renderer either but ray-cast in numpy (:mod:`vortexnav.sim.raster`: true
+spheres, the same pixel and depth conventions), so a frame never goes through pybullet's frame
+buffers; the posters and the ground are painted over it as above.
+
 ``Simulator(..., fast_render=False)`` renders the reference way (everything drawn), for tests.
 ``Simulator(..., camera=False)`` builds no visual body of the features or posters and never
 renders (the analytic vision mode without images: the spheres would only cost their creation).
@@ -242,8 +247,11 @@ class Simulator:
         self._cull_view: tuple | None = None
         self._last_capture: tuple | None = None
         self._posters: PosterPainter | None = None
+        self._raster = None  # the numpy renderer (camera.renderer "numpy"), after the reference
         if self.fast_render:
             self._init_fast_render()
+        if self.camera and world.camera.renderer == "numpy":
+            self._init_raster()
 
     # -- construction ----------------------------------------------------------------------
     def _build(self) -> None:
@@ -803,6 +811,8 @@ class Simulator:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """getCameraImage from the optical centre: rgba (H, W, 4) uint8, seg (H, W) int32 and
         the depth buffer (H, W) (pybullet's, 0 at the near plane .. 1 at the far one)."""
+        if self._raster is not None:
+            return self._raster_frame(pos, rot)
         cam = self.world.camera
         _, _, rgba, depth, seg = self._camera_image(pos, rot, lightDirection=LIGHT_DIRECTION)
         rgba = np.ascontiguousarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
@@ -840,6 +850,45 @@ class Simulator:
         self._row_idx = np.arange(cam.height, dtype=np.float64)[:, None]
         if self._poster_ids:
             self._init_poster_painter()
+
+    def _init_raster(self) -> None:
+        """Draw the spheres and boxes in numpy (:mod:`vortexnav.sim.raster`) instead of the tiny
+        renderer: on the fast path only, whose ground is composited and posters painted."""
+        if not self.fast_render or self._ground_rgb is None:
+            raise SimulatorError(
+                "camera.renderer 'numpy' needs the fast render path and a ground of one flat "
+                "colour (it draws spheres and boxes only)"
+            )
+        from vortexnav.sim.raster import Raster
+
+        self._raster = Raster(self.world.camera, LIGHT_DIRECTION)
+        r = self.world.robot
+        colours = [ob.color for ob in self.obstacles] + [ROBOT_COLOR[:3]]
+        self._raster_colours = np.array(colours, dtype=np.float64).reshape(-1, 3)
+        self._raster_ids = np.array([*self._obstacle_ids, self._robot], dtype=np.int64)
+        self._raster_half = np.vstack([self._box_half, np.asarray(r.body_size) / 2])
+
+    def _raster_frame(self, pos: np.ndarray, rot: np.ndarray) -> tuple:
+        """The numpy renderer's rgba, seg and depth (as :meth:`_render`'s) of the spheres the
+        last cull shows, the obstacles where they are now and the robot's body (its camera
+        housing lies behind the optical centre, never in view)."""
+        from vortexnav.sim.raster import Boxes
+
+        w, r = self.world, self.world.robot
+        c, s = math.cos(self._theta), math.sin(self._theta)
+        yaw = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # world -> robot rows
+        body = np.array([self._x, self._y, 0.0]) + np.asarray(r.body_offset) @ yaw
+        boxes = Boxes(
+            centres=np.vstack([self._box_centres, body]),
+            half=self._raster_half,
+            world_to_box=np.concatenate([self._box_world_to_local, yaw[None]]),
+            colours=self._raster_colours,
+            ids=self._raster_ids,
+        )
+        k = np.flatnonzero(self._shown)
+        return self._raster.draw(
+            pos, rot, w.features[k], w.feature_radius, w.feature_color, self._feature_ids[k], boxes
+        )
 
     def _init_poster_painter(self) -> None:
         """Hide the posters from the renderer (alpha 0) and paint them in numpy instead
@@ -883,7 +932,8 @@ class Simulator:
             shown = inside.copy()
             shown[k[hidden]] = False
         cid = self._cid
-        for i in np.flatnonzero(shown != self._shown):
+        changed = np.flatnonzero(shown != self._shown) if self._raster is None else ()
+        for i in changed:  # the numpy renderer draws the shown spheres itself
             rgba = self._feature_rgba if shown[i] else self._feature_rgba_hidden
             p.changeVisualShape(int(self._feature_ids[i]), -1, rgbaColor=rgba, physicsClientId=cid)
         self._shown = shown
@@ -923,7 +973,10 @@ class Simulator:
         rot = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=cid)).reshape(3, 3)
         if self.fast_render:
             self._cull(pos, rot)  # the spheres in view at this pose, whatever was captured last
-        _, _, _, depth, _ = self._camera_image(pos, rot, flags=p.ER_NO_SEGMENTATION_MASK)
+        if self._raster is not None:
+            depth = self._raster_frame(pos, rot)[2]
+        else:
+            _, _, _, depth, _ = self._camera_image(pos, rot, flags=p.ER_NO_SEGMENTATION_MASK)
         d = np.asarray(depth, dtype=np.float64).reshape(cam.height, cam.width)
         if self._posters is not None:  # the posters are not drawn: their depth in numpy
             self._posters.paint(pos, rot, d)

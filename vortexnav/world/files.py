@@ -20,7 +20,7 @@ A **world** file describes the taught path, the visual features and the sensors:
     # positions = [[x, y, z], ...]    # ... or explicit centres (not with count/distance/height)
 
     [posters]     # optional; textured boards facing the path (see _parse_posters)
-    [camera]      # optional; width, height, hfov_deg, near, far, min_pixels
+    [camera]      # optional; width, height, hfov_deg, near, far, min_pixels, renderer
     [scanner]     # optional; range_m, n_rays, fov_deg, mount_forward, mount_height
     [robot]       # optional; body_size, body_offset, delta, camera_height, pan_limit_deg
 
@@ -800,6 +800,9 @@ def _parse_spec(
         default = getattr(defaults, target)
         if isinstance(default, bool):  # pragma: no cover - no bool fields today
             raise r.fail(where, "unsupported")
+        if isinstance(default, str):
+            kwargs[target] = r.string(v, where)
+            continue
         if isinstance(default, int):
             top_int = MAX_IMAGE_PX if k in ("width", "height") else MAX_SCAN_RAYS
             kwargs[target] = r.integer(v, where, minimum=1, maximum=top_int)

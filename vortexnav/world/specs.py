@@ -26,6 +26,10 @@ def _check_positive(owner: str, **values: float) -> None:
             raise ValueError(f"{owner}.{name} must be finite and > 0, got {value!r}")
 
 
+RENDERERS = ("tiny", "numpy")
+"""What can draw a camera's frames (:attr:`CameraSpec.renderer`)."""
+
+
 @dataclass(frozen=True)
 class CameraSpec:
     """Pinhole camera with square pixels.
@@ -37,6 +41,9 @@ class CameraSpec:
         near, far: clipping planes [m].
         min_pixels: a feature sphere is observed when it covers at least this many pixels of the
             segmentation mask (smaller blobs give centroids too noisy to be worth matching).
+        renderer: what draws the spheres and boxes of a frame: "tiny" (pybullet's tiny
+            renderer, the default) or "numpy" (:mod:`vortexnav.sim.raster`: true spheres and
+            box faces ray-cast in numpy, without the tiny renderer's frame buffers).
     """
 
     width: int = 320
@@ -45,6 +52,7 @@ class CameraSpec:
     near: float = 0.05
     far: float = 60.0
     min_pixels: int = 2
+    renderer: str = "tiny"
 
     def __post_init__(self) -> None:
         for name in ("width", "height", "min_pixels"):
@@ -56,6 +64,8 @@ class CameraSpec:
             raise ValueError(f"camera.hfov_deg must be < 170, got {self.hfov_deg}")
         if self.far <= self.near:
             raise ValueError(f"camera.far ({self.far}) must be > camera.near ({self.near})")
+        if self.renderer not in RENDERERS:
+            raise ValueError(f"camera.renderer must be one of {RENDERERS}, got {self.renderer!r}")
 
     @property
     def fx(self) -> float:

@@ -1,0 +1,172 @@
+"""The numpy renderer (``camera.renderer = "numpy"``, :mod:`vortexnav.sim.raster`): its geometry
+against closed forms, its frames against the tiny renderer's on the same poses, and a taught
+and replayed textured world drawn by it, whose image matches keep their precision."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from vortexnav.sim.raster import Boxes, Raster
+from vortexnav.world.specs import CameraSpec
+
+CAM = CameraSpec()
+LOOK_X = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+"""Camera link axes (columns: forward, left, up) of a camera looking along world +x."""
+
+
+def _z(raster: Raster, d: np.ndarray) -> np.ndarray:
+    """Depth along the optical axis [m] of depth buffer values ``d``."""
+    return raster._depth_g / (raster._depth_f - d.astype(np.float64))
+
+
+def _no_boxes() -> Boxes:
+    e = np.zeros((0, 3))
+    return Boxes(e, e, np.zeros((0, 3, 3)), e, np.zeros(0, dtype=int))
+
+
+def test_a_sphere_ahead_is_a_disc_at_the_axis_with_its_depth():
+    """A sphere of radius r at distance z on the optical axis: a disc of radius
+    f r / sqrt(z^2 - r^2) [px] centred on the axis's pixel (cx + 1/2, cy - 1/2: the renderer's
+    convention), its nearest point at depth z - r, lit more on the side the light comes from."""
+    raster = Raster(CAM, (0.0, 1.0, 0.0))  # light from the left (world +y)
+    z, r = 6.0, 0.5
+    rgba, seg, depth = raster.draw(np.zeros(3), LOOK_X, [[z, 0.0, 0.0]], r, (0.2, 0.8, 0.2), [7])
+    v, u = np.nonzero(seg == 7)
+    radius_px = CAM.fx * r / math.sqrt(z * z - r * r)
+    assert len(u) == pytest.approx(math.pi * radius_px**2, rel=0.03)
+    assert u.mean() == pytest.approx(CAM.cx + 0.5, abs=0.05)
+    assert v.mean() == pytest.approx(CAM.cy - 0.5, abs=0.05)
+    assert _z(raster, depth[seg == 7]).min() == pytest.approx(z - r, abs=1e-3)
+    assert np.all(seg[seg != 7] == -1) and np.all(depth[seg != 7] == 1.0)
+    assert np.all(rgba[seg != 7] == 255)
+    green = rgba[..., 1].astype(int)
+    left, right = green[seg == 7][u < CAM.cx - 5], green[seg == 7][u > CAM.cx + 5]
+    assert left.mean() > right.mean() + 10  # the left half faces the light
+
+
+def test_the_nearer_sphere_hides_the_farther_one():
+    raster = Raster(CAM, (0.3, 0.5, 1.0))
+    centres = [[10.0, 0.0, 0.0], [5.0, 0.1, 0.0]]  # the second nearer, in front of the first
+    _, seg, depth = raster.draw(np.zeros(3), LOOK_X, centres, 0.5, (0.1, 0.7, 0.1), [1, 2])
+    far_alone = raster.draw(np.zeros(3), LOOK_X, centres[:1], 0.5, (0.1, 0.7, 0.1), [1])[1]
+    both = (far_alone == 1) & (seg >= 0)
+    assert (seg[both] == 2).mean() > 0.9  # the near disc (radius 13.5 px) covers the far one
+    assert (seg == 1).sum() < (far_alone == 1).sum()
+    assert _z(raster, depth[seg == 2]).max() < 5.0
+
+
+def test_a_box_face_is_the_rectangle_of_its_plane():
+    """A box whose near face stands 4 m ahead, 2 x 1 m, facing the camera: the pixels of the
+    rectangle's image, at depth 4; a wall whose face starts behind the near plane draws the
+    part ahead of it."""
+    raster = Raster(CAM, (0.3, 0.5, 1.0))
+    boxes = Boxes(
+        centres=np.array([[4.5, 0.0, 0.0]]),
+        half=np.array([[0.5, 1.0, 0.5]]),
+        world_to_box=np.eye(3)[None],
+        colours=np.array([[0.5, 0.0, 0.5]]),
+        ids=np.array([3]),
+    )
+    _, seg, depth = raster.draw(np.zeros(3), LOOK_X, np.zeros((0, 3)), 0.3, (0, 1, 0), [], boxes)
+    v, u = np.nonzero(seg == 3)
+    f = CAM.fx
+    assert u.max() - u.min() + 1 == pytest.approx(2 * f * 1.0 / 4.0, abs=1.5)
+    assert v.max() - v.min() + 1 == pytest.approx(2 * f * 0.5 / 4.0, abs=1.5)
+    assert np.allclose(_z(raster, depth[seg == 3]), 4.0, atol=1e-3)
+    # a wall from beside the camera to 4 m ahead, on the right: clipped at the near plane
+    wall = dataclasses.replace(
+        boxes, centres=np.array([[2.0, -1.5, 0.0]]), half=np.array([[2.0, 1.0, 0.5]])
+    )
+    _, seg, depth = raster.draw(np.zeros(3), LOOK_X, np.zeros((0, 3)), 0.3, (0, 1, 0), [], wall)
+    v, u = np.nonzero(seg == 3)
+    assert len(u) > 2000 and u.min() > CAM.cx  # its inner face, on the right half
+    assert _z(raster, depth[seg == 3]).min() >= CAM.near
+
+
+def _small_world(small_teach, tmp_path, renderer: str):
+    from vortexnav.world.files import load_world
+
+    text = (small_teach.parent / "small.toml").read_text()
+    path = tmp_path / f"small-{renderer}.toml"
+    path.write_text(text + f'\n[camera]\nrenderer = "{renderer}"\n')
+    return path, load_world(path)
+
+
+def test_its_frames_agree_with_the_tiny_renderers(small_teach, tmp_path):
+    """Along the small textured world's path, the numpy renderer and the tiny renderer see the
+    same features at nearly the same centroids (the tiny renderer's spheres are hulls inside the
+    true ones) and nearly the same grey levels."""
+    from vortexnav.sim import Simulator
+
+    frames = {}
+    for renderer in ("tiny", "numpy"):
+        _, world = _small_world(small_teach, tmp_path, renderer)
+        with Simulator(world) as sim:
+            out = []
+            for s in np.linspace(0.0, world.path.length, 24, endpoint=False):
+                x, y, th = world.path.pose_at(s)
+                sim.reset(x, y, th, 0.3 * math.sin(s))
+                rgb, seg = sim.capture()
+                f = sim.extract_features(seg)
+                out.append(
+                    (rgb, dict(zip(np.asarray(f.ids).tolist(), np.asarray(f.uv), strict=True)))
+                )
+            frames[renderer] = out
+    shared, alone, moved, grey = 0, 0, [], []
+    for (rgb_t, ft), (rgb_n, fn) in zip(frames["tiny"], frames["numpy"], strict=True):
+        grey.append(np.abs(rgb_t.astype(int).mean(-1) - rgb_n.astype(int).mean(-1)).mean())
+        common = ft.keys() & fn.keys()
+        shared += len(common)
+        alone += len(ft.keys() ^ fn.keys())
+        moved += [float(np.hypot(*(ft[k] - fn[k]))) for k in common]
+    assert shared > 100 and alone <= 0.05 * shared
+    assert np.percentile(moved, 95) < 0.7 and max(grey) < 1.0
+
+
+def test_a_textured_world_drawn_in_numpy_is_taught_and_replayed_with_precise_matches(
+    small_teach, tmp_path
+):
+    """Teach, build an ORB database and replay the small textured world drawn by the numpy
+    renderer: the replay tracks and matches, and >= 95 % of its inliers lie within 2 px of the
+    ground truth's reprojection (``Simulator.depth_image`` drawn the same way)."""
+    from vortexnav.io.reader import Recording
+    from vortexnav.pipeline.build_db import build_database
+    from vortexnav.pipeline.replay import ReplayOptions, replay
+    from vortexnav.pipeline.teach import teach
+    from vortexnav.studies.precision import match_precision
+    from vortexnav.vision.tracking import TrackSpec
+
+    world, _ = _small_world(small_teach, tmp_path, "numpy")
+    teach(world, tmp_path / "teach.mcap", progress=False)
+    db = build_database(tmp_path / "teach.mcap", tmp_path / "db", features="orb")
+    scn = tmp_path / "scn.toml"
+    scn.write_text(f'name = "s"\ndescription = "no obstacle"\nworld = "{world.as_posix()}"\n')
+    opts = ReplayOptions(max_time_s=4.0)
+    replay(db.path, scn, tmp_path / "r.mcap", options=opts, progress=False)
+    df = Recording.open(tmp_path / "r.mcap").control_frame()
+    assert df["tracked"].mean() >= 0.5 and df["n_inliers"].median() >= 10
+    prec = match_precision(tmp_path / "r.mcap", db.path, every=2, tracking=TrackSpec())
+    assert prec.e_mismatch == 0 and prec.within(2.0) >= 0.95, prec.to_dict()
+
+
+def test_a_renderer_the_project_does_not_have_is_refused(small_teach, tmp_path):
+    from vortexnav.errors import ConfigError
+    from vortexnav.world.files import load_world
+
+    bad = tmp_path / "bad.toml"
+    text = (small_teach.parent / "small.toml").read_text()
+    bad.write_text(text + '\n[camera]\nrenderer = "opengl"\n')
+    with pytest.raises(ConfigError, match=r"camera\.renderer must be one of"):
+        load_world(bad)
+
+
+def test_the_numpy_renderer_needs_the_fast_path(small_teach, tmp_path):
+    from vortexnav.sim.simulator import Simulator, SimulatorError
+
+    _, world = _small_world(small_teach, tmp_path, "numpy")
+    with pytest.raises(SimulatorError, match="fast render path"):
+        Simulator(world, fast_render=False)
