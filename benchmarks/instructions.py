@@ -201,7 +201,9 @@ def markdown(res: dict) -> str:
         f"({res['valgrind']}), on {res['platform']}, {res['date_utc']}: whole CLI calls of "
         f"{res['short']:g} s and {res['long']:g} s of simulated time; a step is their "
         "difference over the difference of their steps, the fixed cost the rest of the short "
-        "call. Instruction counts do not move with the host's load, so versions compare in "
+        "call (where the steps of the short call cost more or less than the later ones, the "
+        "fixed cost takes the difference: it can come out negative for one object). "
+        "Instruction counts do not move with the host's load, so versions compare in "
         "any hour, to about half a per cent (two counts of one version differ by that much); "
         "they are not seconds (a render's memory traffic costs more per instruction than the "
         "interpreter's loop).",
@@ -233,8 +235,9 @@ def markdown(res: dict) -> str:
         L.append("")
         L.append(f"{r['tree']} against {first['tree']}: {step:.3f}× the instructions per step, "
                  f"{fixed:.3f}× the fixed cost.")  # fmt: skip
-    L += ["", "Regenerate: `python benchmarks/instructions.py --out reports` (and `--tree DIR` "
-          "for each other version to compare, a `git worktree` of it).", ""]  # fmt: skip
+    what = "" if res["what"] == "textured" else f" --what {res['what']}"
+    L += ["", f"Regenerate: `python benchmarks/instructions.py{what} --out reports` (and "
+          "`--tree DIR` for each version to compare, a `git worktree` of it).", ""]  # fmt: skip
     return "\n".join(L)
 
 
