@@ -96,31 +96,12 @@ def grouped(cost: collections.Counter) -> dict[str, int]:
     return out
 
 
-def ensure_textured_numpy(work: Path) -> tuple[Path, Path]:
-    """The textured world drawn by the numpy renderer (``renderer = "numpy"`` added to its
-    ``[camera]`` table), its scenario A and the ORB database of its teach drive, under
-    ``work`` (made when missing): (database, scenario)."""
-    names = ("textured-numpy.toml", "textured-numpy-A.toml", "db-textured-numpy-orb")
-    world, scn, db = (work / n for n in names)
-    if not (db / "database.json").is_file():
-        from vortexnav.pipeline.build_db import build_database
-        from vortexnav.pipeline.teach import teach
-
-        text = startup.TEXTURED.read_text()
-        world.write_text(text.replace("[camera]\n", '[camera]\nrenderer = "numpy"\n', 1))
-        a = startup.SCEN_TEXTURED_A.read_text()
-        scn.write_text(re.sub(r'^world = ".*"$', f'world = "{world.name}"', a, flags=re.M))
-        teach(world, work / "teach-textured-numpy.mcap", force=True)
-        build_database(work / "teach-textured-numpy.mcap", db, features="orb", force=True)
-    return db, scn
-
-
 def _command(what: str, work: Path, out: Path, seconds: float) -> list[str]:
     if what == "textured":
         db, scn = startup.ensure_textured_db(work), startup.SCEN_TEXTURED_A
         extra = ["--switch-rule", "robust"]
     elif what == "textured-numpy":
-        (db, scn), extra = ensure_textured_numpy(work), ["--switch-rule", "robust"]
+        (db, scn), extra = startup.ensure_textured_numpy(work), ["--switch-rule", "robust"]
     else:
         db, scn = startup.ensure_db(work), startup.SCEN_A
         extra = ["--vision", "analytic"] if what == "analytic" else []

@@ -10,7 +10,9 @@ of this interpreter's environment):
   --help``: wall and CPU time of the process; and the import of ``vortexnav.cli.main`` as
   ``python -X importtime`` reports it (cumulative);
 - ``vortexnav replay --db DB --scenario A.toml --vision analytic --out X`` with its defaults
-  (2 Hz images, the full log), and the rendered replay of A (``--vision`` left out): the
+  (2 Hz images, the full log), the rendered replay of A (``--vision`` left out), the
+  rendered replay of textured A with its ORB database and ``--switch-rule robust``, and the
+  same with the textured world drawn by the numpy renderer (its own teach and database): the
   process's wall time, its CPU time (with its children's: the background writer), the
   real-time factor (simulated time / wall time of the process), and beside them the loop alone
   (``RunParts.drive``: the steps), timed inside the same process by a wrapper around the
@@ -168,6 +170,25 @@ def ensure_textured_db(work: Path) -> Path:
     return db
 
 
+def ensure_textured_numpy(work: Path) -> tuple[Path, Path]:
+    """The textured world drawn by the numpy renderer (``renderer = "numpy"`` added to its
+    ``[camera]`` table), its scenario A and the ORB database of its teach drive, under
+    ``work`` (made when missing): (database, scenario)."""
+    names = ("textured-numpy.toml", "textured-numpy-A.toml", "db-textured-numpy-orb")
+    world, scn, db = (work / n for n in names)
+    if not (db / "database.json").is_file():
+        from vortexnav.pipeline.build_db import build_database
+        from vortexnav.pipeline.teach import teach
+
+        text = TEXTURED.read_text()
+        world.write_text(text.replace("[camera]\n", '[camera]\nrenderer = "numpy"\n', 1))
+        a = SCEN_TEXTURED_A.read_text()
+        scn.write_text(re.sub(r'^world = ".*"$', f'world = "{world.name}"', a, flags=re.M))
+        teach(world, work / "teach-textured-numpy.mcap", force=True)
+        build_database(work / "teach-textured-numpy.mcap", db, features="orb", force=True)
+    return db, scn
+
+
 def bench(work: Path, repeat: int = 3) -> dict:
     """Every command of the module docstring, ``repeat`` interleaved rounds; the medians and
     every reading."""
@@ -180,12 +201,17 @@ def bench(work: Path, repeat: int = 3) -> dict:
         "vortexnav --help": [*cli, "--help"],
         "vortexnav replay --help": [*cli, "replay", "--help"],
     }
+    numpy_db, numpy_scn = ensure_textured_numpy(work)
     replays = {
         "analytic": _replay_cmd(db, work / "startup-analytic.mcap", "analytic"),
         "rendered": _replay_cmd(db, work / "startup-rendered.mcap", None),
         "textured": _replay_cmd(
             ensure_textured_db(work), work / "startup-textured.mcap", None,
             "--switch-rule", "robust", scen=SCEN_TEXTURED_A,
+        ),
+        "textured-numpy": _replay_cmd(
+            numpy_db, work / "startup-textured-numpy.mcap", None, "--switch-rule", "robust",
+            scen=numpy_scn,
         ),
     }  # fmt: skip
     for cmd in [*helps.values(), *replays.values()]:  # untimed: compiles the bytecode
@@ -299,18 +325,24 @@ def markdown(res: dict) -> str:
     L += [
         "",
         "Whole replay calls of A (`vortexnav replay --db DB --scenario A.toml --out X`; textured A "
-        "with the textured world's ORB database and `--switch-rule robust`), the "
+        "with the textured world's ORB database and `--switch-rule robust`; the last row the "
+        "same with the textured world drawn by the numpy renderer, its own teach drive and "
+        "database: not a Must-show row, the shipped world keeps the tiny renderer), the "
         "loop alone timed inside the same process; CPU with the background writer's:",
         "",
         "| vision | steps | whole call wall [s] | CPU [s] | loop alone wall [s] | outside the "
         "loop [s] | real-time factor, whole call | the loop alone |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
-    for name in ("analytic", "rendered", "textured"):
-        if name not in p:  # a report written before the textured row
+    labels = {
+        "textured": "rendered, textured A, ORB + robust",
+        "textured-numpy": 'the same, the world drawn in numpy (`renderer = "numpy"`)',
+    }
+    for name in ("analytic", "rendered", "textured", "textured-numpy"):
+        if name not in p:  # a report written before the row
             continue
         x = p[name]
-        label = "rendered, textured A, ORB + robust" if name == "textured" else name
+        label = labels.get(name, name)
         L.append(
             f"| {label} | {x['steps']:.0f} | {x['wall_s']:.2f} | {x['cpu_s']:.2f} | "
             f"{x['loop_wall_s']:.2f} | {x['outside_loop_s']:.2f} | "
