@@ -95,9 +95,11 @@ def test_a_background_replay_leaves_the_writer_to_its_child(database, tmp_path):
     """A short closed-loop replay of A through the CLI, recorded in the background: the file is
     written, and the parent never imported the MCAP writer or the protobuf schemas, nor pandas
     or matplotlib."""
-    from vortexnav.io.background import background_available
+    import multiprocessing
 
-    if not background_available():
+    # the replay runs in a fresh interpreter (one thread, no pool): only fork itself decides
+    # there, not the threads this test process may hold from earlier tests
+    if "fork" not in multiprocessing.get_all_start_methods():
         pytest.skip("no fork here: the recording is written inline")
     from conftest import SCENARIOS
 
