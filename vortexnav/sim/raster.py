@@ -108,13 +108,14 @@ class Raster:
         return rgba, seg, depth
 
     def _boxes_px(self, u_lo, u_hi, v_lo, v_hi):
-        """Pinhole extents (k,) -> pixel boxes (u0, u1, v0, v1) (k,) each, end excluded, one
-        pixel of margin, clipped to the image."""
+        """Pinhole extents (k,) -> pixel boxes (u0, u1, v0, v1) (k,) each, end excluded, clipped
+        to the image: every pixel whose ray's pinhole point (u - 1/2 - cx, v + 1/2 - cy) lies
+        in the extents, and one more on each side for the rounding of the extents."""
         cam = self._cam
-        u0 = np.clip(np.floor(u_lo + cam.cx + 0.5) - 1, 0, cam.width).astype(np.int64)
-        u1 = np.clip(np.ceil(u_hi + cam.cx + 0.5) + 2, 0, cam.width).astype(np.int64)
-        v0 = np.clip(np.floor(v_lo + cam.cy - 0.5) - 1, 0, cam.height).astype(np.int64)
-        v1 = np.clip(np.ceil(v_hi + cam.cy - 0.5) + 2, 0, cam.height).astype(np.int64)
+        u0 = np.clip(np.floor(u_lo + cam.cx + 0.5), 0, cam.width).astype(np.int64)
+        u1 = np.clip(np.ceil(u_hi + cam.cx + 0.5) + 1, 0, cam.width).astype(np.int64)
+        v0 = np.clip(np.floor(v_lo + cam.cy - 0.5), 0, cam.height).astype(np.int64)
+        v1 = np.clip(np.ceil(v_hi + cam.cy - 0.5) + 1, 0, cam.height).astype(np.int64)
         return u0, u1, v0, v1
 
     def _candidates(self, u0, u1, v0, v1):
