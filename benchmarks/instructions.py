@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import collections
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -113,9 +112,9 @@ def _command(what: str, work: Path, out: Path, seconds: float) -> list[str]:
 
 
 def _env(tree: Path, work: Path) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    """``startup``'s environment (bytecode cached under ``work``) running ``tree``'s code."""
+    env = startup._env(work / "pycache")
     env["PYTHONPATH"] = str(tree)
-    env["PYTHONPYCACHEPREFIX"] = str(work / "pycache")
     env["PYTHONHASHSEED"] = "0"  # the same dict and set orders in every count
     return env
 

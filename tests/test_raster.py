@@ -23,11 +23,6 @@ def _z(raster: Raster, d: np.ndarray) -> np.ndarray:
     return raster._depth_g / (raster._depth_f - d.astype(np.float64))
 
 
-def _no_boxes() -> Boxes:
-    e = np.zeros((0, 3))
-    return Boxes(e, e, np.zeros((0, 3, 3)), e, np.zeros(0, dtype=int))
-
-
 def test_a_sphere_ahead_is_a_disc_at_the_axis_with_its_depth():
     """A sphere of radius r at distance z on the optical axis: a disc of radius
     f r / sqrt(z^2 - r^2) [px] centred on the axis's pixel (cx + 1/2, cy - 1/2: the renderer's

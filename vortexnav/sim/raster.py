@@ -29,11 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vortexnav.sim.posters import clip_near
-
-AMBIENT = 0.6
-DIFFUSE = 0.35
-"""The tiny renderer's ambient and diffuse coefficients (pybullet's defaults)."""
+from vortexnav.sim.posters import AMBIENT, DIFFUSE, clip_near
 
 
 @dataclass(frozen=True)

@@ -81,6 +81,7 @@ from vortexnav.errors import ParameterError, VortexnavError
 from vortexnav.io.topics import Q_PAN_TO_OPTICAL  # xyzw of _R_OPT
 from vortexnav.sim._pybullet import import_pybullet
 from vortexnav.sim.posters import PosterPainter
+from vortexnav.sim.raster import Boxes, Raster
 from vortexnav.world.files import Obstacle, World
 
 p = import_pybullet()
@@ -859,8 +860,6 @@ class Simulator:
                 "camera.renderer 'numpy' needs the fast render path and a ground of one flat "
                 "colour (it draws spheres and boxes only)"
             )
-        from vortexnav.sim.raster import Raster
-
         self._raster = Raster(self.world.camera, LIGHT_DIRECTION)
         r = self.world.robot
         colours = [ob.color for ob in self.obstacles] + [ROBOT_COLOR[:3]]
@@ -872,8 +871,6 @@ class Simulator:
         """The numpy renderer's rgba, seg and depth (as :meth:`_render`'s) of the spheres the
         last cull shows, the obstacles where they are now and the robot's body (its camera
         housing lies behind the optical centre, never in view)."""
-        from vortexnav.sim.raster import Boxes
-
         w, r = self.world, self.world.robot
         c, s = math.cos(self._theta), math.sin(self._theta)
         yaw = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # world -> robot rows
