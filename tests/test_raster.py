@@ -54,6 +54,22 @@ def test_the_nearer_sphere_hides_the_farther_one():
     assert _z(raster, depth[seg == 2]).max() < 5.0
 
 
+def test_of_two_spheres_at_one_place_the_first_listed_shows_and_frames_do_not_carry_over():
+    """Equal depths at a pixel (two spheres at one centre): the first listed shows, wherever
+    the pair stands in the list; a frame is the same after any earlier frame (the renderer's
+    per-pixel scratch is cleared between frames)."""
+    raster = Raster(CAM, (0.3, 0.5, 1.0))
+    colour = (0.1, 0.7, 0.1)
+    far = [[12.0, -0.3, 0.2]]  # partly behind the pair
+    alone = raster.draw(np.zeros(3), LOOK_X, far, 0.5, colour, [5])
+    for centres, ids in (([[6.0, 0.0, 0.0]] * 2, [3, 4]), ([[6.0, 0.0, 0.0]] * 2 + far, [4, 3, 5])):
+        _, seg, _ = raster.draw(np.zeros(3), LOOK_X, centres, 0.5, colour, ids)
+        assert (seg == ids[0]).sum() > 100 and not (seg == ids[1]).any()
+    again = raster.draw(np.zeros(3), LOOK_X, far, 0.5, colour, [5])
+    for a, b in zip(alone, again, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_a_box_face_is_the_rectangle_of_its_plane():
     """A box whose near face stands 4 m ahead, 2 x 1 m, facing the camera: the pixels of the
     rectangle's image, at depth 4; a wall whose face starts behind the near plane draws the

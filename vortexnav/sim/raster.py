@@ -61,6 +61,10 @@ class Raster:
         self._light = light / np.linalg.norm(light)
         near, far = camera.near, camera.far
         self._depth_f, self._depth_g = far / (far - near), far * near / (far - near)
+        # scratch of every frame, kept (a fresh (H W,) array costs its page faults each time):
+        # the nearest hit per pixel (inf between frames) and the hit that wrote each pixel
+        self._nearest = np.full(w * h, np.inf)
+        self._owner = np.zeros(w * h, dtype=np.int64)
 
     def frame(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cleared buffers: rgba (H, W, 4) uint8 white, seg (H, W) int32 -1, depth (H, W)
@@ -86,22 +90,34 @@ class Raster:
         rgb = np.broadcast_to(np.asarray(colour, dtype=np.float64), (len(which), 3))
         if boxes is not None and len(boxes.ids):
             f_lit, f_pix, f_t, box = self._faces(pos, basis, boxes, light)
-            lit, pix, t = np.r_[lit, f_lit], np.r_[pix, f_pix], np.r_[t, f_t]
-            prim = np.r_[prim, boxes.ids.astype(np.int32)[box]]
+            lit, pix, t = (np.concatenate(pair) for pair in ((lit, f_lit), (pix, f_pix), (t, f_t)))
+            prim = np.concatenate([prim, boxes.ids.astype(np.int32)[box]])
             rgb = np.concatenate([rgb, boxes.colours[box]])
         rgba, seg, depth = self.frame()
         if not len(pix):
             return rgba, seg, depth
-        nearest = np.full(seg.size, np.inf)  # the nearest hit of each pixel wins
+        win, px = self._nearest_hits(pix, t)
+        k = np.minimum(AMBIENT + np.minimum(DIFFUSE * np.maximum(lit[win], 0.0), 0.4), 1.0)
+        rgba.reshape(-1, 4)[px, :3] = (rgb[win] * 255.0 * k[:, None]).astype(np.uint8)
+        seg.reshape(-1)[px] = prim[win]
+        depth.reshape(-1)[px] = self._depth_f - self._depth_g / t[win]
+        return rgba, seg, depth
+
+    def _nearest_hits(self, pix: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The hit that each pixel shows among the hits at pixels ``pix`` (N,) and depths
+        ``t`` (N,): (indices (n,) into the hits, their pixels (n,), each pixel once): the
+        nearest; of equal depths the first listed."""
+        nearest = self._nearest
         np.minimum.at(nearest, pix, t)
         win = np.flatnonzero(t == nearest[pix])
-        if np.bincount(pix[win], minlength=seg.size).max() > 1:  # ties: the first hit listed
-            win = win[np.unique(pix[win], return_index=True)[1]]
-        k = np.minimum(AMBIENT + np.minimum(DIFFUSE * np.maximum(lit[win], 0.0), 0.4), 1.0)
-        rgba.reshape(-1, 4)[pix[win], :3] = (rgb[win] * 255.0 * k[:, None]).astype(np.uint8)
-        seg.reshape(-1)[pix[win]] = prim[win]
-        depth.reshape(-1)[pix[win]] = self._depth_f - self._depth_g / t[win]
-        return rgba, seg, depth
+        nearest[pix] = np.inf  # cleared again for the next frame
+        px = pix[win]
+        order = np.arange(len(px))
+        self._owner[px] = order  # a pixel listed twice keeps one of its writers only
+        if (self._owner[px] != order).any():  # ties: the first hit listed
+            win = win[np.unique(px, return_index=True)[1]]
+            px = pix[win]
+        return win, px
 
     def _boxes_px(self, u_lo, u_hi, v_lo, v_hi):
         """Pinhole extents (k,) -> pixel boxes (u0, u1, v0, v1) (k,) each, end excluded, clipped

@@ -255,6 +255,11 @@ class Simulator:
             self._init_raster()
 
     # -- construction ----------------------------------------------------------------------
+    def _draws_in_numpy(self) -> bool:
+        """Whether frames are drawn by the numpy renderer (``camera.renderer`` "numpy", on the
+        fast path): the posters are then painted in numpy only, pybullet never draws them."""
+        return self.fast_render and self.world.camera.renderer == "numpy"
+
     def _build(self) -> None:
         """Create the bodies (ground, features, posters, obstacles, robot, in this order: it
         fixes their body ids) and the constant buffers of rendering, scanning, contact and TF."""
@@ -539,6 +544,15 @@ class Simulator:
 
         cid = self._cid
         ids: list[int] = []
+        if self._draws_in_numpy():  # painted in numpy: a body each keeps the ids, no mesh
+            for ps in posters:
+                self._poster_textures.append(
+                    poster_texture(ps.texture_seed, ps.texture_px, ps.shapes)
+                )
+                ids.append(
+                    p.createMultiBody(baseMass=0, basePosition=list(ps.center), physicsClientId=cid)
+                )
+            return ids
         with tempfile.TemporaryDirectory(prefix="vortexnav-tex-") as tmp:
             quad = Path(tmp) / "quad.obj"
             quad.write_text(QUAD_OBJ)
@@ -900,6 +914,8 @@ class Simulator:
             camera=self.world.camera,
             light_direction=LIGHT_DIRECTION,
         )
+        if self._draws_in_numpy():  # their bodies have no visual shape
+            return
         for bid in self._poster_ids:
             p.changeVisualShape(bid, -1, rgbaColor=[1.0, 1.0, 1.0, 0.0], physicsClientId=self._cid)
 
@@ -923,7 +939,9 @@ class Simulator:
             & (np.abs(y) - self._tan_v * z < r * nv)
         )
         shown = inside
-        if self._posters is not None:  # wholly behind a poster: painted over anyway
+        # wholly behind a poster: painted over anyway (the numpy renderer draws such a sphere
+        # for less than the test costs, and the poster paints over it all the same)
+        if self._posters is not None and self._raster is None:
             k = np.flatnonzero(inside)
             hidden = self._posters.covered(pos, rot, np.column_stack([x[k], y[k], z[k]]), r)
             shown = inside.copy()
