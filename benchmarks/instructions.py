@@ -12,8 +12,9 @@ compared in any hour, one after the other, to that resolution.
 
 For each source tree (``--tree``, default this checkout; another version: ``git worktree add
 DIR REV``), the replay of ``--what`` (``textured``: textured A with the textured world's ORB
-database and ``--switch-rule robust``, the image front-end; ``textured-numpy``: the same with
-the textured world drawn by the numpy renderer; ``rendered``: A with the ideal features;
+database and ``--switch-rule robust``, the image front-end, drawn by the world's own renderer;
+``textured-tiny``: the same drawn by the tiny renderer, ``--renderer tiny``, with a teach and
+a database of its own; ``rendered``: A with the ideal features;
 ``analytic``: A with ``--vision analytic``) runs as a whole CLI call twice, with
 ``--max-time`` ``--short`` and ``--long`` seconds of simulated time. The difference of the
 two calls gives the instructions of a step; the rest of the short call is the fixed cost
@@ -99,8 +100,9 @@ def _command(what: str, work: Path, out: Path, seconds: float) -> list[str]:
     if what == "textured":
         db, scn = startup.ensure_textured_db(work), startup.SCEN_TEXTURED_A
         extra = ["--switch-rule", "robust"]
-    elif what == "textured-numpy":
-        (db, scn), extra = startup.ensure_textured_numpy(work), ["--switch-rule", "robust"]
+    elif what == "textured-tiny":
+        db, scn = startup.ensure_textured_db(work, "tiny"), startup.SCEN_TEXTURED_A
+        extra = ["--switch-rule", "robust", "--renderer", "tiny"]
     else:
         db, scn = startup.ensure_db(work), startup.SCEN_A
         extra = ["--vision", "analytic"] if what == "analytic" else []
@@ -223,9 +225,10 @@ def markdown(res: dict) -> str:
 
 DESCRIPTIONS = {
     "textured": "rendered replay of textured A, the textured world's ORB database, "
-    "`--switch-rule robust` (the image front-end with frame-to-frame tracking)",
-    "textured-numpy": "the same, the textured world drawn by the numpy renderer "
-    '(`renderer = "numpy"` in its `[camera]` table; its own teach drive and ORB database)',
+    "`--switch-rule robust` (the image front-end with frame-to-frame tracking), drawn by the "
+    "world's own renderer (numpy)",
+    "textured-tiny": "the same drawn by the tiny renderer (`--renderer tiny`; its own teach "
+    "drive and ORB database)",
     "rendered": "rendered replay of A, ideal features",
     "analytic": "replay of A with `--vision analytic` and its defaults",
 }

@@ -11,8 +11,9 @@ of this interpreter's environment):
   ``python -X importtime`` reports it (cumulative);
 - ``vortexnav replay --db DB --scenario A.toml --vision analytic --out X`` with its defaults
   (2 Hz images, the full log), the rendered replay of A (``--vision`` left out), the
-  rendered replay of textured A with its ORB database and ``--switch-rule robust``, and the
-  same with the textured world drawn by the numpy renderer (its own teach and database): the
+  rendered replay of textured A with its ORB database and ``--switch-rule robust`` (the
+  textured world's own renderer, numpy), and the same drawn by the tiny renderer
+  (``--renderer tiny``, its own teach drive and database, for comparison): the
   process's wall time, its CPU time (with its children's: the background writer), the
   real-time factor (simulated time / wall time of the process), and beside them the loop alone
   (``RunParts.drive``: the steps), timed inside the same process by a wrapper around the
@@ -157,36 +158,21 @@ def ensure_db(work: Path) -> Path:
     return db
 
 
-def ensure_textured_db(work: Path) -> Path:
-    """The ORB database of the textured world's teach drive under ``work`` (made when
-    missing)."""
-    db = work / "db-textured-orb"
+def ensure_textured_db(work: Path, renderer: str | None = None) -> Path:
+    """The ORB database of the textured world's teach drive under ``work``, drawn by
+    ``renderer`` (None: the world's own), made when missing."""
+    from vortexnav.world.files import load_world
+
+    drawn = renderer or load_world(TEXTURED).camera.renderer
+    db = work / f"db-textured-orb-{drawn}"
     if not (db / "database.json").is_file():
         from vortexnav.pipeline.build_db import build_database
         from vortexnav.pipeline.teach import teach
 
-        teach(TEXTURED, work / "teach-textured.mcap", force=True)
-        build_database(work / "teach-textured.mcap", db, features="orb", force=True)
+        rec = work / f"teach-textured-{drawn}.mcap"
+        teach(TEXTURED, rec, force=True, renderer=renderer)
+        build_database(rec, db, features="orb", force=True)
     return db
-
-
-def ensure_textured_numpy(work: Path) -> tuple[Path, Path]:
-    """The textured world drawn by the numpy renderer (``renderer = "numpy"`` added to its
-    ``[camera]`` table), its scenario A and the ORB database of its teach drive, under
-    ``work`` (made when missing): (database, scenario)."""
-    names = ("textured-numpy.toml", "textured-numpy-A.toml", "db-textured-numpy-orb")
-    world, scn, db = (work / n for n in names)
-    if not (db / "database.json").is_file():
-        from vortexnav.pipeline.build_db import build_database
-        from vortexnav.pipeline.teach import teach
-
-        text = TEXTURED.read_text()
-        world.write_text(text.replace("[camera]\n", '[camera]\nrenderer = "numpy"\n', 1))
-        a = SCEN_TEXTURED_A.read_text()
-        scn.write_text(re.sub(r'^world = ".*"$', f'world = "{world.name}"', a, flags=re.M))
-        teach(world, work / "teach-textured-numpy.mcap", force=True)
-        build_database(work / "teach-textured-numpy.mcap", db, features="orb", force=True)
-    return db, scn
 
 
 def bench(work: Path, repeat: int = 3) -> dict:
@@ -201,7 +187,6 @@ def bench(work: Path, repeat: int = 3) -> dict:
         "vortexnav --help": [*cli, "--help"],
         "vortexnav replay --help": [*cli, "replay", "--help"],
     }
-    numpy_db, numpy_scn = ensure_textured_numpy(work)
     replays = {
         "analytic": _replay_cmd(db, work / "startup-analytic.mcap", "analytic"),
         "rendered": _replay_cmd(db, work / "startup-rendered.mcap", None),
@@ -209,9 +194,9 @@ def bench(work: Path, repeat: int = 3) -> dict:
             ensure_textured_db(work), work / "startup-textured.mcap", None,
             "--switch-rule", "robust", scen=SCEN_TEXTURED_A,
         ),
-        "textured-numpy": _replay_cmd(
-            numpy_db, work / "startup-textured-numpy.mcap", None, "--switch-rule", "robust",
-            scen=numpy_scn,
+        "textured-tiny": _replay_cmd(
+            ensure_textured_db(work, "tiny"), work / "startup-textured-tiny.mcap", None,
+            "--switch-rule", "robust", "--renderer", "tiny", scen=SCEN_TEXTURED_A,
         ),
     }  # fmt: skip
     for cmd in [*helps.values(), *replays.values()]:  # untimed: compiles the bytecode
@@ -267,8 +252,8 @@ def check_rows(res: dict) -> list[dict]:
         ("rendered", "rendered replay of A", "≥ 5×"),
         (
             "textured",
-            "rendered replay of textured A, ORB database, the image-only variant "
-            "(`--switch-rule robust`, frame-to-frame tracking)",
+            "rendered replay of textured A (drawn by its world's renderer, numpy), ORB "
+            "database, the image-only variant (`--switch-rule robust`, frame-to-frame tracking)",
             "≥ 5×",
         ),
     ):
@@ -325,9 +310,9 @@ def markdown(res: dict) -> str:
     L += [
         "",
         "Whole replay calls of A (`vortexnav replay --db DB --scenario A.toml --out X`; textured A "
-        "with the textured world's ORB database and `--switch-rule robust`; the last row the "
-        "same with the textured world drawn by the numpy renderer, its own teach drive and "
-        "database: not a Must-show row, the shipped world keeps the tiny renderer), the "
+        "with the textured world's ORB database and `--switch-rule robust`, drawn by the "
+        "world's own renderer, numpy; the last row the same drawn by the tiny renderer, "
+        "`--renderer tiny`, its own teach drive and database: not a Must-show row), the "
         "loop alone timed inside the same process; CPU with the background writer's:",
         "",
         "| vision | steps | whole call wall [s] | CPU [s] | loop alone wall [s] | outside the "
@@ -336,9 +321,9 @@ def markdown(res: dict) -> str:
     ]
     labels = {
         "textured": "rendered, textured A, ORB + robust",
-        "textured-numpy": 'the same, the world drawn in numpy (`renderer = "numpy"`)',
+        "textured-tiny": "the same, drawn by the tiny renderer (`--renderer tiny`)",
     }
-    for name in ("analytic", "rendered", "textured", "textured-numpy"):
+    for name in ("analytic", "rendered", "textured", "textured-tiny"):
         if name not in p:  # a report written before the row
             continue
         x = p[name]

@@ -93,10 +93,10 @@ def _rendered(rec, df):
     """(t_ns, key index, RGB frame) of each step, rendered again at its logged pose and pan (the
     renderer is deterministic: the frame the front-end saw, not the recorded JPEG)."""
     from vortexnav.sim.simulator import Simulator
-    from vortexnav.world.files import parse_scenario, parse_world
+    from vortexnav.world.files import parse_scenario, recorded_world
 
     meta = rec.metadata["vortexnav"]
-    world = parse_world(meta["world"], meta.get("scenario_file", "world"))
+    world = recorded_world(meta, meta.get("scenario_file", "world"))
     scn = parse_scenario(meta["scenario"], meta["scenario_file"], world=world)
     with Simulator(world, scn.obstacles) as sim:
         for row in df.itertuples():
@@ -108,11 +108,11 @@ def _teach_frames(teach_path: str, poses: np.ndarray) -> list[np.ndarray]:
     """The teach drive's frames rendered again at its poses (pan 0), without obstacles."""
     from vortexnav.io.reader import Recording
     from vortexnav.sim.simulator import Simulator
-    from vortexnav.world.files import parse_world
+    from vortexnav.world.files import recorded_world
 
     meta = Recording.open(teach_path).metadata["vortexnav"]
     out = []
-    with Simulator(parse_world(meta["world"], meta["world_file"])) as sim:
+    with Simulator(recorded_world(meta, meta["world_file"])) as sim:
         for x, y, th in poses:
             sim.reset(float(x), float(y), float(th), 0.0)
             out.append(sim.capture()[0])

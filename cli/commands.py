@@ -9,6 +9,7 @@ import click
 from vortexnav.cli import progress_mode
 from vortexnav.cli.sections import SectionedCommand, option
 from vortexnav.cli.types import COUNT, WORKERS, positive
+from vortexnav.nav.choices import RENDERERS
 
 # the sections of the commands' --help (vortexnav.cli.sections)
 IO = "Inputs and outputs"
@@ -220,6 +221,14 @@ def reproduce(
     ENGINE, "--workers", default=None, type=WORKERS, help="Worker processes, >= 1 (default: cores)."
 )
 @option(RUNS, "--limit", default=None, type=COUNT, help="Run only the first N (>= 1) replays.")
+@option(
+    RUNS,
+    "--renderer",
+    type=click.Choice(RENDERERS),
+    default=None,
+    help="Draw every teach and replay with this renderer, in place of the spec's renderer "
+    "(and of the world's [camera] renderer): a study run again drawn by the other one.",
+)
 def sweep(
     spec: str,
     out: str,
@@ -228,6 +237,7 @@ def sweep(
     connect_timeout: float,
     workers: int | None,
     limit: int | None,
+    renderer: str | None,
 ) -> None:
     """Many independent replays (scenarios x seeds x parameters), resumable.
 
@@ -247,6 +257,7 @@ def sweep(
         limit=limit,
         connect_timeout_s=connect_timeout,
         progress=progress_mode(),
+        renderer=renderer,
     )
     s = summarize(r.to_pandas())
     click.echo(

@@ -14,6 +14,7 @@ from vortexnav.nav.choices import (
     AVOIDANCE_NAMES,
     LOG_LEVELS,
     PRIMARY_TASK_SUMMARIES,
+    RENDERERS,
     SWITCH_RULE_SUMMARIES,
     VISION_MODES,
 )
@@ -39,6 +40,17 @@ VISION_OPTION = option(
     show_default=True,
     help="How features are seen: rendered (the paper's pipeline) or analytic (ideal features "
     "from geometry, for Monte-Carlo sweeps; never the default).",
+)
+
+RENDERER_OPTION = option(
+    VISION,
+    "--renderer",
+    type=click.Choice(RENDERERS),
+    default=None,
+    help="Draw the camera frames with this renderer instead of the world's [camera] renderer "
+    "(tiny: pybullet's tiny renderer; numpy: true spheres and boxes ray-cast in numpy, for "
+    "worlds of flat ground, spheres, posters and boxes); recorded in the metadata. The world "
+    "and its hash stay the same, so a database taught with one renderer replays with the other.",
 )
 
 
@@ -82,6 +94,7 @@ VISION_OPTION = option(
     "yaw_noise_deg_per_sqrt_m (vortexnav.nav.noise.OdometryDrift); /tf keeps the true pose.",
 )
 @VISION_OPTION
+@RENDERER_OPTION
 @option(IO, "--force", is_flag=True, help="Overwrite an existing --out.")
 def teach(
     world: str,
@@ -90,6 +103,7 @@ def teach(
     v_hat: float,
     odom_drift: tuple[str, ...],
     vision: str,
+    renderer: str | None,
     force: bool,
 ) -> None:
     """Drive the taught path once in pybullet and record it to MCAP.
@@ -106,7 +120,7 @@ def teach(
     drift = OdometryDrift.from_items(odom_drift) if odom_drift else None
     r = run(
         world, out, seed=seed, v_hat=v_hat, force=force, progress=progress_mode(), vision=vision,
-        odom_drift=drift,
+        odom_drift=drift, renderer=renderer,
     )  # fmt: skip
     click.echo(f"teach: {r.steps} steps, {r.length_m:.1f} m in {r.duration_s:.1f} s -> {r.path}")
 
@@ -378,6 +392,7 @@ def build_db(
     help="Port of the --live server (0: any free port).",
 )
 @VISION_OPTION
+@RENDERER_OPTION
 @option(
     VISION,
     "--image-rate",
@@ -425,6 +440,7 @@ def replay(
     live: bool,
     port: int,
     vision: str,
+    renderer: str | None,
     image_rate: float | None,
     image_tracking: bool | None,
     log_level: str,
@@ -447,6 +463,8 @@ def replay(
         raise click.UsageError(
             "the --*-topic, --reorder-stamps and --pan-joint options need --from-recording"
         )
+    if recording is not None and renderer is not None:
+        raise click.UsageError("--renderer draws a closed-loop run's frames: it needs --scenario")
     if no_avoidance and avoidance not in (None, "none"):
         raise click.UsageError(f"--no-avoidance contradicts --avoidance {avoidance}")
     method = "none" if no_avoidance else (avoidance or "vortex")
@@ -454,6 +472,7 @@ def replay(
         params=params, noise=noise, seed=seed, avoidance=method, max_time=max_time,
         switch_rule=switch_rule, safety_stop=safety_stop, primary=primary, actuators=actuators,
         vision=vision, image_rate=image_rate, log_level=log_level, image_tracking=image_tracking,
+        renderer=renderer,
     )  # fmt: skip
     if scenario is not None:
         scenario = str(resources.resolve(scenario))
@@ -507,6 +526,7 @@ def _replay_options(
     image_rate: float | None,
     log_level: str,
     image_tracking: bool | None = None,
+    renderer: str | None = None,
 ):
     """The :class:`vortexnav.pipeline.replay.ReplayOptions` of ``replay``'s options."""
     from vortexnav.nav.actuators import ActuatorLimits
@@ -528,6 +548,7 @@ def _replay_options(
         primary=primary,
         log=log_level,
         image_tracking=image_tracking,
+        renderer=renderer,
     )
 
 

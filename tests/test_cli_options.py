@@ -37,6 +37,15 @@ def _run(args):
             "--address",
         ),
         (["reproduce", "--workers", "0"], "--workers"),
+        (["teach", "--out", "t.mcap", "--renderer", "opengl"], "--renderer"),
+        (
+            ["replay", "--db", "d", "--scenario", "s", "--out", "o", "--renderer", "gl"],
+            "--renderer",
+        ),
+        (
+            ["replay", "--db", "d", "--from-recording", "r", "--out", "o", "--renderer", "numpy"],
+            "--renderer",
+        ),
     ],
 )
 def test_bad_options_give_one_error_line_and_exit_2(tmp_path, monkeypatch, args, field):

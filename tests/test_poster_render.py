@@ -7,6 +7,8 @@ sphere crossing the poster's plane, or one on a poster's edge. Tolerances below:
 difference <= ``MAX_MEAN_ABS`` grey levels per frame, at most ``MAX_FRAC_OFF`` of the pixels
 more than 8 levels apart, and >= 99.9 % of the poster pixels with the reference's body id
 (measured on 40 frames: mean 0.0003 levels, 3e-6 of the pixels, every poster pixel's id).
+The worlds are drawn by the tiny renderer here (``World.drawn_by("tiny")``): the fast path
+against pybullet's own drawing, the sphere culling of the tiny renderer's frames.
 """
 
 from __future__ import annotations
@@ -30,9 +32,10 @@ MIN_SEG_AGREE = 0.999
 @pytest.fixture(scope="module")
 def sims():
     scn = load_scenario(SCEN / "textured" / "A.toml")
+    world = scn.world.drawn_by("tiny")
     with (
-        Simulator(scn.world, scn.obstacles, fast_render=False) as ref,
-        Simulator(scn.world, scn.obstacles) as fast,
+        Simulator(world, scn.obstacles, fast_render=False) as ref,
+        Simulator(world, scn.obstacles) as fast,
     ):
         yield ref, fast
 
@@ -163,10 +166,19 @@ def test_capture_is_deterministic(sims):
     b, seg_b = fast.capture()
     assert np.array_equal(a, b) and np.array_equal(seg_a, seg_b)
     scn = load_scenario(SCEN / "textured" / "A.toml")
-    with Simulator(scn.world, scn.obstacles) as other:
+    with Simulator(scn.world.drawn_by("tiny"), scn.obstacles) as other:
         other.reset_on_path(30.0, 0.5, -0.4)
         c, seg_c = other.capture()
     assert np.array_equal(a, c) and np.array_equal(seg_a, seg_c)
+    frames = []  # the world's own renderer (numpy): the same frame from two simulators
+    for _ in range(2):
+        with Simulator(scn.world, scn.obstacles) as sim:
+            sim.reset_on_path(5.0)
+            sim.capture()
+            sim.reset_on_path(30.0, 0.5, -0.4)
+            frames.append(sim.capture())
+    assert scn.world.camera.renderer == "numpy"
+    assert all(np.array_equal(x, y) for x, y in zip(*frames, strict=True))
 
 
 def test_depth_image_sees_the_posters(sims):
@@ -201,7 +213,7 @@ def test_spheres_hidden_behind_posters_change_no_pixel(world):
     the spheres in view is spared (the textured worlds' far spheres stand behind posters)."""
     from vortexnav.world import load_world
 
-    w = load_world(SCEN.parent / "worlds" / f"{world}.toml")
+    w = load_world(SCEN.parent / "worlds" / f"{world}.toml").drawn_by("tiny")
     rng = np.random.default_rng(21)
     with Simulator(w) as culled, Simulator(w) as drawn:
         drawn._posters.covered = lambda pos, rot, pts, r: np.zeros(len(pts), dtype=bool)

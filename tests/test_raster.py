@@ -181,3 +181,54 @@ def test_the_numpy_renderer_needs_the_fast_path(small_teach, tmp_path):
     _, world = _small_world(small_teach, tmp_path, "numpy")
     with pytest.raises(SimulatorError, match="fast render path"):
         Simulator(world, fast_render=False)
+
+
+def test_a_world_drawn_by_another_renderer_is_the_same_world(small_teach, tmp_path):
+    """``World.drawn_by``: the same world (text, hash, features) whose frames another renderer
+    draws, frame for frame those of the world whose ``[camera]`` names that renderer."""
+    from vortexnav.errors import ConfigError
+    from vortexnav.sim import Simulator
+    from vortexnav.world.files import load_world
+
+    tiny = load_world(small_teach.parent / "small.toml")
+    drawn = tiny.drawn_by("numpy")
+    assert tiny.camera.renderer == "tiny" and drawn.camera.renderer == "numpy"
+    assert drawn.sha256 == tiny.sha256 and drawn.source_text == tiny.source_text
+    np.testing.assert_array_equal(drawn.features, tiny.features)
+    assert tiny.drawn_by(None) is tiny and tiny.drawn_by("tiny") is tiny
+    with pytest.raises(ConfigError, match="renderer must be one of tiny, numpy"):
+        tiny.drawn_by("opengl")
+    _, own = _small_world(small_teach, tmp_path, "numpy")
+    with Simulator(drawn) as a, Simulator(own) as b:
+        for s in (0.0, 7.0, 15.0):
+            for sim in (a, b):
+                sim.reset(*tiny.path.pose_at(s), 0.2)
+            for x, y in zip(a.capture(), b.capture(), strict=True):
+                np.testing.assert_array_equal(x, y)
+
+
+def test_a_database_taught_with_one_renderer_replays_with_the_other(orb_db, small_teach, tmp_path):
+    """A replay drawn by the numpy renderer (``ReplayOptions.renderer``) on the ORB database of
+    a teach drawn by the tiny one: it matches and tracks, records its renderer, and the match
+    precision is measured in the frames it saw (``recorded_world``)."""
+    from vortexnav.errors import ParameterError
+    from vortexnav.io.reader import Recording
+    from vortexnav.pipeline.replay import ReplayOptions, replay
+    from vortexnav.studies.precision import match_precision
+    from vortexnav.vision.tracking import TrackSpec
+    from vortexnav.world.files import recorded_world
+
+    world = small_teach.parent / "small.toml"
+    scn = tmp_path / "scn.toml"
+    scn.write_text(f'name = "s"\ndescription = "no obstacle"\nworld = "{world.as_posix()}"\n')
+    opts = ReplayOptions(max_time_s=4.0, renderer="numpy")
+    replay(orb_db.path, scn, tmp_path / "r.mcap", options=opts, progress=False)
+    rec = Recording.open(tmp_path / "r.mcap")
+    meta = rec.metadata["vortexnav"]
+    assert meta["renderer"] == "numpy" and recorded_world(meta, "w").camera.renderer == "numpy"
+    df = rec.control_frame()
+    assert df["tracked"].mean() >= 0.5 and df["n_inliers"].median() >= 10
+    prec = match_precision(tmp_path / "r.mcap", orb_db.path, every=2, tracking=TrackSpec())
+    assert prec.e_mismatch == 0 and prec.within(2.0) >= 0.95, prec.to_dict()
+    with pytest.raises(ParameterError, match="renderer must be one of"):
+        ReplayOptions(renderer="opengl")

@@ -152,3 +152,36 @@ def test_worker_pool_spawns_where_a_fork_is_unsafe():
     finally:
         stop.set()
         t.join()
+
+
+FORK_AFTER_OPENCV = """
+import numpy as np, cv2
+from vortexnav.pool import WorkerPool
+from vortexnav.sweep.worker import one_opencv_thread
+img = np.zeros((1500, 1500), dtype=np.uint8)
+for _ in range(3):
+    cv2.GaussianBlur(img, (31, 31), 5)  # a parallel operation: OpenCV's worker threads run
+threads = cv2.getNumThreads()
+with WorkerPool(2, start_method="fork") as ex:
+    futures = [ex.submit(one_opencv_thread) for _ in range(2)]
+    assert [f.result(timeout=30) for f in futures] == [None, None]
+assert cv2.getNumThreads() == threads  # restored in this process
+print("ok")
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork: Linux only")
+def test_workers_forked_after_opencv_ran_start():
+    """A process whose OpenCV ran a parallel operation (its worker threads exist) forks sweep
+    workers, which set OpenCV to one thread: they start (forked with the parent's OpenCV pool
+    running, a child waits forever in ``cv2.setNumThreads``), and the parent's OpenCV keeps its
+    thread count."""
+    import os
+    import subprocess
+
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("OpenCV runs one thread on one core")
+    r = subprocess.run(
+        [sys.executable, "-c", FORK_AFTER_OPENCV], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]

@@ -182,3 +182,10 @@ def test_the_cli_offers_the_registries_names():
     assert list(params["vision"].type.choices) == list(VISION_MODES)
     assert list(params["log_level"].type.choices) == list(LOG_LEVELS)
     assert {f"{role}_topic" for role in ROLES} <= set(params)
+    from vortexnav.nav.choices import RENDERERS
+    from vortexnav.world.specs import RENDERERS as WORLD_RENDERERS
+
+    assert RENDERERS == WORLD_RENDERERS  # the world package cannot import nav's (a cycle)
+    for command in ("replay", "teach", "sweep"):
+        options = {p.name: p for p in cli.commands[command].params}
+        assert list(options["renderer"].type.choices) == list(WORLD_RENDERERS), command

@@ -96,25 +96,30 @@ def test_an_image_sweep_teaches_orb_per_draw_with_new_posters_and_noisy_replays(
     (tmp_path / "world.toml").write_text(SMALL_WORLD)
     (tmp_path / "one.toml").write_text(SMALL_SCENARIO)
     spec = _spec(
-        tmp_path, f'features = "orb"\n{NOISE}', tmp_path / "world.toml", tmp_path / "one.toml"
-    )
+        tmp_path,
+        f'features = "orb"\nrenderer = "numpy"\n{NOISE}',
+        tmp_path / "world.toml",
+        tmp_path / "one.toml",
+    )  # the small world's own renderer is the tiny one: drawn in numpy all the same
     out = tmp_path / "out"
     result = run_sweep(spec, out, workers=2, progress=False)
     assert len(result.rows) == 2 and all(r["status"] == "ok" for r in result.rows), result.rows
-    worlds = [load_world(out / "teach" / f"features-{k:03d}" / "world.toml") for k in (1, 2)]
+    teach = [out / "teach" / f"features-{k:03d}-numpy" for k in (1, 2)]
+    worlds = [load_world(t / "world.toml") for t in teach]
     a, b = ([p.center for p in w.posters] for w in worlds)
     assert a != b  # posters placed again per draw
     assert {p.texture_seed for p in worlds[0].posters}.isdisjoint(
         {p.texture_seed for p in worlds[1].posters}
     )  # and textured again
-    for k in (1, 2):
-        db = load_database(out / "teach" / f"features-{k:03d}" / "db")
-        assert db.frontend == "orb" and db.tracks is not None, k
+    for t in teach:
+        db = load_database(t / "db")
+        assert db.frontend == "orb" and db.tracks is not None, t
+        assert Recording.open(t / "teach.mcap").metadata["vortexnav"]["renderer"] == "numpy"
     for row in result.rows:
         rec = Recording.open(out / "runs" / row["run_id"] / "replay.mcap")
         meta = rec.metadata["vortexnav"]
         assert json.loads(meta["noise"])["image_sigma"] == 2.0
-        assert meta["frontend"] == "orb"
+        assert meta["frontend"] == "orb" and meta["renderer"] == "numpy"
     again = run_sweep(spec, out, workers=1, progress=False)
     assert all(r["cached"] for r in again.rows) and again.timing["teaches"] == 2
 
@@ -143,6 +148,35 @@ def test_teach_rate_enters_the_teach_tasks_and_the_identity(tmp_path) -> None:
     ]:
         with pytest.raises(ConfigError, match=needle):
             load_sweep(_spec(tmp_path, extra))
+
+
+def test_a_renderer_pins_the_teaches_and_replays_and_enters_the_identity(tmp_path) -> None:
+    """``renderer`` draws every teach and replay of the sweep in place of the world's own:
+    in the teach and run tasks, a teach folder of its own and the runs' identity; without it
+    nothing changes; a renderer the project does not have is refused."""
+    base_teach, base = plan(load_sweep(_spec(tmp_path, 'features = "orb"')), tmp_path / "a")
+    teach, runs = plan(
+        load_sweep(_spec(tmp_path, 'features = "orb"\nrenderer = "tiny"')), tmp_path / "b"
+    )
+    assert [t.renderer for t in base_teach] == [None, None] and base[0].renderer is None
+    assert [t.renderer for t in teach] == ["tiny", "tiny"] and {r.renderer for r in runs} == {
+        "tiny"
+    }
+    assert [Path(t.teach_file).parent.name for t in teach] == [
+        "features-001-tiny",
+        "features-002-tiny",
+    ]
+    assert {r.identity_sha256 for r in runs}.isdisjoint({r.identity_sha256 for r in base})
+    with pytest.raises(ConfigError, match="renderer: expected one of tiny, numpy"):
+        load_sweep(_spec(tmp_path, 'renderer = "opengl"'))
+    from vortexnav.sweep.spec import with_renderer  # vortexnav sweep --renderer
+
+    pinned = load_sweep(_spec(tmp_path, 'features = "orb"\nrenderer = "tiny"'))
+    assert with_renderer(pinned, None) is pinned
+    _, other = plan(with_renderer(pinned, "numpy"), tmp_path / "c")
+    assert {r.renderer for r in other} == {"numpy"}
+    with pytest.raises(ConfigError, match="renderer: expected one of"):
+        with_renderer(pinned, "opengl")
 
 
 TEACH_DRIFT = "[teach_odometry]\nscale_pct = 2.0\nyaw_deg_per_m = 0.5\n"

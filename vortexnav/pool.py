@@ -8,11 +8,13 @@ Two start methods:
   pandas, cv2, mcap: ~0.5 s of CPU a worker with 'spawn'). It is used only when it is safe: on
   Linux, with no other Python thread in this process (a fork copies no thread, so a lock held by
   one would stay held in the child) and no pybullet client connected here (a forked child would
-  hold a copy of the parent's physics servers). The native pools of numpy's BLAS and OpenCV are
-  fork-aware, as the background MCAP writer, forked from the replaying process, already relies
-  on (a sweep's worker starts OpenCV's pool anew, and runs it on one thread:
-  :func:`vortexnav.sweep.worker.one_opencv_thread`). A forked worker runs nothing of the
-  caller's main module and inherits its logging configuration.
+  hold a copy of the parent's physics servers). numpy's BLAS pool is fork-aware. OpenCV's is
+  not once it has run: a child forked while its worker threads exist waits for them forever at
+  its first ``cv2.setNumThreads`` (a sweep's worker runs OpenCV on one thread:
+  :func:`vortexnav.sweep.worker.one_opencv_thread`). So the workers are forked with the
+  parent's OpenCV on one thread (its pool stopped), and its thread count is restored after
+  (:func:`_opencv_stopped`). A forked worker runs nothing of the caller's main module and
+  inherits its logging configuration.
 - **spawn** (:class:`SpawnPool`, and :class:`WorkerPool` elsewhere): each worker is a fresh
   interpreter that imports what its tasks need. 'spawn' starts a worker by importing the
   caller's main module again, as ``__mp_main__``: a script that calls
@@ -62,6 +64,21 @@ def _main_hidden() -> Iterator[None]:
                     main.__dict__.pop(key, None)
                 else:
                     main.__dict__[key] = value
+
+
+@contextlib.contextmanager
+def _opencv_stopped() -> Iterator[None]:
+    """OpenCV on one thread (its worker threads stopped) while the block forks, when this
+    process has loaded it; its thread count restored after."""
+    cv2 = sys.modules.get("cv2")
+    threads = cv2.getNumThreads() if cv2 is not None else 1
+    if threads > 1:
+        cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        if threads > 1:
+            cv2.setNumThreads(threads)
 
 
 def pybullet_connected() -> bool:
@@ -131,7 +148,8 @@ class WorkerPool(SpawnPool):
             # thread; starting them now lets them begin while the caller still plans its tasks
             start = getattr(self, "_start_executor_manager_thread", None)
             if start is not None:
-                start()
+                with _opencv_stopped():
+                    start()
 
     def submit(self, fn, /, *args, **kwargs):
         if self.start_method == "fork":

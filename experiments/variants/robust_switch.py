@@ -14,7 +14,11 @@ frame matched in full); a run named ``...-full`` matches every frame in full
 ``metrics.json`` and ``report.md`` to ``--out``.
 
     python -m experiments.variants.robust_switch --work runs/robust-switch \\
-        --out reports/robust-switch
+        --out reports/robust-switch --renderer tiny
+
+``--renderer``: what draws the frames of the teach and of every replay (``vortexnav
+--renderer``); the committed report was drawn by the tiny renderer, the textured world's
+``[camera] renderer`` when it was made.
 """
 
 from __future__ import annotations
@@ -71,12 +75,18 @@ def image_measures(recording: Path, db_dir: Path, wall_s: float) -> dict:
     }
 
 
-def prepare(work: Path) -> None:
+def _drawn(renderer: str | None) -> tuple[str, ...]:
+    """The ``--renderer`` option of the study's ``vortexnav`` calls (none: the world's)."""
+    return () if renderer is None else ("--renderer", renderer)
+
+
+def prepare(work: Path, renderer: str | None = None) -> None:
     """The teach recording and the three databases in ``work`` (kept when already there)."""
     work.mkdir(parents=True, exist_ok=True)
     teach = work / "teach.mcap"
     if not teach.is_file():
-        _cli("teach", "--world", "datasets/worlds/textured.toml", "--out", str(teach))
+        world = "datasets/worlds/textured.toml"
+        _cli("teach", "--world", world, "--out", str(teach), *_drawn(renderer))
     for fe in ("ideal", "orb", "sift"):
         if not (work / f"db-{fe}" / "database.json").is_file():
             _cli("build-db", str(teach), "--features", fe, "--out", str(work / f"db-{fe}"))
@@ -132,7 +142,7 @@ def measure(recording: Path, db_dir: Path, scenario: str, taught: np.ndarray) ->
     }
 
 
-def report(runs: dict) -> str:
+def report(runs: dict, renderer: str | None = None) -> str:
     lines = [
         "# Robust switching on the textured world",
         "",
@@ -149,8 +159,13 @@ def report(runs: dict) -> str:
         "",
         "```bash",
         "python -m experiments.variants.robust_switch --work runs/robust-switch "
-        "--out reports/robust-switch",
+        "--out reports/robust-switch" + "".join(f" {a}" for a in _drawn(renderer)),
         "```",
+        *(
+            ["", f"Every frame drawn by the {renderer} renderer (`--renderer {renderer}`)."]
+            if renderer
+            else []
+        ),
         "",
         "| scenario | front-end | rule | completed | collisions | Δ [cm] | ē [px] | key images "
         "| path [m] | away from boxes [m] |",
@@ -208,8 +223,9 @@ def main() -> None:
     ap.add_argument("--work", default="runs/robust-switch", type=Path)
     ap.add_argument("--out", default="reports/robust-switch", type=Path)
     ap.add_argument("--only", help="comma-separated run names (e.g. A-orb-robust)")
+    ap.add_argument("--renderer", choices=("tiny", "numpy"), help="default: the world's")
     a = ap.parse_args()
-    prepare(a.work)
+    prepare(a.work, a.renderer)
     taught = taught_path(a.work / "teach.mcap")[:, :2]
     out_json = a.out / "metrics.json"
     runs = json.loads(out_json.read_text()) if out_json.is_file() else {}
@@ -226,7 +242,7 @@ def main() -> None:
             "replay", "--db", str(a.work / f"db-{fe}"), "--scenario", scenario,
             "--out", str(rec), "--force", "--switch-rule", switch,
             *(("--no-image-tracking",) if full else ()),
-            *(("--primary", "lateral") if lateral else ()),
+            *(("--primary", "lateral") if lateral else ()), *_drawn(a.renderer),
         )  # fmt: skip
         runs[name] = measure(rec, a.work / f"db-{fe}", scenario, taught)
         if fe != "ideal":
@@ -236,7 +252,7 @@ def main() -> None:
         order = {f"{s}-{fe}-{r}": i for i, (s, fe, r) in enumerate(RUNS)}
         runs = dict(sorted(runs.items(), key=lambda kv: order.get(kv[0], 99)))
         out_json.write_text(json.dumps(runs, indent=1) + "\n")
-        (a.out / "report.md").write_text(report(runs))
+        (a.out / "report.md").write_text(report(runs, a.renderer))
 
 
 if __name__ == "__main__":

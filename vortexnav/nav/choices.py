@@ -3,8 +3,9 @@
 Plain data, no numpy, so that the options of ``vortexnav replay`` and their ``--help`` load
 nothing else. The behaviour behind each name lives in its module, which takes the names (and
 the summaries) from here: the vision modes in :mod:`vortexnav.nav.platform`, the log levels
-in :mod:`vortexnav.nav.logger`, the rules of :data:`vortexnav.nav.switching.SWITCH_RULES` and
-the tasks of :data:`vortexnav.nav.primary.PRIMARY_TASKS`, the avoidance methods of
+in :mod:`vortexnav.nav.logger`, the renderers of :mod:`vortexnav.world.specs`, the rules of
+:data:`vortexnav.nav.switching.SWITCH_RULES` and the tasks of
+:data:`vortexnav.nav.primary.PRIMARY_TASKS`, the avoidance methods of
 :data:`vortexnav.nav.avoidance.AVOIDANCE` (``tests/test_startup.py`` checks that
 the registries list these names in this order, and that each summary quotes its module's
 constants).
@@ -16,9 +17,14 @@ __all__ = [
     "AVOIDANCE_NAMES",
     "LOG_LEVELS",
     "PRIMARY_TASK_SUMMARIES",
+    "RENDERERS",
     "SWITCH_RULE_SUMMARIES",
     "VISION_MODES",
 ]
+
+RENDERERS = ("tiny", "numpy")
+"""What can draw a camera's frames (:data:`vortexnav.world.specs.RENDERERS`, a world's
+``[camera] renderer``): pybullet's tiny renderer, or :mod:`vortexnav.sim.raster`."""
 
 VISION_MODES = ("rendered", "analytic")
 """How a :class:`~vortexnav.nav.platform.SimPlatform` sees features (DESIGN.md "Vision

@@ -33,6 +33,7 @@ from vortexnav.core.clock import step_time_ns
 from vortexnav.errors import ConfigError, ParameterError
 from vortexnav.nav.actuators import ActuatedPlatform, ActuatorLimits
 from vortexnav.nav.avoidance import AVOIDANCE, make_avoidance
+from vortexnav.nav.choices import RENDERERS
 from vortexnav.nav.frontend import IdentityFrontEnd
 from vortexnav.nav.image_frontend import ImageFrontEnd
 from vortexnav.nav.logger import LOG_LEVELS, RunLogger
@@ -98,6 +99,10 @@ class ReplayOptions:
             frame between full matches (:mod:`vortexnav.vision.tracking`; True) or match every
             frame in full (False); None (the default): tracking for ORB databases, full
             matches for SIFT ones (:data:`TRACKED_FRONTENDS`). No effect with ideal features.
+        renderer: closed loop only: draw the camera frames with this renderer (a name of
+            :data:`vortexnav.nav.choices.RENDERERS`) instead of the world's ``[camera]
+            renderer`` (:meth:`vortexnav.world.World.drawn_by`); recorded in the metadata under
+            ``renderer`` when given. None (the default): the world's.
     """
 
     params: Params = field(default_factory=Params)
@@ -116,8 +121,13 @@ class ReplayOptions:
     primary: str = "paper"
     log: str = "full"
     image_tracking: bool | None = None
+    renderer: str | None = None
 
     def __post_init__(self) -> None:
+        if self.renderer is not None and self.renderer not in RENDERERS:
+            raise ParameterError(
+                f"renderer must be one of {', '.join(RENDERERS)}, got {self.renderer!r}"
+            )
         if self.vision not in VISION_MODES:
             raise ParameterError(
                 f"vision must be one of {', '.join(VISION_MODES)}, got {self.vision!r}"
@@ -359,6 +369,7 @@ def run_metadata(options: ReplayOptions, scn, db, db_path) -> dict[str, str]:
         | _tracking_metadata(options, db)
         | ({"actuators": repr(options.actuators)} if options.actuators else {})
         | _noise_metadata(options)
+        | ({"renderer": options.renderer} if options.renderer is not None else {})
     )
 
 
@@ -729,6 +740,8 @@ def replay(
 
     options = options or ReplayOptions()
     scn = load_scenario(scenario) if isinstance(scenario, str | Path) else scenario
+    if options.renderer is not None:  # the same world (and hash), drawn by another renderer
+        scn = replace(scn, world=scn.world.drawn_by(options.renderer))
     if isinstance(db_path, Database):  # loaded (and verified) by the caller: a sweep's run
         db, db_path = db_path, db_path.path
     else:

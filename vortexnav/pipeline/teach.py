@@ -93,6 +93,7 @@ def teach(
     frames: list | None = None,
     key_frames=None,
     odom_drift=None,
+    renderer: str | None = None,
 ) -> TeachResult:
     """Drive the closed taught path of a world once and record it to ``out`` (MCAP).
 
@@ -105,21 +106,19 @@ def teach(
             :func:`vortexnav.core.clock.step_time_ns` (k, dt).
         force: overwrite an existing ``out``.
         progress: see :mod:`vortexnav.progress` (None: a bar on a terminal, else log lines).
-        vision: ``"rendered"`` (the default) or ``"analytic"`` (features from geometry, images
-            rendered at ``DEFAULT_IMAGE_RATE_HZ`` and held in between: for the sweeps that
-            re-teach per feature draw; see :class:`vortexnav.nav.platform.SimPlatform`).
+        vision: ``"rendered"`` (the default) or ``"analytic"`` (features from geometry, images at
+            ``DEFAULT_IMAGE_RATE_HZ``: :class:`vortexnav.nav.platform.SimPlatform`).
         log_level: ``"full"`` (the default: every sensor topic) or ``"light"`` (``/robot/pose``
-            and the metadata only: the recording of a drive whose database is built from
-            ``frames``, as the sweeps do; ``vortexnav build-db`` cannot read it).
+            and the metadata: a drive whose database is built from ``frames``, as sweeps do).
         frames: a list to append, per step, the :class:`vortexnav.pipeline.build_db.Frame` that
-            :func:`vortexnav.pipeline.build_db.read_frames` would read back from the full recording
-            (:func:`recorded_frame`), for
-            :func:`vortexnav.pipeline.build_db.build_database_from_frames`.
+            :func:`vortexnav.pipeline.build_db.read_frames` would read back from the full
+            recording (:func:`recorded_frame`), for ``build_database_from_frames``.
         key_frames: with ``frames``, analytic vision and the light log only: a function of the
-            frames (at the end of the drive) returning the indices of those whose image is
-            needed (the key images). Images are then rendered for those only, after the drive,
-            in the state of the step that would have rendered each (the same bytes); the other
-            frames hold empty JPEG bytes.
+            frames (at the end of the drive) returning the indices of the key images, whose
+            images are then rendered after the drive, in the state of the step that would have
+            rendered each (the same bytes); the other frames hold empty JPEG bytes.
+        renderer: draw the frames with this renderer instead of the world's ``[camera]
+            renderer`` (:meth:`vortexnav.world.World.drawn_by`; recorded in the metadata).
     """
     from vortexnav.io.writer import Recorder
     from vortexnav.nav.logger import RunLogger
@@ -129,9 +128,10 @@ def teach(
 
     _check_teach_options(v_hat, lookahead_m, dt, vision, log_level, frames, key_frames)
     defer = key_frames is not None
-    world = load_world(world_path)
+    world = load_world(world_path).drawn_by(renderer)
     path = world.path
     meta = _teach_metadata(world, world_path, seed, v_hat, lookahead_m, dt, vision, log_level)
+    meta |= {"renderer": renderer} if renderer is not None else {}
     odometry = _odometry(odom_drift, seed, meta)
     slots: list[int] = []  # with key_frames: each frame's image period
     with (
@@ -288,11 +288,13 @@ def teach_database(
     *,
     vision: str = "rendered",
     force: bool = False,
+    renderer: str | None = None,
 ):
     """Teach a world with a light recording and build its ideal-feature database from the
     drive's frames in memory (the sweeps' teach of each feature draw): the key images of
     ``teach`` + ``build_database`` on a full recording, without writing and reading back its
-    sensor topics. ``teach_file`` holds ``/robot/pose`` and the metadata. Returns the
+    sensor topics (``renderer``: :func:`teach`'s). ``teach_file`` holds ``/robot/pose`` and
+    the metadata. Returns the
     :class:`vortexnav.database.store.Database`."""
     from vortexnav.database.store import SelectionRule
     from vortexnav.pipeline.build_db import build_database_from_frames, select_keys
@@ -308,6 +310,7 @@ def teach_database(
     tr = teach(
         world_path, teach_file, progress=False, force=force, vision=vision, log_level="light",
         frames=frames, key_frames=key_frames if vision == "analytic" else None,
+        renderer=renderer,
     )  # fmt: skip
     return build_database_from_frames(
         teach_file, frames, tr.camera, tr.metadata, db_dir, rule=rule, force=force,

@@ -306,12 +306,16 @@ class Simulator:
         w = self.world
         self._feature_ids = np.zeros(0, dtype=int)
         if w.n_features and self.camera:
-            svis = p.createVisualShape(
-                p.GEOM_SPHERE,
-                radius=w.feature_radius,
-                rgbaColor=[*w.feature_color, 1.0],
-                physicsClientId=cid,
-            )
+            # drawn in numpy, the bodies keep the ids only: pybullet's visual instances of a
+            # few hundred spheres cost it a quarter of a second, for frames it never draws
+            svis = -1
+            if not self._draws_in_numpy():
+                svis = p.createVisualShape(
+                    p.GEOM_SPHERE,
+                    radius=w.feature_radius,
+                    rgbaColor=[*w.feature_color, 1.0],
+                    physicsClientId=cid,
+                )
             if w.n_features == 1:
                 ids = [
                     p.createMultiBody(

@@ -134,14 +134,14 @@ def match_precision(
     from vortexnav.errors import DatabaseError
     from vortexnav.io.reader import Recording
     from vortexnav.sim.simulator import Simulator
-    from vortexnav.world.files import parse_scenario, parse_world
+    from vortexnav.world.files import parse_scenario, recorded_world
 
     db = load_database(db_path)
     if db.frontend == "ideal":
         raise DatabaseError(f"{db_path}: an ideal-matching database has no image matches")
     rec = Recording.open(recording)
     meta = rec.metadata["vortexnav"]
-    world = parse_world(meta["world"], meta.get("scenario_file", "world"))
+    world = recorded_world(meta, meta.get("scenario_file", "world"))
     scn = parse_scenario(meta["scenario"], meta["scenario_file"], world=world)
     df = rec.control_frame()
     frontend = _frontend(db, matcher, tracking)

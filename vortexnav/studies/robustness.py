@@ -72,12 +72,14 @@ def primary_revision(front_end: str) -> int:
     return int(getattr(PRIMARY_TASKS[name], "revision", 1))
 
 
-def _done(file: Path, front_end: str) -> bool:
+def _done(file: Path, front_end: str, renderer: str | None = None) -> bool:
     """Whether ``file`` holds a run of ``front_end`` replayed with its primary task's revision
-    (runs stored without one: revision 1)."""
+    (runs stored without one: revision 1), drawn by ``renderer`` (None: the world's)."""
     if not file.is_file():
         return False
     stored = json.loads(file.read_text())
+    if stored.get("renderer") != renderer:
+        return False
     return int(stored.get("primary_revision", 1)) == primary_revision(front_end)
 
 
@@ -155,6 +157,21 @@ def load_curves(path: str | Path) -> list[Curve]:
     return curves
 
 
+def load_renderer(path: str | Path) -> str | None:
+    """The sweep file's top-level ``renderer``: what draws the frames of its teaches and
+    replays in place of the worlds' ``[camera] renderer`` (None when absent)."""
+    from vortexnav.nav.choices import RENDERERS
+
+    p = Path(path)
+    try:
+        value = tomllib.loads(p.read_text(encoding="utf-8")).get("renderer")
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"{p}: cannot read the sweep file ({err})") from None
+    if value is not None and value not in RENDERERS:
+        raise ConfigError(f"{p}: renderer must be one of {', '.join(RENDERERS)}, got {value!r}")
+    return value
+
+
 def load_report(path: str | Path) -> dict[str, str]:
     """The ``[report]`` table of a sweep file: ``title`` and ``notes`` (both optional)."""
     p = Path(path)
@@ -182,7 +199,9 @@ def runs_of(curves: list[Curve]) -> list[Run]:
     return list(seen.values())
 
 
-def _replay_task(run: Run, db: str, out: str, max_time_s: float | None) -> dict:
+def _replay_task(
+    run: Run, db: str, out: str, max_time_s: float | None, renderer: str | None = None
+) -> dict:
     from vortexnav.pipeline.replay import ReplayOptions, replay
 
     _, folder, vision = FRONT_ENDS[run.front_end]
@@ -193,6 +212,7 @@ def _replay_task(run: Run, db: str, out: str, max_time_s: float | None) -> dict:
         image_rate_hz=0.0 if vision == "analytic" else None,
         noise=run.spec if run.spec.active else None,
         max_time_s=max_time_s,
+        renderer=renderer,
         **REPLAY.get(run.front_end, {}),
     )
     c0, w0 = time.process_time(), time.perf_counter()
@@ -216,10 +236,13 @@ def _replay_task(run: Run, db: str, out: str, max_time_s: float | None) -> dict:
         "cpu_s": cpu,
         "wall_s": wall,
         "primary_revision": primary_revision(run.front_end),
+        **({"renderer": renderer} if renderer is not None else {}),
     }
 
 
-def _databases(work: Path, front_ends: set[str], reuse_db: dict[str, str]) -> dict[str, str]:
+def _databases(
+    work: Path, front_ends: set[str], reuse_db: dict[str, str], renderer: str | None = None
+) -> dict[str, str]:
     from vortexnav.pipeline.build_db import build_database
     from vortexnav.pipeline.teach import teach
 
@@ -229,11 +252,12 @@ def _databases(work: Path, front_ends: set[str], reuse_db: dict[str, str]) -> di
             dbs[fe] = reuse_db[fe]
             continue
         world = resources.shipped(FRONT_ENDS[fe][0])
-        teach_file = work / f"teach-{Path(FRONT_ENDS[fe][0]).stem}.mcap"
+        drawn = "" if renderer is None else f"-{renderer}"  # a teach of its own per renderer
+        teach_file = work / f"teach-{Path(FRONT_ENDS[fe][0]).stem}{drawn}.mcap"
         if not teach_file.is_file():
-            teach(world, teach_file, force=True, progress=False)
+            teach(world, teach_file, force=True, progress=False, renderer=renderer)
         kind = fe.split("-")[0]
-        db = work / f"db-{fe if fe in VISION else kind}"  # front-ends of one database share it
+        db = work / f"db-{fe if fe in VISION else kind}{drawn}"  # front-ends of one share it
         if not (db / "database.json").is_file():
             build_database(
                 teach_file, db, force=True, features=kind, vision=VISION.get(fe), progress=False
@@ -255,22 +279,28 @@ def run_study(
     """Run the sweep's missing runs of ``front_ends`` and write the report of every run done."""
     from vortexnav.pool import SpawnPool
 
-    curves = load_curves(spec)
+    curves, renderer = load_curves(spec), load_renderer(spec)
     out, work = Path(out), Path(work)
     (work / "runs").mkdir(parents=True, exist_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     todo = [
         r
         for r in runs_of(curves)
-        if r.front_end in front_ends and not _done(work / "runs" / f"{r.name}.json", r.front_end)
+        if r.front_end in front_ends
+        and not _done(work / "runs" / f"{r.name}.json", r.front_end, renderer)
     ]
     load_start = os.getloadavg()[0]
     if todo:
-        dbs = _databases(work, {r.front_end for r in todo}, reuse_db or {})
+        dbs = _databases(work, {r.front_end for r in todo}, reuse_db or {}, renderer)
         with SpawnPool(workers) as ex:
             futs = {
                 ex.submit(
-                    _replay_task, r, dbs[r.front_end], str(work / f"{r.name}.mcap"), max_time_s
+                    _replay_task,
+                    r,
+                    dbs[r.front_end],
+                    str(work / f"{r.name}.mcap"),
+                    max_time_s,
+                    renderer,
                 ): r
                 for r in todo
             }
@@ -282,9 +312,11 @@ def run_study(
     rows = []
     for r in runs_of(curves):
         file = work / "runs" / f"{r.name}.json"
-        if _done(file, r.front_end):
+        if _done(file, r.front_end, renderer):
             rows.append(json.loads(file.read_text()))
     result = summarise(curves, rows) | load_report(spec) | {"spec": Path(spec).name}
+    if renderer is not None:
+        result["renderer"] = renderer
     if todo:  # the load while this call ran its runs (none: a report of cached runs)
         result["load_average"] = [load_start, os.getloadavg()[0]]
     write_outputs(out, result, rows)
@@ -481,6 +513,9 @@ def report_markdown(result: dict) -> str:
             + (f"at {b:g}" if b is not None else "not within the levels run")
         )
     L += _side_by_side(result["curves"])
+    if result.get("renderer"):
+        drawn = result["renderer"]
+        L += ["", f"Every frame drawn by the {drawn} renderer (the spec's `renderer`)."]
     if result.get("notes"):
         L += ["", result["notes"].strip()]
     if result.get("cpu"):

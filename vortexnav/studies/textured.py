@@ -6,7 +6,11 @@ switching rule of ``RULES`` -> metrics (ē, Δ, collisions, completed) and, for 
 the ground-truth precision of the inliers (:mod:`vortexnav.studies.precision`) and the real-time
 factor of the replay -> ``report.md`` and ``metrics.json`` in ``out``.
 
-    python -m vortexnav.studies.textured --out reports/textured --work runs/textured
+    python -m vortexnav.studies.textured --out reports/textured --work runs/textured \\
+        --renderer tiny
+
+``--renderer`` draws the teach and every replay with that renderer instead of the textured
+world's ``[camera] renderer`` (the committed report: the tiny renderer).
 """
 
 from __future__ import annotations
@@ -41,13 +45,12 @@ class RunSpec:
         return f"{self.scenario}-{self.frontend}-{self.rule}"
 
 
-def _replay_one(db: str, scenario: str, out: str, rule: str) -> dict:
+def _replay_one(db: str, scenario: str, out: str, rule: str, renderer: str | None = None) -> dict:
     from vortexnav.pipeline.replay import ReplayOptions, replay
 
     t0 = time.perf_counter()
-    r = replay(
-        db, scenario, out, options=ReplayOptions(switch_rule=rule), force=True, progress=False
-    )
+    opts = ReplayOptions(switch_rule=rule, renderer=renderer)
+    r = replay(db, scenario, out, options=opts, force=True, progress=False)
     wall = time.perf_counter() - t0
     return {
         "steps": r.steps,
@@ -136,6 +139,27 @@ def _precision_one(out: str, db: str, every: int) -> dict:
     return match_precision(out, db, every=every).to_dict()
 
 
+def _teach_and_build(world, work: Path, teach_file: Path, reuse: bool, renderer) -> tuple:
+    """Teach ``world`` into ``teach_file`` (drawn by ``renderer``) and build a database of each
+    front-end of ``FRONTENDS`` in ``work`` (``reuse``: keep those there): (databases, build
+    times [s]), each by front-end."""
+    from vortexnav.database.store import load_database
+    from vortexnav.pipeline.build_db import build_database
+    from vortexnav.pipeline.teach import teach
+
+    if not (reuse and teach_file.is_file()):
+        teach(world, teach_file, force=True, progress=False, renderer=renderer)
+    dbs, build_s = {}, {}
+    for fe in FRONTENDS:
+        t0 = time.perf_counter()
+        if reuse and (work / f"db-{fe}" / "database.json").is_file():
+            dbs[fe] = load_database(work / f"db-{fe}")
+        else:
+            dbs[fe] = build_database(teach_file, work / f"db-{fe}", force=True, features=fe)
+        build_s[fe] = time.perf_counter() - t0
+    return dbs, build_s
+
+
 def run_study(
     out: str | Path,
     work: str | Path,
@@ -144,12 +168,12 @@ def run_study(
     every: int = 3,
     workers: int = 2,
     reuse: bool = False,
+    renderer: str | None = None,
 ) -> dict:
-    """Run the study (see the module docstring); returns the metrics written to ``out``."""
-    from vortexnav.database.store import load_database
-    from vortexnav.pipeline.build_db import build_database
-    from vortexnav.pipeline.teach import teach
+    """Run the study (see the module docstring); returns the metrics written to ``out``.
+    ``renderer``: what draws the teach and the replays (None: the world's)."""
     from vortexnav.pool import SpawnPool
+    from vortexnav.world.files import load_world
 
     load_start = os.getloadavg()[0]
     out, work = Path(out), Path(work)
@@ -157,18 +181,7 @@ def run_study(
     out.mkdir(parents=True, exist_ok=True)
     world = resources.shipped("datasets/worlds/textured.toml")
     teach_file = work / "teach.mcap"
-    if not (reuse and teach_file.is_file()):
-        teach(world, teach_file, force=True, progress=False)
-    dbs = {}
-    build_s = {}
-    for fe in FRONTENDS:
-        t0 = time.perf_counter()
-        if reuse and (work / f"db-{fe}" / "database.json").is_file():
-            db = load_database(work / f"db-{fe}")
-        else:
-            db = build_database(teach_file, work / f"db-{fe}", force=True, features=fe)
-        build_s[fe] = time.perf_counter() - t0
-        dbs[fe] = db
+    dbs, build_s = _teach_and_build(world, work, teach_file, reuse, renderer)
     specs = [RunSpec(s, fe, rule) for s in scenarios for fe in FRONTENDS for rule in RULES]
     runs: dict[str, dict] = {}
     with SpawnPool(workers) as ex:
@@ -179,6 +192,7 @@ def run_study(
                 str(resources.shipped(f"datasets/scenarios/textured/{sp.scenario}.toml")),
                 str(work / f"{sp.name}.mcap"),
                 sp.rule,
+                renderer,
             ): sp
             for sp in specs
         }
@@ -203,6 +217,7 @@ def run_study(
         )
     result = {
         "world": "datasets/worlds/textured.toml",
+        "renderer": renderer or load_world(world).camera.renderer,
         "key_images": {fe: dbs[fe].n_keys for fe in FRONTENDS},
         "build_db_s": build_s,
         "precision_every": every,
@@ -231,7 +246,12 @@ def report_markdown(result: dict) -> str:
         f"scenarios `datasets/scenarios/textured/A-D` (the paper's obstacles). Key images: "
         + ", ".join(f"{fe} {n}" for fe, n in result["key_images"].items())
         + ". The paper's controller and parameters in every run; the front-end comes from the "
-        "database; the switching rule is the paper's (`raw`) or the `matched-set` variant.",
+        "database; the switching rule is the paper's (`raw`) or the `matched-set` variant."
+        + (
+            f" Every frame drawn by the {result['renderer']} renderer (`--renderer`)."
+            if result.get("renderer")
+            else ""
+        ),
         "",
         "| scenario | front-end | switch rule | ē [px] | Δ [cm] | collisions | completed | "
         "key images | steps | inliers within 2 px | median error [px] | real-time factor |",
@@ -355,10 +375,17 @@ def path_section(runs: dict) -> list[str]:
     return L
 
 
-def run_sift(out: str | Path, work: str | Path, scenario: str = "A", every: int = 3) -> dict:
+def run_sift(
+    out: str | Path,
+    work: str | Path,
+    scenario: str = "A",
+    every: int = 3,
+    renderer: str | None = None,
+) -> dict:
     """SIFT once, closed loop: build-db --features sift on the study's teach recording, replay
-    ``scenario`` with the paper's rule, its precision and path; written to
-    ``out/sift-<scenario>.json`` (the report shows it beside ORB)."""
+    ``scenario`` with the paper's rule (drawn by ``renderer``, None: the world's), its
+    precision and path; written to ``out/sift-<scenario>.json`` (the report shows it beside
+    ORB)."""
     from vortexnav.pipeline.build_db import build_database
     from vortexnav.pipeline.replay import ReplayOptions, replay
     from vortexnav.studies.precision import match_precision
@@ -370,7 +397,8 @@ def run_sift(out: str | Path, work: str | Path, scenario: str = "A", every: int 
     c0 = time.process_time()
     rec = work / f"{scenario}-sift-raw.mcap"
     scn = resources.shipped(f"datasets/scenarios/textured/{scenario}.toml")
-    r = replay(db.path, scn, rec, options=ReplayOptions(), force=True, progress=False)
+    opts = ReplayOptions(renderer=renderer)
+    r = replay(db.path, scn, rec, options=opts, force=True, progress=False)
     res.update(
         scenario=scenario,
         steps=r.steps,
@@ -452,10 +480,11 @@ def main() -> None:  # pragma: no cover - the study's entry point
         "--refresh", action="store_true", help="only recompute the path analysis and the report"
     )
     ap.add_argument("--sift", action="store_true", help="also run SIFT once on scenario A")
+    ap.add_argument("--renderer", choices=("tiny", "numpy"), help="default: the world's")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     if args.sift:
-        run_sift(args.out, args.work)
+        run_sift(args.out, args.work, renderer=args.renderer)
     if args.refresh or args.sift:
         refresh_report(args.out, args.work)
         return
@@ -466,6 +495,7 @@ def main() -> None:  # pragma: no cover - the study's entry point
         every=args.every,
         reuse=args.reuse,
         workers=args.workers,
+        renderer=args.renderer,
     )
 
 

@@ -34,6 +34,7 @@ class TeachTask:
     teach_dt_s: float | None = None  # the teach drive's period (None: vortexnav teach's)
     #: the teach drive's odometry drift (OdometryDrift levels), () for none
     teach_odometry: tuple[tuple[str, float], ...] = ()
+    renderer: str | None = None  # what draws the frames (None: the world's)
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,7 @@ class RunTask:
     #: the teach recording whose /ground_truth/pose gives the key images' true poses (a
     #: drifting teach odometry: Delta is measured against them), or None
     truth_file: str | None = None
+    renderer: str | None = None  # what draws the frames (None: the world's)
 
 
 #: where things are, not what they are
@@ -95,12 +97,14 @@ def run_identity(
     primary: str = "paper",
     log: str = "full",
     noise: tuple[tuple[str, float], ...] = (),
+    renderer: str | None = None,
 ) -> str:
     """SHA-256 over everything that determines a run's result: the scenario and world file
     contents, every controller parameter (the defaults included), the time limit, the seeds,
     the avoidance (the flag, or a method's name), the switch rule, the safety stop (when on),
     the primary task and its revision (when not the paper's), the vision mode and image rate,
-    the log level (when light: the recording differs), the noise levels (when any; the
+    the log level (when light: the recording differs), the renderer (when not the world's), the
+    noise levels (when any; the
     odometry's ``odom_*`` not for the paper's primary task, which reads no odometry), the
     database content (its checksum, or for a taught one the world it is taught in and its
     front-end) and the package version. An absolute world path in the scenario text (the
@@ -136,6 +140,8 @@ def run_identity(
     levels = dict(run_noise(noise, primary))
     if levels:  # only when any: noiseless runs keep their identities
         identity["noise"] = levels
+    if renderer is not None:  # likewise: the world's own renderer keeps them
+        identity["renderer"] = renderer
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -209,11 +215,12 @@ def _database_identity(spec: SweepSpec, world_text: str) -> str:
     ``db`` its checksum (ConfigError naming the spec's ``db`` when it is not a database)."""
     if spec.db is None:  # taught by the sweep: a function of the world (and the version)
         taught = "taught:" + hashlib.sha256(world_text.encode()).hexdigest()
+        drawn = "" if spec.renderer is None else f":drawn-{spec.renderer}"
         if spec.features == "ideal":
-            return taught
+            return taught + drawn
         rate = "" if spec.teach_rate_hz is None else f":{spec.teach_rate_hz:g}hz"
         drift = _teach_odometry_tag(spec)
-        return f"{taught}:{spec.features}{rate}" + (f":{drift}" if drift else "")
+        return f"{taught}:{spec.features}{rate}" + (f":{drift}" if drift else "") + drawn
     from vortexnav.database.store import load_database
 
     try:
@@ -299,6 +306,8 @@ def plan(
             tag += f"-{spec.teach_rate_hz:g}hz"
         if spec.teach_odometry:
             tag += "-" + _teach_odometry_tag(spec)
+        if spec.renderer is not None:  # drawn by another renderer: a teach of its own
+            tag += f"-{spec.renderer}"
         wdir = out / "teach" / tag
         world_file = str(spec.world) if fseed is None else str(wdir / "world.toml")
         db_dir = str(spec.db) if spec.db else str(wdir / "db")
@@ -310,7 +319,7 @@ def plan(
             teach_tasks.append(
                 TeachTask(
                     fseed, world_file, teach_file, db_dir, spec.vision, spec.features, dt,
-                    spec.teach_odometry,
+                    spec.teach_odometry, spec.renderer,
                 )
             )  # fmt: skip
         truth = str(wdir / "teach.mcap") if spec.teach_odometry and spec.db is None else None
@@ -371,6 +380,7 @@ def _run_task(spec: SweepSpec, out: Path, draw: tuple, scenario: tuple, combo: t
         primary=prim,
         log=spec.log,
         noise=noise,
+        renderer=spec.renderer,
     )
     label = "_".join(
         [sname, tag, f"seed{seed}", _avoid_label(avoid)]
@@ -402,6 +412,7 @@ def _run_task(spec: SweepSpec, out: Path, draw: tuple, scenario: tuple, combo: t
         spec.log,
         noise,
         truth,
+        spec.renderer,
     )
 
 

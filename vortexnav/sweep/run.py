@@ -19,7 +19,7 @@ from vortexnav.progress import Progress, ProgressMode
 from vortexnav.provenance import runs_by_other_code
 from vortexnav.sweep.engines import check_engine_options, make_executor
 from vortexnav.sweep.plan import RunTask, TeachTask, plan
-from vortexnav.sweep.spec import SweepSpec, load_sweep
+from vortexnav.sweep.spec import SweepSpec, load_sweep, with_renderer
 from vortexnav.sweep.worker import _teach_and_run, run_task
 
 log = logging.getLogger(__name__)
@@ -281,14 +281,15 @@ def run_sweep(
     progress: ProgressMode | bool | None = None,
     connect_timeout_s: float = 10.0,
     start_method: str | None = None,
+    renderer: str | None = None,
 ) -> SweepResult:
-    """Run (or resume) a sweep; writes results.csv (+ .parquet when pyarrow is installed) and
-    summary.md with plots under ``out``. ``start_method``: how the local engine starts its
-    workers (:class:`vortexnav.pool.WorkerPool`; None: fork where safe, else spawn)."""
+    """Run (or resume) a sweep: results.csv (+ .parquet with pyarrow), summary.md and plots in
+    ``out``. ``start_method``: of the local engine's workers (:class:`vortexnav.pool.WorkerPool`;
+    None: fork where safe); ``renderer``: draws every teach and replay, in place of the spec's."""
     check_engine_options(engine, workers, address, connect_timeout_s)
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
         raise ConfigError(f"--limit: expected an integer >= 1, got {limit!r}")
-    spec = load_sweep(spec_path)
+    spec = with_renderer(load_sweep(spec_path), renderer)
     out = Path(out)
     check_not_input(out, [spec.file, spec.world, *spec.scenarios, spec.db], directory=True)
     check_output_folder(out)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import logging
 import math
@@ -51,6 +52,7 @@ _TOP_KEYS = {
     "teach_rate_hz",
     "teach_odometry",
     "noise",
+    "renderer",
 }
 _MOVING_BANDS = (
     "speed_mps",
@@ -107,6 +109,9 @@ class SweepSpec:
     #: image databases: the teach drive's odometry drift (OdometryDrift levels that differ
     #: from none), () for none
     teach_odometry: tuple[tuple[str, float], ...] = ()
+    #: what draws the camera frames of every teach and replay (a name of
+    #: vortexnav.nav.choices.RENDERERS), None: the world's [camera] renderer
+    renderer: str | None = None
 
     def method_pairs(self) -> tuple[tuple[str, str], ...]:
         """The (switch rule, primary task) of every method the sweep runs: ``methods``, or
@@ -425,7 +430,28 @@ def load_sweep(path: str | Path) -> SweepSpec:
         teach_rate,
         methods,
         teach_odometry,
+        _renderer(file, data),
     )
+
+
+def with_renderer(spec: SweepSpec, renderer: str | None) -> SweepSpec:
+    """``spec`` drawing every teach and replay with ``renderer`` in place of its own
+    ``renderer`` (None: ``spec``); ConfigError for a renderer the project does not have."""
+    if renderer is None:
+        return spec
+    return dataclasses.replace(spec, renderer=_renderer(spec.file, {"renderer": renderer}))
+
+
+def _renderer(file: Path, data: dict) -> str | None:
+    """``renderer``: what draws the frames of the sweep's teaches and replays, in place of the
+    world's ``[camera] renderer`` (a study pinned to the renderer its results were drawn
+    with); None when absent."""
+    from vortexnav.nav.choices import RENDERERS
+
+    value = data.get("renderer")
+    if value is not None and value not in RENDERERS:
+        raise _fail(file, "renderer", f"expected one of {', '.join(RENDERERS)}, got {value!r}")
+    return value
 
 
 def _methods(file: Path, data: dict, primaries) -> tuple[tuple[str, str], ...] | None:

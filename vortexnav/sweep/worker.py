@@ -108,7 +108,10 @@ def _prepare_teach(task: TeachTask, world_src: str) -> dict:
         return {"db_dir": task.db_dir, "status": "ok"}
     # a light teach recording and the database built from the drive's frames in memory: the
     # key images of teach + build-db on a full recording, for half of their CPU time
-    teach_database(task.world_file, task.teach_file, task.db_dir, vision=task.vision, force=True)
+    teach_database(
+        task.world_file, task.teach_file, task.db_dir, vision=task.vision, force=True,
+        renderer=task.renderer,
+    )  # fmt: skip
     return {"db_dir": task.db_dir, "status": "ok"}
 
 
@@ -123,7 +126,10 @@ def _teach_image_database(task: TeachTask) -> None:
     if task.teach_odometry:  # the drift's random walk drawn per feature draw
         drift = OdometryDrift(**dict(task.teach_odometry))
         rate |= {"odom_drift": drift, "seed": task.feature_seed or 0}
-    teach(task.world_file, task.teach_file, progress=False, force=True, vision=task.vision, **rate)
+    teach(
+        task.world_file, task.teach_file, progress=False, force=True, vision=task.vision,
+        renderer=task.renderer, **rate,
+    )  # fmt: skip
     build_database(task.teach_file, task.db_dir, features=task.features, force=True)
 
 
@@ -179,6 +185,7 @@ def run_task(task: RunTask, world_file: str) -> dict:
             primary=task.primary,
             log=task.log,
             noise=NoiseSpec(**dict(task.noise)) if task.noise else None,
+            renderer=task.renderer,
         )
         run_dir.mkdir(parents=True, exist_ok=True)
         # the database loaded and verified once for the replay and its metrics (~10 ms each);

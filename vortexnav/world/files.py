@@ -58,7 +58,7 @@ from vortexnav.errors import ConfigError
 from vortexnav.world.geometry import rectangle_corners
 from vortexnav.world.motion import MOTION_ENDS, Motion
 from vortexnav.world.path import ClosedPath
-from vortexnav.world.specs import CameraSpec, RobotSpec, ScannerSpec
+from vortexnav.world.specs import RENDERERS, CameraSpec, RobotSpec, ScannerSpec
 
 log = logging.getLogger(__name__)
 
@@ -236,6 +236,18 @@ class World:
         """SHA-256 of the world's TOML text: what a database records of the world it was taught
         in, and what a replay checks."""
         return hashlib.sha256(self.source_text.encode()).hexdigest()
+
+    def drawn_by(self, renderer: str | None) -> World:
+        """This world with its camera's frames drawn by ``renderer`` (a name of
+        :data:`~vortexnav.world.specs.RENDERERS`) in place of its ``[camera] renderer``; None:
+        this world. Its text and :attr:`sha256` stay as they are: what draws the frames is not
+        what the world is, so a database taught with one renderer replays with the other.
+        ConfigError for a renderer the project does not have."""
+        if renderer is None or renderer == self.camera.renderer:
+            return self
+        if renderer not in RENDERERS:
+            raise ConfigError(f"renderer must be one of {', '.join(RENDERERS)}, got {renderer!r}")
+        return dataclasses.replace(self, camera=dataclasses.replace(self.camera, renderer=renderer))
 
 
 @dataclass(frozen=True, eq=False)
@@ -861,6 +873,13 @@ def parse_world(text: str, source_path: str | Path) -> World:
     """Parse world TOML ``text`` as if read from ``source_path`` (e.g. a recording's metadata)."""
     label = str(source_path)
     return _parse_world_text(text, label, label)
+
+
+def recorded_world(meta: Mapping[str, str], source_path: str | Path) -> World:
+    """The world of a recording's ``vortexnav`` metadata record ``meta`` (its ``world`` text,
+    parsed as if read from ``source_path``), drawn as the recording's frames were: by its
+    ``renderer`` when one is recorded (:meth:`World.drawn_by`), else by the world's own."""
+    return parse_world(meta["world"], source_path).drawn_by(meta.get("renderer"))
 
 
 def obstacle_on_path(

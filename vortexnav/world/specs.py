@@ -17,6 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+RENDERERS = ("tiny", "numpy")
+"""What can draw a camera's frames (:attr:`CameraSpec.renderer`): pybullet's tiny renderer,
+or :mod:`vortexnav.sim.raster`. The command line's choices are
+:data:`vortexnav.nav.choices.RENDERERS` (the same names: ``tests/test_startup.py``)."""
+
 
 def _check_positive(owner: str, **values: float) -> None:
     for name, value in values.items():
@@ -24,10 +29,6 @@ def _check_positive(owner: str, **values: float) -> None:
             raise ValueError(f"{owner}.{name} must be a number, got {value!r}")
         if not math.isfinite(value) or value <= 0:
             raise ValueError(f"{owner}.{name} must be finite and > 0, got {value!r}")
-
-
-RENDERERS = ("tiny", "numpy")
-"""What can draw a camera's frames (:attr:`CameraSpec.renderer`)."""
 
 
 @dataclass(frozen=True)
