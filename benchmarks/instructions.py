@@ -114,7 +114,8 @@ def _command(what: str, work: Path, out: Path, seconds: float) -> list[str]:
 
 
 def _env(tree: Path, work: Path) -> dict[str, str]:
-    """``startup``'s environment (bytecode cached under ``work``) running ``tree``'s code."""
+    """``startup``'s environment (bytecode cached under ``work``) running ``tree``'s code (the
+    calls also run in ``tree``: ``python -m`` puts the working folder first on the path)."""
     env = startup._env(work / "pycache")
     env["PYTHONPATH"] = str(tree)
     env["PYTHONHASHSEED"] = "0"  # the same dict and set orders in every count
@@ -128,8 +129,9 @@ def count(tree: Path, what: str, seconds: float, work: Path) -> dict:
     cmd = _command(what, work, out_dir / "run.mcap", seconds)
     vg = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out_dir}/out.%p"]
     proc = subprocess.Popen(
-        vg + cmd, env=_env(tree, work), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+        vg + cmd, env=_env(tree, work), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, cwd=tree,
+    )  # fmt: skip
     stdout, stderr = proc.communicate()
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed under valgrind:\n{stderr[-2000:]}")
@@ -150,7 +152,7 @@ def measure(tree: Path, what: str, short: float, long: float, work: Path) -> dic
     """Fixed and per-step instructions of ``tree``'s call, from a short and a long one."""
     subprocess.run(  # untimed: compiles the bytecode, makes the database
         _command(what, work, work / "warm.mcap", short), env=_env(tree, work),
-        capture_output=True, check=True,
+        capture_output=True, check=True, cwd=tree,
     )  # fmt: skip
     a, b = (count(tree, what, s, work) for s in (short, long))
     n = b["steps"] - a["steps"]
@@ -247,7 +249,7 @@ def main() -> None:
     args = parser.parse_args()
     if shutil.which("valgrind") is None:
         raise SystemExit("valgrind is not on the PATH (Debian: apt-get install valgrind)")
-    work = args.work or Path(tempfile.mkdtemp(prefix="vortexnav-instructions-"))
+    work = (args.work or Path(tempfile.mkdtemp(prefix="vortexnav-instructions-"))).resolve()
     work.mkdir(parents=True, exist_ok=True)
     version = subprocess.run(["valgrind", "--version"], capture_output=True, text=True)
     import platform
