@@ -113,11 +113,38 @@ def _command(what: str, work: Path, out: Path, seconds: float) -> list[str]:
     ]  # fmt: skip
 
 
+SUBPACKAGES = {
+    "vortexnav.cli": "cli",
+    "vortexnav.datasets": "datasets",
+    "vortexnav.sweeps": "sweeps",
+}
+"""The package's folders outside ``vortexnav/`` (pyproject's ``package-dir``)."""
+
+_SHIM = """import importlib.machinery, importlib.util, sys
+FOLDERS = {folders!r}
+class _TreeFolders:
+    @staticmethod
+    def find_spec(name, path=None, target=None):
+        if name not in FOLDERS:
+            return None
+        return importlib.util.spec_from_file_location(
+            name, FOLDERS[name] + "/__init__.py", submodule_search_locations=[FOLDERS[name]]
+        )
+sys.meta_path.insert(0, _TreeFolders)
+"""
+
+
 def _env(tree: Path, work: Path) -> dict[str, str]:
-    """``startup``'s environment (bytecode cached under ``work``) running ``tree``'s code (the
-    calls also run in ``tree``: ``python -m`` puts the working folder first on the path)."""
+    """``startup``'s environment (bytecode cached under ``work``) running ``tree``'s code: its
+    ``vortexnav`` first on the path and its folders of :data:`SUBPACKAGES` found by a
+    ``sitecustomize`` of ``work`` before an installed checkout's (the calls also run in
+    ``tree``: ``python -m`` puts the working folder first on the path)."""
+    shim = work / "shim" / _label(tree).replace(" ", "_")
+    shim.mkdir(parents=True, exist_ok=True)
+    folders = {k: str(tree / v) for k, v in SUBPACKAGES.items()}
+    (shim / "sitecustomize.py").write_text(_SHIM.format(folders=folders))
     env = startup._env(work / "pycache")
-    env["PYTHONPATH"] = str(tree)
+    env["PYTHONPATH"] = f"{tree}:{shim}"
     env["PYTHONHASHSEED"] = "0"  # the same dict and set orders in every count
     return env
 
