@@ -535,7 +535,8 @@ class Simulator:
     def _build_posters(self) -> list[int]:
         """Textured posters (visual only): a two-sided quad mesh scaled to each poster, with
         the poster's generated texture. pybullet reads meshes and textures from files, so they
-        are written to a temporary folder that is removed once loaded."""
+        are written to a temporary folder that is removed once loaded. Drawn in numpy, they are
+        bodies without a shape (their ids), and only the painter has the textures."""
         posters = self.world.posters
         self._poster_textures: list[np.ndarray] = []
         if not posters:
@@ -548,22 +549,20 @@ class Simulator:
 
         cid = self._cid
         ids: list[int] = []
+        # the painter's textures (drawn once), and pybullet's where it draws the posters
+        self._poster_textures = [
+            poster_texture(ps.texture_seed, ps.texture_px, ps.shapes) for ps in posters
+        ]
         if self._draws_in_numpy():  # painted in numpy: a body each keeps the ids, no mesh
-            for ps in posters:
-                self._poster_textures.append(
-                    poster_texture(ps.texture_seed, ps.texture_px, ps.shapes)
-                )
-                ids.append(
-                    p.createMultiBody(baseMass=0, basePosition=list(ps.center), physicsClientId=cid)
-                )
-            return ids
+            return [
+                p.createMultiBody(baseMass=0, basePosition=list(ps.center), physicsClientId=cid)
+                for ps in posters
+            ]
         with tempfile.TemporaryDirectory(prefix="vortexnav-tex-") as tmp:
             quad = Path(tmp) / "quad.obj"
             quad.write_text(QUAD_OBJ)
-            for i, ps in enumerate(posters):
+            for i, (ps, rgb) in enumerate(zip(posters, self._poster_textures, strict=True)):
                 png = Path(tmp) / f"poster_{i:04d}.png"
-                rgb = poster_texture(ps.texture_seed, ps.texture_px, ps.shapes)
-                self._poster_textures.append(rgb)  # the painter's too (drawn once)
                 if not cv2.imwrite(str(png), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
                     raise SimulatorError(f"cannot write the poster texture {png}")
                 tex = p.loadTexture(str(png), physicsClientId=cid)
