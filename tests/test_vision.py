@@ -516,3 +516,38 @@ def test_the_second_geometric_check_uses_its_own_tighter_threshold() -> None:
     assert kept[off].sum() <= 2 and kept[on].mean() >= 0.95
     loose = Matcher(MatchSpec(ransac_px=1.0, recheck_px=1.0))._recheck(a, b)
     assert loose[off].sum() >= 9  # what the first threshold would keep
+
+
+def _bf_mutual_ratio(cur: np.ndarray, key: np.ndarray, ratio: float):
+    """The mutual ratio-test matches by ``cv2.BFMatcher`` (knnMatch one way, match back): the
+    reference the matcher's batched distances must reproduce exactly."""
+    bf = cv2.BFMatcher(cv2.NORM_HAMMING if cur.dtype == np.uint8 else cv2.NORM_L2)
+    back = {m.queryIdx: m.trainIdx for m in bf.match(key, cur)}
+    out = [
+        (a.queryIdx, a.trainIdx)
+        for a, b in bf.knnMatch(cur, key, k=2)
+        if a.distance < ratio * b.distance and back[a.trainIdx] == a.queryIdx
+    ]
+    return np.array(out, dtype=np.int64).reshape(-1, 2).T
+
+
+@pytest.mark.parametrize("kind", ["orb", "sift"])
+def test_descriptor_matches_are_the_brute_force_matchers(kind: str) -> None:
+    """Detected descriptors of two views, and random ones full of ties (few distinct values):
+    the same pairs as BFMatcher's, in the same order, ties to the first listed."""
+    det = Detector(DetectorSpec(kind))
+    sets = [(det.detect(_scene(1)).descriptors, det.detect(_shifted(_scene(1), 5, 1)).descriptors)]
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        n, m = rng.integers(2, 70, size=2)
+        if kind == "orb":  # one or two set bits of few bytes: many equal distances
+            a, b = (rng.integers(0, 3, (k, 32)).astype(np.uint8) for k in (n, m))
+        else:
+            a, b = (rng.integers(0, 3, (k, 128)).astype(np.float32) for k in (n, m))
+        sets.append((a, b))
+    matcher = Matcher(MatchSpec(ratio=0.8))
+    for a, b in sets:
+        cur, key = (Keypoints(np.zeros((len(d), 2), np.float32), d) for d in (a, b))
+        got = np.vstack(matcher.descriptor_matches(cur, key))
+        assert np.array_equal(got, _bf_mutual_ratio(a, b, 0.8)), (len(a), len(b))
+    assert sets[0][0].shape[0] > 100 and got.shape == (2, len(got[0]))

@@ -192,22 +192,31 @@ class Matcher:
         """the camera whose raw points the refinement undistorts (None: no distortion)"""
 
     def descriptor_matches(self, cur: Keypoints, key: Keypoints) -> tuple[np.ndarray, np.ndarray]:
-        """(i_cur (m,), i_key (m,)) of the mutual ratio-test matches."""
+        """(i_cur (m,), i_key (m,)) of the mutual ratio-test matches.
+
+        ``cv2.batchDistance`` is what ``cv2.BFMatcher`` runs (its nearest neighbours, of equal
+        distances the first listed), without building a ``DMatch`` per descriptor: the two
+        nearest key descriptors of every current one, then the nearest current descriptor of
+        only the key descriptors that passed the ratio test (the same pairs as a
+        ``knnMatch`` one way and a ``match`` the other, tested on every pair of key images of
+        a database and on random sets full of ties)."""
         import cv2
 
         if len(cur) < 2 or len(key) < 2:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        bf = cv2.BFMatcher(_norm(cur.descriptors))
-        fwd = bf.knnMatch(cur.descriptors, key.descriptors, k=2)
-        back = bf.match(key.descriptors, cur.descriptors)
-        best_back = np.full(len(key), -1, dtype=np.int64)
-        best_back[[m.queryIdx for m in back]] = [m.trainIdx for m in back]
-        rows = np.array(
-            [(a.queryIdx, a.trainIdx, a.distance, b.distance) for a, b in fwd], dtype=np.float64
-        ).reshape(-1, 4)
-        q, t = rows[:, 0].astype(np.int64), rows[:, 1].astype(np.int64)
-        keep = (rows[:, 2] < self.spec.ratio * rows[:, 3]) & (best_back[t] == q)
-        return q[keep], t[keep]
+        norm = _norm(cur.descriptors)
+        dtype = cv2.CV_32S if norm == cv2.NORM_HAMMING else cv2.CV_32F
+        dist, nearest = cv2.batchDistance(
+            cur.descriptors, key.descriptors, dtype, normType=norm, K=2
+        )
+        dist = dist.astype(np.float64)
+        q = np.flatnonzero(dist[:, 0] < self.spec.ratio * dist[:, 1])
+        t = nearest[q, 0].astype(np.int64)
+        if len(q):
+            back = cv2.batchDistance(key.descriptors[t], cur.descriptors, dtype, normType=norm, K=1)
+            mutual = back[1][:, 0] == q
+            q, t = q[mutual], t[mutual]
+        return q.astype(np.int64), t
 
     def match(
         self,
