@@ -305,3 +305,20 @@ def test_evaluate_measures_a_drifted_teach_against_its_true_key_poses(tmp_path):
     assert delta["truth"] == pytest.approx(run_metrics(run, db, truth=teach_mcap).delta_cm)
     assert delta["db"] == pytest.approx(run_metrics(run, db).delta_cm)
     assert abs(delta["truth"] - delta["db"]) > 10.0
+
+
+def test_image_expansion_is_its_formula_bit_for_bit():
+    """Seeded random sets of 0..200 pairs, some points closer than the threshold: the value of
+    the docstring's formula written out over every pair (i < j), to the last bit."""
+    rng = np.random.default_rng(11)
+    for n in [0, 1, 2, 3, *rng.integers(4, 200, size=12).tolist()]:
+        uv = rng.uniform(0, 320, (n, 2))
+        key_uv = uv * rng.uniform(0.8, 1.3) + rng.normal(0, 2, (n, 2))
+        pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+        ratios = [
+            np.log(np.hypot(*(key_uv[i] - key_uv[j])) / np.hypot(*(uv[i] - uv[j])))
+            for i, j in pairs
+            if min(np.hypot(*(uv[i] - uv[j])), np.hypot(*(key_uv[i] - key_uv[j]))) >= 20.0
+        ]
+        want = float(np.median(ratios)) if len(ratios) >= 2 else None
+        assert image_expansion(uv, key_uv) == want

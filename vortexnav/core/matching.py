@@ -8,6 +8,7 @@ pixels, between the matched points of I and I^.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -111,6 +112,14 @@ def median_distance(uv_px: np.ndarray, key_uv_px: np.ndarray) -> float:
     return float(np.median(np.hypot(d[:, 0], d[:, 1]))) if len(d) else 0.0
 
 
+@functools.lru_cache(maxsize=256)
+def _pairs_of(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(i (k,), j (k,)): every pair i < j of n points (``np.triu_indices``), made once per n."""
+    i, j = np.triu_indices(n, 1)
+    i.flags.writeable = j.flags.writeable = False
+    return i, j
+
+
 def image_expansion(uv_px: np.ndarray, key_uv_px: np.ndarray, min_px: float = 20.0) -> float | None:
     """How much larger the scene looks in the key image I^ than in I: the median over the pairs
     of matched points (i, j) of log(|u^_i - u^_j| / |u_i - u_j|) (dimensionless, a log scale).
@@ -124,11 +133,11 @@ def image_expansion(uv_px: np.ndarray, key_uv_px: np.ndarray, min_px: float = 20
     Args:
         uv_px, key_uv_px: (n, 2) matched pixel coordinates in I and I^ [px].
     """
-    a = np.asarray(uv_px, dtype=float).reshape(-1, 2)
-    b = np.asarray(key_uv_px, dtype=float).reshape(-1, 2)
-    i, j = np.triu_indices(len(a), 1)
-    da = np.hypot(*(a[i] - a[j]).T)
-    db = np.hypot(*(b[i] - b[j]).T)
+    a = np.asarray(uv_px, dtype=float).reshape(-1, 2).T.copy()  # (2, n): rows u, v
+    b = np.asarray(key_uv_px, dtype=float).reshape(-1, 2).T.copy()
+    i, j = _pairs_of(a.shape[1])
+    da = np.hypot(a[0, i] - a[0, j], a[1, i] - a[1, j])  # 1-D gathers: cheaper than rows
+    db = np.hypot(b[0, i] - b[0, j], b[1, i] - b[1, j])
     ok = (da >= min_px) & (db >= min_px)
     if np.count_nonzero(ok) < 2:
         return None
