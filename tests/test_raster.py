@@ -232,3 +232,38 @@ def test_a_database_taught_with_one_renderer_replays_with_the_other(orb_db, smal
     assert prec.e_mismatch == 0 and prec.within(2.0) >= 0.95, prec.to_dict()
     with pytest.raises(ParameterError, match="renderer must be one of"):
         ReplayOptions(renderer="opengl")
+
+
+def test_boxes_out_of_view_are_skipped_without_changing_a_pixel(monkeypatch):
+    """Seeded random boxes around a camera (ahead, beside, behind, straddling the near plane,
+    around the optical centre): the frame with the view-frustum cull is the frame of every box
+    drawn, and the cull does drop boxes."""
+    rng = np.random.default_rng(5)
+    raster = Raster(CAM, (0.3, 0.5, 1.0))
+    dropped = 0
+    for _ in range(60):
+        n = int(rng.integers(1, 6))
+        yaws = rng.uniform(-np.pi, np.pi, n)
+        rot = np.array(
+            [[[np.cos(a), np.sin(a), 0], [-np.sin(a), np.cos(a), 0], [0, 0, 1]] for a in yaws]
+        )
+        boxes = Boxes(
+            centres=rng.uniform([-4, -4, -1], [8, 4, 1], (n, 3)),
+            half=rng.uniform(0.05, 1.5, (n, 3)),
+            world_to_box=rot,
+            colours=rng.uniform(0, 1, (n, 3)),
+            ids=np.arange(10, 10 + n),
+        )
+        centres = rng.uniform([1, -3, -1], [9, 3, 1], (4, 3))
+        args = (np.zeros(3), LOOK_X, centres, 0.3, (0.2, 0.6, 0.2), [1, 2, 3, 4], boxes)
+        culled = raster.draw(*args)
+        with monkeypatch.context() as m:
+            m.setattr(Raster, "_boxes_in_view", lambda self, c, axes, half: np.ones(len(c), bool))
+            every = raster.draw(*args)
+        for a, b in zip(culled, every, strict=True):
+            assert np.array_equal(a, b)
+        basis = LOOK_X[:, [1, 2, 0]] * np.array([-1.0, -1.0, 1.0])
+        dropped += int(
+            (~raster._boxes_in_view(boxes.centres @ basis, rot @ basis, boxes.half)).sum()
+        )
+    assert dropped > 20

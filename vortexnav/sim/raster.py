@@ -98,7 +98,9 @@ class Raster:
             return rgba, seg, depth
         win, px = self._nearest_hits(pix, t)
         k = np.minimum(AMBIENT + np.minimum(DIFFUSE * np.maximum(lit[win], 0.0), 0.4), 1.0)
-        rgba.reshape(-1, 4)[px, :3] = (rgb[win] * 255.0 * k[:, None]).astype(np.uint8)
+        shade = np.full((len(win), 4), 255, dtype=np.uint8)  # rgb truncated, alpha opaque
+        shade[:, :3] = rgb[win] * 255.0 * k[:, None]
+        rgba.reshape(-1, 4).view(np.uint32)[px, 0] = shade.view(np.uint32)[:, 0]  # a pixel a write
         seg.reshape(-1)[px] = prim[win]
         depth.reshape(-1)[px] = self._depth_f - self._depth_g / t[win]
         return rgba, seg, depth
@@ -173,16 +175,51 @@ class Raster:
     def _faces(self, pos, basis, boxes: Boxes, light):
         """Hits of the boxes' faces that face the camera: as :meth:`_spheres`'s, the index that
         of the box."""
-        cam = self._cam
         axes = boxes.world_to_box @ basis  # (b, 3, 3) rows: each box's axes, optical frame
         c = (boxes.centres - pos) @ basis  # (b, 3)
+        seen = self._boxes_in_view(c, axes, boxes.half)
+        if not seen.all():  # the robot's own body, obstacles behind or beside the camera
+            if not seen.any():
+                none = np.zeros(0, dtype=np.int64)
+                return np.zeros(0), none, np.zeros(0), none.copy()
+            keep = np.flatnonzero(seen)
+            lit, pix, t, box = self._faces_in_view(c[keep], axes[keep], boxes.half[keep], light)
+            return lit, pix, t, keep[box]
+        return self._faces_in_view(c, axes, boxes.half, light)
+
+    def _boxes_in_view(self, c: np.ndarray, axes: np.ndarray, half: np.ndarray) -> np.ndarray:
+        """(b,) bool: False for a box that no pixel's ray can meet beyond the near plane: its
+        8 corners (centres ``c`` (b, 3), ``axes`` (b, 3, 3), ``half`` sizes (b, 3), optical
+        frame) all on the outer side of one plane of the view frustum (the near plane, or a
+        side through the outermost pixels' rays plus two pixels). A box is convex, so none of
+        its points is then in the frustum, where every hit :meth:`_faces_in_view` can find
+        lies."""
+        cam = self._cam
+        signs = np.array([[a, b, d] for a in (-1, 1) for b in (-1, 1) for d in (-1, 1)], float)
+        corners = c[:, None, :] + (signs[None] * half[:, None, :]) @ axes  # (b, 8, 3)
+        x, y, z = corners[..., 0], corners[..., 1], corners[..., 2]
+        th = (cam.width / 2 + 2) / cam.fx  # every pixel's ray has |x / z| < th
+        tv = (cam.height / 2 + 2) / cam.fy
+        out = (
+            (z < cam.near).all(axis=1)
+            | (x > th * z).all(axis=1)
+            | (-x > th * z).all(axis=1)
+            | (y > tv * z).all(axis=1)
+            | (-y > tv * z).all(axis=1)
+        )
+        return ~out
+
+    def _faces_in_view(self, c, axes, half, light):
+        """:meth:`_faces` of boxes with centres ``c`` (b, 3), ``axes`` (b, 3, 3) (optical
+        frame) and ``half`` sizes (b, 3) [m]; the index that into these."""
+        cam = self._cam
         i = np.array([0, 0, 1, 1, 2, 2])  # the faces: +-axis i, spanned by axes j and k
         sign = np.array([-1.0, 1.0] * 3)
         j, k = (i + 1) % 3, (i + 2) % 3
         n = sign[None, :, None] * axes[:, i]  # (b, 6, 3) outward normals
-        fc = c[:, None, :] + n * boxes.half[:, i][..., None]  # (b, 6, 3) face centres
+        fc = c[:, None, :] + n * half[:, i][..., None]  # (b, 6, 3) face centres
         e1, e2 = axes[:, j], axes[:, k]  # (b, 6, 3)
-        h1, h2 = boxes.half[:, j], boxes.half[:, k]  # (b, 6)
+        h1, h2 = half[:, j], half[:, k]  # (b, 6)
         front = np.einsum("bfi,bfi->bf", n, fc) < 0  # the camera on the outer side
         box = np.broadcast_to(np.arange(len(c))[:, None], front.shape)[front]
         fc, n, e1, e2, h1, h2 = fc[front], n[front], e1[front], e2[front], h1[front], h2[front]
