@@ -19,7 +19,10 @@ of this interpreter's environment):
   (``RunParts.drive``: the steps), timed inside the same process by a wrapper around the
   console script, so that the whole call and its loop come from one run. What lies outside the
   loop is start-up (interpreter, imports), the database, the scenario, the simulator, the
-  recorder's opening and closing, the summary and the interpreter's tear-down.
+  recorder's opening and closing, the summary and the interpreter's tear-down;
+- the match precision of the last timed textured replay: its inliers reprojected from the
+  simulator's ground truth, within 2 px (the textured-world study's measure,
+  :mod:`vortexnav.studies.precision`), so that the speed and the precision come from one run.
 
 The readings are interleaved (each round runs every command once) and the median is reported
 with every reading. The processes run with compiled bytecode, as an installed package has it
@@ -210,12 +213,30 @@ def bench(work: Path, repeat: int = 3) -> dict:
             got[name].append(_replay_reading(cmd, env))
     uncached = _run(helps["vortexnav --help"], _env(None))
     return {
+        "textured_precision": precision_of(
+            work / "startup-textured.mcap", ensure_textured_db(work)
+        ),
         "repeat": repeat,
         "command": " ".join(Path(c).name if i == 0 else c for i, c in enumerate(cli)),
         "import_cli_ms": statistics.median(_import_ms(env) for _ in range(repeat)),
         "help_without_bytecode_s": uncached["wall_s"],
         "processes": {k: {**_median(v), "readings": v} for k, v in got.items()},
     }
+
+
+PRECISION_EVERY = 3
+"""The textured replay's matches are checked at every third step, as the textured-world study
+checks its runs (its ``every``)."""
+
+
+def precision_of(recording: Path, db: Path) -> dict:
+    """The match precision of the last timed textured replay: its inliers reprojected from the
+    simulator's ground truth (:func:`vortexnav.studies.precision.match_precision`, matched as
+    the replay's front-end with tracking matched them), at every ``PRECISION_EVERY``-th step."""
+    from vortexnav.studies.precision import match_precision
+    from vortexnav.vision.tracking import TrackSpec
+
+    return match_precision(recording, db, every=PRECISION_EVERY, tracking=TrackSpec()).to_dict()
 
 
 def _readings(values: list[float], unit: str = "", digits: int = 2) -> str:
@@ -272,6 +293,23 @@ def check_rows(res: dict) -> list[dict]:
                 + " (loop alone: "
                 + _readings([r["loop_real_time_factor"] for r in rd], "×")
                 + ")",
+            }
+        )
+    prec = res.get("textured_precision")
+    if prec is not None:  # reports written before the row have none
+        rows.append(
+            {
+                "source": SOURCE,
+                "check": "match precision of the timed textured A replay (its inliers within "
+                "2 px of their ground-truth reprojection, every "
+                f"{PRECISION_EVERY}rd step: {prec['inliers_checked']} pairs at "
+                f"{prec['steps_checked']} steps, "
+                f"median {prec['median_px']:.2f} px)",
+                "target": "≥ 95 %",
+                "wall": f"{100 * prec['within_2px']:.1f} %",
+                "cpu": "–",
+                "how": "one reading: the last timed replay's recording",
+                "readings": "",
             }
         )
     return rows
