@@ -31,6 +31,9 @@ import numpy as np
 
 from vortexnav.sim.posters import AMBIENT, DIFFUSE, clip_near
 
+_CORNERS = np.array([[a, b, d] for a in (-1, 1) for b in (-1, 1) for d in (-1, 1)], dtype=float)
+"""(8, 3) the signs of a box's corners along its three axes."""
+
 
 @dataclass(frozen=True)
 class Boxes:
@@ -195,8 +198,7 @@ class Raster:
         its points is then in the frustum, where every hit :meth:`_faces_in_view` can find
         lies."""
         cam = self._cam
-        signs = np.array([[a, b, d] for a in (-1, 1) for b in (-1, 1) for d in (-1, 1)], float)
-        corners = c[:, None, :] + (signs[None] * half[:, None, :]) @ axes  # (b, 8, 3)
+        corners = c[:, None, :] + (_CORNERS[None] * half[:, None, :]) @ axes  # (b, 8, 3)
         x, y, z = corners[..., 0], corners[..., 1], corners[..., 2]
         th = (cam.width / 2 + 2) / cam.fx  # every pixel's ray has |x / z| < th
         tv = (cam.height / 2 + 2) / cam.fy
