@@ -267,3 +267,38 @@ def test_boxes_out_of_view_are_skipped_without_changing_a_pixel(monkeypatch):
             (~raster._boxes_in_view(boxes.centres @ basis, rot @ basis, boxes.half)).sum()
         )
     assert dropped > 20
+
+
+@pytest.mark.parametrize("taught_with", [None, "tiny"])
+def test_the_textured_study_reuses_a_teach_only_when_drawn_by_the_same_renderer(
+    taught_with, monkeypatch, tmp_path
+):
+    """``--reuse`` keeps the teach recording and its databases when they were drawn by the
+    renderer asked for; drawn by another, both are made again."""
+    from mcap.writer import Writer
+
+    import vortexnav.database.store as store
+    import vortexnav.pipeline.build_db as build_db
+    import vortexnav.pipeline.teach as teach_mod
+    from vortexnav.studies import textured
+
+    teach_file = tmp_path / "teach.mcap"
+    with open(teach_file, "wb") as f:
+        w = Writer(f)
+        w.start()
+        w.add_metadata(
+            "vortexnav", {"stage": "teach", **({"renderer": taught_with} if taught_with else {})}
+        )
+        w.finish()
+    for fe in textured.FRONTENDS:
+        (tmp_path / f"db-{fe}").mkdir()
+        (tmp_path / f"db-{fe}" / "database.json").write_text("{}")
+    calls = []
+    monkeypatch.setattr(teach_mod, "teach", lambda *a, **k: calls.append(("teach", k["renderer"])))
+    monkeypatch.setattr(build_db, "build_database", lambda *a, **k: calls.append(("build",)))
+    monkeypatch.setattr(store, "load_database", lambda path: calls.append(("load",)))
+    textured._teach_and_build("w.toml", tmp_path, teach_file, True, "tiny")
+    if taught_with == "tiny":
+        assert calls == [("load",)] * len(textured.FRONTENDS)
+    else:
+        assert calls == [("teach", "tiny")] + [("build",)] * len(textured.FRONTENDS)

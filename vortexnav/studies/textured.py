@@ -139,6 +139,15 @@ def _precision_one(out: str, db: str, every: int) -> dict:
     return match_precision(out, db, every=every).to_dict()
 
 
+def _drawn_by(teach_file: Path) -> str | None:
+    """The renderer a teach recording was drawn with in place of its world's (its metadata's
+    ``renderer``), None when it was the world's own."""
+    from vortexnav.io.reader import Recording
+
+    with Recording.open(teach_file) as rec:
+        return rec.metadata.get("vortexnav", {}).get("renderer")
+
+
 def _teach_and_build(world, work: Path, teach_file: Path, reuse: bool, renderer) -> tuple:
     """Teach ``world`` into ``teach_file`` (drawn by ``renderer``) and build a database of each
     front-end of ``FRONTENDS`` in ``work`` (``reuse``: keep those there): (databases, build
@@ -147,7 +156,8 @@ def _teach_and_build(world, work: Path, teach_file: Path, reuse: bool, renderer)
     from vortexnav.pipeline.build_db import build_database
     from vortexnav.pipeline.teach import teach
 
-    if not (reuse and teach_file.is_file()):
+    reuse = reuse and teach_file.is_file() and _drawn_by(teach_file) == renderer
+    if not reuse:  # none there, or drawn by another renderer: taught again, its databases too
         teach(world, teach_file, force=True, progress=False, renderer=renderer)
     dbs, build_s = {}, {}
     for fe in FRONTENDS:
@@ -469,6 +479,8 @@ def refresh_report(out: str | Path, work: str | Path) -> dict:
 def main() -> None:  # pragma: no cover - the study's entry point
     import argparse
 
+    from vortexnav.nav.choices import RENDERERS
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="reports/textured")
     ap.add_argument("--work", default="runs/textured")
@@ -480,7 +492,7 @@ def main() -> None:  # pragma: no cover - the study's entry point
         "--refresh", action="store_true", help="only recompute the path analysis and the report"
     )
     ap.add_argument("--sift", action="store_true", help="also run SIFT once on scenario A")
-    ap.add_argument("--renderer", choices=("tiny", "numpy"), help="default: the world's")
+    ap.add_argument("--renderer", choices=RENDERERS, help="default: the world's")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     if args.sift:
