@@ -120,6 +120,61 @@ def test_calls_go_to_the_child_in_batches_of_several_steps(tmp_path, monkeypatch
     assert (tmp_path / "bg.mcap").read_bytes() == (tmp_path / "plain.mcap").read_bytes()
 
 
+def _gated_renderer(gate):
+    """A renderer whose making waits for ``gate``: a child slow to start (its imports, the
+    simulator of its log images)."""
+    if not gate.wait(60):
+        raise RuntimeError("the test never opened the gate")
+    return lambda view: frame(view)
+
+
+def _grids(rec, steps: int) -> None:
+    for k in range(steps):
+        rec.grid(k, np.full((200, 200), 0.01 * k), cell_size=0.1, lateral=10.0)
+        rec.pose(k, 0.1 * k, 0.0, 0.0)
+        rec.flush()
+
+
+def test_a_child_slow_to_start_does_not_stop_the_parent(tmp_path, monkeypatch):
+    """What the pipe cannot take waits in the parent: the parent logs 6 MB (six pipes' worth)
+    while the child has not read a byte, then the file holds the same bytes as the plain
+    recorder's; beyond ``PENDING_BYTES`` the parent waits for the child (the same bytes)."""
+    import functools
+
+    import vortexnav.io.background as bg
+
+    def stuck(signum, frame_):
+        raise AssertionError("the parent waited for a child that had not started")
+
+    monkeypatch.setattr(bg, "SEND_CALLS", 2)  # a batch per step
+    with Recorder(tmp_path / "plain.mcap") as rec:
+        _grids(rec, 20)
+    plain = (tmp_path / "plain.mcap").read_bytes()
+    for capped, out in ((False, "bg.mcap"), (True, "capped.mcap")):
+        if capped:
+            monkeypatch.setattr(bg, "PENDING_BYTES", 1 << 20)
+        gate = multiprocessing.get_context("fork").Event()
+        renderer = functools.partial(_gated_renderer, gate)
+        with BackgroundRecorder(tmp_path / out, renderer=renderer) as rec:
+            if not capped:
+                previous = signal.signal(signal.SIGALRM, stuck)
+                signal.alarm(20)
+                try:
+                    _grids(rec, 20)
+                finally:
+                    signal.alarm(0)
+                    signal.signal(signal.SIGALRM, previous)
+                assert rec._pending_bytes > 4 << 20  # waiting here, not in a blocked write
+                gate.set()
+            else:
+                opener = threading.Timer(0.5, gate.set)  # the parent waits for it
+                opener.start()
+                _grids(rec, 20)
+                assert rec._pending_bytes <= 1 << 20
+                opener.join()
+        assert (tmp_path / out).read_bytes() == plain
+
+
 def _spy_send(method, calls: list):
     def wrapped(self, data):
         calls.append(len(data))

@@ -26,8 +26,12 @@ the child per batch, which is what the parent pays for the recording. What stays
   again.
 - **Bounded queue.** Camera frames (uint8 arrays) travel through a ring of ``IMAGE_SLOTS``
   shared-memory slots, not through the pipe (a copy into shared memory costs a tenth of a pipe
-  write); the child frees a slot once it has encoded the frame. When the child falls behind, the
-  parent waits for a free slot or for room in the pipe (which holds about a megabyte).
+  write); the child frees a slot once it has encoded the frame. The batches go into the pipe
+  (which holds about a megabyte) without waiting: what does not fit waits in the parent, up to
+  ``PENDING_BYTES``, and goes in at the next flushes. So the child's start (its imports, the
+  simulator of its log images: about half a second, in which an analytic replay logs some
+  megabytes) no longer stops the parent's loop. When the child falls behind by more, the parent
+  waits for room in the pipe, and for a free slot.
 
 - **Frames rendered by the child.** Given a ``renderer``, the child also makes camera frames
   itself: a :class:`DeferredFrame` passed to :meth:`BackgroundRecorder.image` carries what to
@@ -43,6 +47,7 @@ two workers on two cores have no core to spare.
 
 from __future__ import annotations
 
+import collections
 import copyreg
 import fcntl
 import io
@@ -52,6 +57,7 @@ import os
 import pickle
 import select
 import signal
+import struct
 import threading
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -83,6 +89,9 @@ SEND_CALLS = 96
 """... or this many calls (about eight steps of a run without images)."""
 IMAGE_SLOT_BYTES = 1 << 20
 """The largest frame that goes through shared memory (larger ones are pickled)."""
+PENDING_BYTES = 64 << 20
+"""The batches that may wait in the parent for room in the pipe, in bytes (beyond it, the
+parent waits: a child far behind bounds what a run holds in memory)."""
 
 
 class _Shared(NamedTuple):
@@ -218,6 +227,8 @@ class BackgroundRecorder(RecorderLifecycle):
         self._batch_frames = 0
         self._proc = None
         self._next_slot = 0
+        self._pending: collections.deque[memoryview] = collections.deque()  # framed, unsent
+        self._pending_bytes = 0
         try:
             ctx = multiprocessing.get_context("fork")
             self._ring = mmap.mmap(-1, IMAGE_SLOTS * IMAGE_SLOT_BYTES)  # shared with the child
@@ -245,6 +256,7 @@ class BackgroundRecorder(RecorderLifecycle):
             self._proc.start()
             self._poller = select.poll()  # a cheap "has the child said something?"
             self._poller.register(self._replies.fileno(), select.POLLIN)
+            os.set_blocking(self._data.fileno(), False)  # a full pipe: the rest waits here
             child_data.close()
             child_replies.close()
         except BaseException as exc:
@@ -260,6 +272,8 @@ class BackgroundRecorder(RecorderLifecycle):
         self._check_open()
         if self._batch_frames >= SEND_FRAMES or len(self._batch) >= SEND_CALLS:
             self._send_batch()
+        elif self._pending:
+            self._pump()
 
     def _send_batch(self) -> None:
         """Send every queued call to the child now (after raising its error, if any)."""
@@ -280,6 +294,7 @@ class BackgroundRecorder(RecorderLifecycle):
             self._check_open()
             self._send_batch()
             self._send(_CLOSE)
+            self._drain()
             while self._take_reply() != "closed":
                 pass
             self._join()
@@ -314,12 +329,42 @@ class BackgroundRecorder(RecorderLifecycle):
             raise RuntimeError(f"recorder for {self.path} is closed")
 
     def _send(self, data: bytes) -> None:
+        """Queue ``data`` as one message of the pipe (the framing of
+        :meth:`multiprocessing.connection.Connection.send_bytes`, which the child reads) and
+        write what the pipe takes now; wait for room only beyond ``PENDING_BYTES``."""
+        framed = memoryview(struct.pack("!i", len(data)) + data)
+        self._pending.append(framed)
+        self._pending_bytes += len(framed)
+        self._pump()
+        if self._pending_bytes > PENDING_BYTES:
+            self._drain()
+
+    def _pump(self) -> None:
+        """Write the waiting messages, in order, as far as the pipe takes them."""
+        fd, pending = self._data.fileno(), self._pending
         try:
-            self._data.send_bytes(data)
+            while pending:
+                n = os.write(fd, pending[0])
+                self._pending_bytes -= n
+                if n == len(pending[0]):
+                    pending.popleft()
+                else:
+                    pending[0] = pending[0][n:]
+        except BlockingIOError:  # the pipe is full: the rest at the next flush
+            pass
         except OSError:  # the child is gone: its error, if it sent one, says why
             if self._replies.poll():
                 self._take_reply()
             raise self._died() from None
+
+    def _drain(self) -> None:
+        """Write every waiting message, waiting for room in the pipe (and for the child)."""
+        poller = select.poll()
+        poller.register(self._data.fileno(), select.POLLOUT)
+        while self._pending:
+            self._pump()
+            if self._pending and not poller.poll(1000) and not self._proc.is_alive():
+                raise self._died()
 
     def _take_reply(self) -> str:
         try:
@@ -366,6 +411,7 @@ class BackgroundRecorder(RecorderLifecycle):
         one)."""
         if not self._free.acquire(block=False):
             self._send_batch()  # the child frees only the slots of frames it has been sent
+            self._drain()
             while not self._free.acquire(timeout=1.0):
                 if self._replies.poll():
                     self._take_reply()
