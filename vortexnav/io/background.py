@@ -332,7 +332,9 @@ class BackgroundRecorder(RecorderLifecycle):
         """Queue ``data`` as one message of the pipe (the framing of
         :meth:`multiprocessing.connection.Connection.send_bytes`, which the child reads) and
         write what the pipe takes now; wait for room only beyond ``PENDING_BYTES``."""
-        framed = memoryview(struct.pack("!i", len(data)) + data)
+        n = len(data)
+        header = struct.pack("!i", n) if n <= 0x7FFFFFFF else struct.pack("!iQ", -1, n)
+        framed = memoryview(header + data)
         self._pending.append(framed)
         self._pending_bytes += len(framed)
         self._pump()
