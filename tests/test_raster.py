@@ -269,6 +269,65 @@ def test_boxes_out_of_view_are_skipped_without_changing_a_pixel(monkeypatch):
     assert dropped > 20
 
 
+def test_frames_drawn_into_given_buffers_are_the_new_buffers_frames(monkeypatch):
+    """``out``: the rgba and depth are drawn into the buffers given (whatever they held),
+    bit for bit the frame of new buffers; the seg is new each time."""
+    rng = np.random.default_rng(11)
+    raster = Raster(CAM, (0.3, 0.5, 1.0))
+    out = (
+        rng.integers(0, 256, (CAM.height, CAM.width, 4), dtype=np.uint8),
+        rng.uniform(0, 1, (CAM.height, CAM.width)).astype(np.float32),
+    )
+    segs = []
+    for _ in range(8):
+        centres = rng.uniform([2, -3, -1], [12, 3, 1], (6, 3))
+        boxes = Boxes(
+            centres=rng.uniform([2, -3, -1], [9, 3, 1], (2, 3)),
+            half=rng.uniform(0.1, 1.0, (2, 3)),
+            world_to_box=np.broadcast_to(np.eye(3), (2, 3, 3)),
+            colours=rng.uniform(0, 1, (2, 3)),
+            ids=np.array([20, 21]),
+        )
+        args = (np.zeros(3), LOOK_X, centres, 0.4, (0.2, 0.6, 0.2), np.arange(1, 7), boxes)
+        fresh = raster.draw(*args)
+        drawn = raster.draw(*args, out=out)
+        assert drawn[0] is out[0] and drawn[2] is out[1]
+        for a, b in zip(fresh, drawn, strict=True):
+            assert np.array_equal(a, b)
+        segs.append(drawn[1])
+    assert len({id(s) for s in segs}) == len(segs)
+
+
+def test_a_simulator_drawing_in_numpy_keeps_its_buffers_and_returns_new_frames(
+    small_teach, tmp_path
+):
+    """The simulator draws each frame into the same rgba and depth buffers (no page faults
+    for new ones), and what it returns does not change with the next frame."""
+    from vortexnav.sim import Simulator
+
+    _, world = _small_world(small_teach, tmp_path, "numpy")
+    with Simulator(world) as sim:
+        buffers = sim._raster_buffers
+        frames = []
+        for s in (0.0, 3.0, 6.0):
+            sim.reset(*world.path.pose_at(s), 0.0)
+            rgb, seg = sim.capture()
+            frames.append((rgb, seg, rgb.copy(), seg.copy(), sim.depth_image()))
+            rgba, _, depth = sim._raster_frame(*_pose_rot(sim))
+            assert rgba is buffers[0] and depth is buffers[1]
+        for rgb, seg, rgb0, seg0, depth in frames:
+            assert np.array_equal(rgb, rgb0) and np.array_equal(seg, seg0)
+            assert not np.shares_memory(rgb, buffers[0]) and not np.shares_memory(depth, buffers[1])
+        assert not np.array_equal(frames[0][0], frames[2][0])
+
+
+def _pose_rot(sim):
+    import pybullet as p
+
+    pos, quat = sim._camera_link()
+    return pos, np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+
+
 @pytest.mark.parametrize("taught_with", [None, "tiny"])
 def test_the_textured_study_reuses_a_teach_only_when_drawn_by_the_same_renderer(
     taught_with, monkeypatch, tmp_path

@@ -69,21 +69,25 @@ class Raster:
         self._nearest = np.full(w * h, np.inf)
         self._owner = np.zeros(w * h, dtype=np.int64)
 
-    def frame(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def frame(self, out=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cleared buffers: rgba (H, W, 4) uint8 white, seg (H, W) int32 -1, depth (H, W)
-        float32 1."""
+        float32 1. ``out``: an (rgba, depth) pair of such arrays to clear and return instead of
+        new ones (a new one costs its page faults, about 0.1 ms each); the seg is always new."""
         h, w = self._cam.height, self._cam.width
-        return (
-            np.full((h, w, 4), 255, dtype=np.uint8),
-            np.full((h, w), -1, dtype=np.int32),
-            np.ones((h, w), dtype=np.float32),
-        )
+        seg = np.full((h, w), -1, dtype=np.int32)
+        if out is None:
+            return np.full((h, w, 4), 255, dtype=np.uint8), seg, np.ones((h, w), dtype=np.float32)
+        rgba, depth = out
+        rgba.fill(255)
+        depth.fill(1.0)
+        return rgba, seg, depth
 
-    def draw(self, pos, rot, centres, radius, colour, ids, boxes: Boxes | None = None):
+    def draw(self, pos, rot, centres, radius, colour, ids, boxes: Boxes | None = None, out=None):
         """A frame of the spheres of ``centres`` (k, 3) [m] (world frame), all of ``radius``
         [m] and ``colour`` (3,) in [0, 1], with body ids ``ids`` (k,), and of ``boxes``, seen
         from the optical centre ``pos`` (3,) [m] with the camera link's axes ``rot`` (3, 3)
-        (columns: forward, left, up; world frame): rgba, seg, depth as :meth:`frame`."""
+        (columns: forward, left, up; world frame): rgba, seg, depth as :meth:`frame` (``out``:
+        the rgba and depth buffers to draw into, see there)."""
         basis = rot[:, [1, 2, 0]] * np.array([-1.0, -1.0, 1.0])  # world -> optical columns
         light = self._light @ basis
         lit, pix, t, which = self._spheres(
@@ -96,7 +100,7 @@ class Raster:
             lit, pix, t = (np.concatenate(pair) for pair in ((lit, f_lit), (pix, f_pix), (t, f_t)))
             prim = np.concatenate([prim, boxes.ids.astype(np.int32)[box]])
             rgb = np.concatenate([rgb, boxes.colours[box]])
-        rgba, seg, depth = self.frame()
+        rgba, seg, depth = self.frame(out)
         if not len(pix):
             return rgba, seg, depth
         win, px = self._nearest_hits(pix, t)

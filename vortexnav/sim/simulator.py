@@ -883,11 +883,18 @@ class Simulator:
         self._raster_colours = np.array(colours, dtype=np.float64).reshape(-1, 3)
         self._raster_ids = np.array([*self._obstacle_ids, self._robot], dtype=np.int64)
         self._raster_half = np.vstack([self._box_half, np.asarray(r.body_size) / 2])
+        cam = self.world.camera  # the frames' rgba and depth, drawn into again at each frame
+        self._raster_buffers = (
+            np.empty((cam.height, cam.width, 4), dtype=np.uint8),
+            np.empty((cam.height, cam.width), dtype=np.float32),
+        )
 
     def _raster_frame(self, pos: np.ndarray, rot: np.ndarray) -> tuple:
         """The numpy renderer's rgba, seg and depth (as :meth:`_render`'s) of the spheres the
         last cull shows, the obstacles where they are now and the robot's body (its camera
-        housing lies behind the optical centre, never in view)."""
+        housing lies behind the optical centre, never in view). The rgba and the depth are
+        this simulator's buffers, drawn into again at the next frame: :meth:`capture` returns
+        a new rgb and seg, :meth:`depth_image` a copy."""
         w, r = self.world, self.world.robot
         c, s = math.cos(self._theta), math.sin(self._theta)
         yaw = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # world -> robot rows
@@ -901,8 +908,9 @@ class Simulator:
         )
         k = np.flatnonzero(self._shown)
         return self._raster.draw(
-            pos, rot, w.features[k], w.feature_radius, w.feature_color, self._feature_ids[k], boxes
-        )
+            pos, rot, w.features[k], w.feature_radius, w.feature_color, self._feature_ids[k], boxes,
+            out=self._raster_buffers,
+        )  # fmt: skip
 
     def _init_poster_painter(self) -> None:
         """Hide the posters from the renderer (alpha 0) and paint them in numpy instead
@@ -995,7 +1003,7 @@ class Simulator:
             depth = self._raster_frame(pos, rot)[2]
         else:
             _, _, _, depth, _ = self._camera_image(pos, rot, flags=p.ER_NO_SEGMENTATION_MASK)
-        d = np.asarray(depth, dtype=np.float64).reshape(cam.height, cam.width)
+        d = np.array(depth, dtype=np.float64).reshape(cam.height, cam.width)  # a copy
         if self._posters is not None:  # the posters are not drawn: their depth in numpy
             self._posters.paint(pos, rot, d)
         z = cam.far * cam.near / (cam.far - (cam.far - cam.near) * d)
