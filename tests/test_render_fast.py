@@ -107,3 +107,31 @@ def test_culling_follows_the_camera():
         sim.reset(st.x, st.y, st.theta, 0.0)
         _, seg = sim.capture()
         assert np.array_equal(sim.extract_features(seg).ids, seen)
+
+
+def test_sphere_bodies_sharing_one_graphics_shape_draw_the_same_frames(monkeypatch):
+    """The feature spheres are created in one batch whose bodies after the first reuse its
+    graphics shape (``URDF_ENABLE_CACHED_GRAPHICS_SHAPES``): the same body ids, the same frames
+    and the same features as spheres each given their own, over random poses of D."""
+    import pybullet as p
+
+    scn = load_scenario(SCEN / "D.toml")
+    create = p.createMultiBody
+    flags_seen = []
+
+    def own_shapes(*args, **kwargs):
+        flags_seen.append(kwargs.pop("flags", 0))
+        return create(*args, **kwargs)
+
+    with Simulator(scn.world, scn.obstacles) as cached:
+        monkeypatch.setattr(p, "createMultiBody", own_shapes)
+        with Simulator(scn.world, scn.obstacles) as own:
+            monkeypatch.undo()
+            assert p.URDF_ENABLE_CACHED_GRAPHICS_SHAPES in flags_seen
+            assert np.array_equal(cached._feature_ids, own._feature_ids)
+            rng = np.random.default_rng(23)
+            for pose in _random_poses(rng, FRAMES):
+                _place(cached, *pose)
+                _place(own, *pose)
+                (a, seg_a), (b, seg_b) = cached.capture(), own.capture()
+                assert np.array_equal(a, b) and np.array_equal(seg_a, seg_b), pose

@@ -326,12 +326,15 @@ class Simulator:
                         physicsClientId=cid,
                     )
                 ]
-            else:
+            else:  # the bodies after the first reuse its graphics shape (pybullet builds a
+                # convex hull of the sphere for each one otherwise: half of their 0.2 s); the
+                # tiny renderer's own shape of each body is made as before
                 ids = p.createMultiBody(
                     baseMass=0,
                     baseCollisionShapeIndex=-1,
                     baseVisualShapeIndex=svis,
                     batchPositions=w.features.tolist(),
+                    flags=p.URDF_ENABLE_CACHED_GRAPHICS_SHAPES,
                     physicsClientId=cid,
                 )
             self._feature_ids = np.asarray(ids, dtype=int)
