@@ -269,6 +269,53 @@ def test_boxes_out_of_view_are_skipped_without_changing_a_pixel(monkeypatch):
     assert dropped > 20
 
 
+def test_a_spheres_rows_are_cut_to_its_disc_without_changing_a_pixel(monkeypatch):
+    """Seeded random spheres (far and small, near and large, half out of the image, around
+    the near plane, around the camera): the frame from the candidates cut to each row's disc
+    is the frame from the spheres' whole pixel boxes, and the cut drops candidates."""
+    rng = np.random.default_rng(9)
+    raster = Raster(CAM, (0.3, 0.5, 1.0))
+    counts = {"box": 0, "disc": 0}
+
+    def whole_boxes(self, c, r, u0, u1, v0, v1, ahead):
+        got = self._candidates(u0, u1, v0, v1)
+        counts["box"] += len(got[0])
+        return got
+
+    disc = Raster._disc_candidates
+
+    def counted(self, *args):
+        got = disc(self, *args)
+        counts["disc"] += len(got[0])
+        return got
+
+    for trial in range(60):
+        n = int(rng.integers(1, 40))
+        centres = np.column_stack(
+            [
+                rng.uniform(-1.0, 40.0, n),  # ahead (world +x), some behind or around the camera
+                rng.uniform(-12.0, 12.0, n),
+                rng.uniform(-4.0, 4.0, n),
+            ]
+        )
+        radius = float(rng.choice([0.05, 0.35, 1.5]))
+        if trial % 10 == 0:  # one sphere about the camera or cut by the near plane
+            centres[0] = (rng.uniform(-0.2, 0.3), 0.0, 0.0)
+        args = (np.zeros(3), LOOK_X, centres, radius, (0.2, 0.6, 0.2), np.arange(1, n + 1))
+        before = dict(counts)
+        with monkeypatch.context() as m:
+            m.setattr(Raster, "_disc_candidates", counted)
+            cut = raster.draw(*args)
+        with monkeypatch.context() as m:
+            m.setattr(Raster, "_disc_candidates", whole_boxes)
+            boxed = raster.draw(*args)
+        for a, b in zip(cut, boxed, strict=True):
+            assert np.array_equal(a, b), trial
+        if trial % 10 == 0:  # a sphere about the camera keeps every pixel: not counted
+            counts.update(before)
+    assert counts["disc"] < 0.9 * counts["box"], counts
+
+
 def test_frames_drawn_into_given_buffers_are_the_new_buffers_frames(monkeypatch):
     """``out``: the rgba and depth are drawn into the buffers given (whatever they held),
     bit for bit the frame of new buffers; the seg is new each time."""

@@ -149,6 +149,42 @@ class Raster:
         wp = w[prim]
         return prim, u0[prim] + off % np.maximum(wp, 1), v0[prim] + off // np.maximum(wp, 1)
 
+    def _disc_candidates(self, c, r, u0, u1, v0, v1, ahead):
+        """:meth:`_candidates` of the spheres' pixel boxes (k,) cut, row by row, to the columns
+        whose rays can meet the sphere (centres ``c`` (k, 3), optical frame, radius ``r``),
+        with a pixel to spare on each side: every pixel a ray of which meets the sphere, in
+        the same order (by sphere, row, column), about half the box's pixels. A sphere not
+        wholly beyond the near plane (not ``ahead``) keeps its whole box.
+
+        A row's rays (X, Y, 1), Y fixed, meet the sphere where the quadratic in X
+        (X x + Y y + z)^2 - (X^2 + Y^2 + 1)(|c|^2 - r^2) >= 0, i.e. between its roots."""
+        cam = self._cam
+        rows = np.maximum(v1 - v0, 0) * (u1 > u0)
+        k = np.repeat(np.arange(len(rows)), rows)  # a sphere per row of its box
+        v = np.arange(len(k)) - np.repeat(np.cumsum(rows) - rows - v0, rows)
+        x, y, z = c[k, 0], c[k, 1], c[k, 2]
+        Y = self._yr[v]
+        cc = x * x + y * y + z * z - r * r
+        w = Y * y + z
+        a2 = x * x - cc  # < 0 for a sphere ahead: the camera is outside it
+        a1 = 2.0 * x * w
+        a0 = w * w - (Y * Y + 1.0) * cc
+        dq = a1 * a1 - 4.0 * a2 * a0
+        meets = (dq >= 0) & (a2 < 0)
+        sq = np.sqrt(np.where(meets, dq, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xa, xb = (-a1 + sq) / (2.0 * a2), (-a1 - sq) / (2.0 * a2)  # xa <= xb (a2 < 0)
+        ua = np.floor(np.where(meets, xa, 0.0) * cam.fx + cam.cx + 0.5) - 1
+        ub = np.ceil(np.where(meets, xb, 0.0) * cam.fx + cam.cx + 0.5) + 2  # end excluded
+        lo = np.clip(ua, u0[k], u1[k]).astype(np.int64)
+        hi = np.clip(ub, u0[k], u1[k]).astype(np.int64)
+        whole = ~ahead[k]
+        lo[whole], hi[whole] = u0[k][whole], u1[k][whole]
+        hi[~meets & ~whole] = lo[~meets & ~whole]
+        n = np.maximum(hi - lo, 0)
+        u = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n - lo, n)
+        return np.repeat(k, n), u, np.repeat(v, n)
+
     def _spheres(self, c, radius, light):
         """Hits of the spheres of centres ``c`` (k, 3) (optical frame): (n . l (N,), pixel
         (N,), depth z (N,), sphere index (N,)) of the pixels they cover."""
@@ -164,7 +200,7 @@ class Raster:
         u0, u1, v0, v1 = self._boxes_px(lo_u, hi_u, np.minimum.reduce(vs), np.maximum.reduce(vs))
         full = ~ahead  # the camera within a radius of the near plane: every pixel a candidate
         u0[full], u1[full], v0[full], v1[full] = 0, cam.width, 0, cam.height
-        prim, u, v = self._candidates(u0, u1, v0, v1)
+        prim, u, v = self._disc_candidates(c, r, u0, u1, v0, v1, ahead)
         xr, yr = self._xr[u], self._yr[v]  # the ray (xr, yr, 1) of each candidate pixel
         A = xr * xr + yr * yr + 1.0
         B = xr * x[prim] + yr * y[prim] + z[prim]
