@@ -301,6 +301,13 @@ def test_a_spheres_rows_are_cut_to_its_disc_without_changing_a_pixel(monkeypatch
         radius = float(rng.choice([0.05, 0.35, 1.5]))
         if trial % 10 == 0:  # one sphere about the camera or cut by the near plane
             centres[0] = (rng.uniform(-0.2, 0.3), 0.0, 0.0)
+        for i in range(1, min(n, 6)):  # spheres that graze one row's rays, or just miss them
+            Y = raster._yr[int(rng.integers(0, CAM.height))]
+            depth, side = rng.uniform(3.0, 30.0), rng.uniform(-0.3, 0.3) * 30.0
+            normal = np.array([0.0, 1.0, -Y]) / math.hypot(1.0, Y)  # optical frame
+            gap = radius + float(rng.choice([-1e-9, -1e-13, 0.0, 1e-13, 1e-9])) * depth
+            opt = np.array([side, Y * depth, depth]) + gap * normal * rng.choice([-1.0, 1.0])
+            centres[i] = (opt[2], -opt[0], -opt[1])  # world: forward, left, up
         args = (np.zeros(3), LOOK_X, centres, radius, (0.2, 0.6, 0.2), np.arange(1, n + 1))
         before = dict(counts)
         with monkeypatch.context() as m:

@@ -170,8 +170,9 @@ class Raster:
         a1 = 2.0 * x * w
         a0 = w * w - (Y * Y + 1.0) * cc
         dq = a1 * a1 - 4.0 * a2 * a0
-        meets = (dq >= 0) & (a2 < 0)
-        sq = np.sqrt(np.where(meets, dq, 0.0))
+        # a row that grazes the sphere may round either way: kept (the columns of the tangent)
+        meets = (dq >= -1e-9 * (a1 * a1 + np.abs(4.0 * a2 * a0))) & (a2 < 0)
+        sq = np.sqrt(np.where(meets, np.maximum(dq, 0.0), 0.0))
         with np.errstate(divide="ignore", invalid="ignore"):
             xa, xb = (-a1 + sq) / (2.0 * a2), (-a1 - sq) / (2.0 * a2)  # xa <= xb (a2 < 0)
         ua = np.floor(np.where(meets, xa, 0.0) * cam.fx + cam.cx + 0.5) - 1
