@@ -35,6 +35,19 @@ _CORNERS = np.array([[a, b, d] for a in (-1, 1) for b in (-1, 1) for d in (-1, 1
 """(8, 3) the signs of a box's corners along its three axes."""
 
 
+def _runs(first: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """(N,) int64: run i's ``counts[i]`` consecutive integers from ``first[i]``, run after
+    run (N = counts.sum())."""
+    return np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts - first, counts)
+
+
+def _box_rows(u0, u1, v0, v1) -> tuple[np.ndarray, np.ndarray]:
+    """(box index (R,), row (R,)): every row of the pixel boxes (k,) (end excluded) that holds
+    a pixel, box after box."""
+    rows = np.maximum(v1 - v0, 0) * (u1 > u0)
+    return np.repeat(np.arange(len(rows)), rows), _runs(v0, rows)
+
+
 @dataclass(frozen=True)
 class Boxes:
     """Boxes in the world frame: centres (n, 3) [m], half sizes (n, 3) [m], world-to-box
@@ -140,14 +153,11 @@ class Raster:
         return u0, u1, v0, v1
 
     def _candidates(self, u0, u1, v0, v1):
-        """Every pixel of the boxes (k,): (primitive index (N,), u (N,), v (N,))."""
-        w = np.maximum(u1 - u0, 0)
-        n = w * np.maximum(v1 - v0, 0)
-        prim = np.repeat(np.arange(len(n)), n)
-        start = np.cumsum(n) - n
-        off = np.arange(int(n.sum())) - np.repeat(start, n)
-        wp = w[prim]
-        return prim, u0[prim] + off % np.maximum(wp, 1), v0[prim] + off // np.maximum(wp, 1)
+        """Every pixel of the boxes (k,): (primitive index (N,), u (N,), v (N,)), by box, row
+        and column."""
+        k, v = _box_rows(u0, u1, v0, v1)
+        w = np.maximum(u1 - u0, 0)[k]
+        return np.repeat(k, w), _runs(u0[k], w), np.repeat(v, w)
 
     def _disc_candidates(self, c, r, u0, u1, v0, v1, ahead):
         """:meth:`_candidates` of the spheres' pixel boxes (k,) cut, row by row, to the columns
@@ -159,9 +169,7 @@ class Raster:
         A row's rays (X, Y, 1), Y fixed, meet the sphere where the quadratic in X
         (X x + Y y + z)^2 - (X^2 + Y^2 + 1)(|c|^2 - r^2) >= 0, i.e. between its roots."""
         cam = self._cam
-        rows = np.maximum(v1 - v0, 0) * (u1 > u0)
-        k = np.repeat(np.arange(len(rows)), rows)  # a sphere per row of its box
-        v = np.arange(len(k)) - np.repeat(np.cumsum(rows) - rows - v0, rows)
+        k, v = _box_rows(u0, u1, v0, v1)  # a sphere per row of its box
         x, y, z = c[k, 0], c[k, 1], c[k, 2]
         Y = self._yr[v]
         cc = x * x + y * y + z * z - r * r
@@ -177,14 +185,14 @@ class Raster:
             xa, xb = (-a1 + sq) / (2.0 * a2), (-a1 - sq) / (2.0 * a2)  # xa <= xb (a2 < 0)
         ua = np.floor(np.where(meets, xa, 0.0) * cam.fx + cam.cx + 0.5) - 1
         ub = np.ceil(np.where(meets, xb, 0.0) * cam.fx + cam.cx + 0.5) + 2  # end excluded
-        lo = np.clip(ua, u0[k], u1[k]).astype(np.int64)
-        hi = np.clip(ub, u0[k], u1[k]).astype(np.int64)
+        first, end = u0[k], u1[k]
+        lo = np.clip(ua, first, end).astype(np.int64)
+        hi = np.clip(ub, first, end).astype(np.int64)
         whole = ~ahead[k]
-        lo[whole], hi[whole] = u0[k][whole], u1[k][whole]
+        lo[whole], hi[whole] = first[whole], end[whole]
         hi[~meets & ~whole] = lo[~meets & ~whole]
         n = np.maximum(hi - lo, 0)
-        u = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n - lo, n)
-        return np.repeat(k, n), u, np.repeat(v, n)
+        return np.repeat(k, n), _runs(lo, n), np.repeat(v, n)
 
     def _spheres(self, c, radius, light):
         """Hits of the spheres of centres ``c`` (k, 3) (optical frame): (n . l (N,), pixel
